@@ -95,7 +95,9 @@ class StereoCamera:
         valid = np.isfinite(depth) & (depth > 0)
         if mask is not None:
             if mask.shape != depth.shape:
-                raise ValueError(f"backproject: mask shape {mask.shape} differs from depth shape {depth.shape}")
+                raise ValueError(
+                    f"backproject: mask shape {mask.shape} differs from depth shape {depth.shape}"
+                )
             valid &= mask.astype(bool)
         v, u = np.nonzero(valid)
         z = depth[v, u].astype(np.float64)
@@ -106,7 +108,9 @@ class StereoCamera:
     def project(self, points: np.ndarray) -> np.ndarray:
         """Pixel coordinates (N, 2) of 3-D points (N, 3) in the left camera frame."""
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        return np.stack([self.fx * p[:, 0] / p[:, 2] + self.cx, self.fy * p[:, 1] / p[:, 2] + self.cy], axis=1)
+        return np.stack(
+            [self.fx * p[:, 0] / p[:, 2] + self.cx, self.fy * p[:, 1] / p[:, 2] + self.cy], axis=1
+        )
 
     def resized(self, width: int, height: int) -> StereoCamera:
         """The same camera at another image size (pixel-centre convention: u' = (u + 0.5) * s - 0.5)."""

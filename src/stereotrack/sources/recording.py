@@ -199,7 +199,9 @@ class RecordingSource:
         right = self._images("right")
         for stem, path in self._left.items():
             if stem not in right:
-                raise FileNotFoundError(f"{path} has no right twin: expected {self.root / 'right' / path.name}")
+                raise FileNotFoundError(
+                    f"{path} has no right twin: expected {self.root / 'right' / path.name}"
+                )
         self._right = right
         self._records = self._read_frames_jsonl()
         self.labels = self._read_labels()
@@ -233,7 +235,9 @@ class RecordingSource:
         if not records:  # no frames.jsonl: every left image is a frame, timestamps unknown (0)
             records = [{"index": int(s), "timestamp": 0.0, "_stem": s} for s in self._left if s.isdigit()]
         if not records:
-            raise ValueError(f"{self.root}: no frames (frames.jsonl is empty and left/ has no numbered images)")
+            raise ValueError(
+                f"{self.root}: no frames (frames.jsonl is empty and left/ has no numbered images)"
+            )
         return records
 
     def _read_labels(self) -> dict[int, str]:
@@ -306,7 +310,9 @@ class RecordingSource:
             return None
         units = read_uint16(path)
         if units.shape != (self.camera.height, self.camera.width):
-            raise ValueError(f"{path} is {units.shape[1]}x{units.shape[0]}, camera.yaml says {self.camera.size}")
+            raise ValueError(
+                f"{path} is {units.shape[1]}x{units.shape[0]}, camera.yaml says {self.camera.size}"
+            )
         return decode_depth(units, self.depth_scale)
 
     def __iter__(self) -> Iterator[StereoFrame]:

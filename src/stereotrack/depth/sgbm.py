@@ -1,0 +1,166 @@
+"""Depth from a rectified pair with OpenCV's semi-global block matching."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import cv2
+import numpy as np
+
+from stereotrack.camera import StereoCamera
+from stereotrack.depth.base import register_depth
+from stereotrack.frame import StereoFrame
+
+_MODES = {
+    "sgbm": cv2.STEREO_SGBM_MODE_SGBM,
+    "hh": cv2.STEREO_SGBM_MODE_HH,
+    "3way": cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+    "hh4": cv2.STEREO_SGBM_MODE_HH4,
+}
+
+
+@dataclass(frozen=True)
+class SGBMConfig:
+    """Matcher settings; the disparity range comes from the camera and the working depth range."""
+
+    z_min_m: float = 0.15
+    """Nearest depth to measure, m (sets the largest disparity searched: fx*B/z_min)."""
+    z_max_m: float = 2.0
+    """Farthest depth to measure, m (sets the smallest disparity searched)."""
+    block_size: int = 3
+    """Matching block size, odd, px. 3 keeps object edges sharp; 5-7 is smoother on weak texture."""
+    mode: str = "3way"
+    """OpenCV SGBM mode: 3way (fast, 8 directions approximated), sgbm (5 directions), hh, hh4."""
+    uniqueness_ratio: int = 10
+    """Percent margin the best cost must beat the second best by; higher rejects more ambiguous pixels."""
+    speckle_window: int = 100
+    """Largest connected disparity blob (px) treated as noise and removed; 0 disables."""
+    speckle_range: int = 2
+    """Disparity variation (px) allowed inside one speckle blob."""
+    disp12_max_diff: int = 1
+    """Left-right consistency tolerance, px; negative disables the check."""
+    pre_filter_cap: int = 63
+    """Clamp of the x-derivative prefilter."""
+    pad_left: bool = True
+    """Pad both images on the left (edge-replicated) by the search range so the left strip, which the
+    matcher otherwise leaves empty, is matched too: +6-9 points density on Middlebury, ~+20% time."""
+    post_filter: str = "none"
+    """'none' or 'wls' (cv2.ximgproc weighted-least-squares filter with a right matcher; fills holes)."""
+    wls_lambda: float = 8000.0
+    """WLS smoothness weight."""
+    wls_sigma: float = 1.5
+    """WLS edge sensitivity to the colour image."""
+    wls_min_confidence: float = 0.0
+    """WLS pixels whose confidence (0-255) is below this become NaN; 0 keeps every filtered pixel."""
+
+
+def disparity_range(camera: StereoCamera, z_min_m: float, z_max_m: float) -> tuple[int, int]:
+    """(minDisparity, numDisparities) covering z_min..z_max, numDisparities a multiple of 16."""
+    if not 0 < z_min_m < z_max_m:
+        raise ValueError(f"SGBM: need 0 < z_min_m < z_max_m, got z_min_m={z_min_m}, z_max_m={z_max_m}")
+    d_max = camera.focal_baseline / z_min_m - camera.doffs
+    d_min = camera.focal_baseline / z_max_m - camera.doffs
+    min_disp = max(0, math.floor(d_min))
+    num = max(16, math.ceil((d_max - min_disp + 1) / 16) * 16)
+    return min_disp, num
+
+
+@register_depth("sgbm")
+class SGBMDepth:
+    """SGBM disparity -> metric depth for one camera; reuse the instance (matchers are built once).
+
+    ``disparity`` is in pixels of the left image (x_right = x_left - d), NaN where SGBM found no
+    reliable match or the depth falls outside z_min..z_max.
+    """
+
+    def __init__(
+        self,
+        camera: StereoCamera,
+        z_min_m: float = 0.15,
+        z_max_m: float = 2.0,
+        config: SGBMConfig | None = None,
+        **overrides: object,
+    ) -> None:
+        cfg = config or SGBMConfig()
+        cfg = replace(cfg, z_min_m=z_min_m, z_max_m=z_max_m, **overrides)  # type: ignore[arg-type]
+        if cfg.mode not in _MODES:
+            raise ValueError(f"SGBM mode {cfg.mode!r} unknown; choose one of {sorted(_MODES)}")
+        if cfg.block_size % 2 == 0 or cfg.block_size < 1:
+            raise ValueError(f"SGBM block_size must be odd and positive, got {cfg.block_size}")
+        if cfg.post_filter not in ("none", "wls"):
+            raise ValueError(f"SGBM post_filter must be 'none' or 'wls', got {cfg.post_filter!r}")
+        if cfg.post_filter == "wls" and not hasattr(cv2, "ximgproc"):
+            raise ImportError(
+                "post_filter='wls' needs OpenCV's contrib modules: pip install opencv-contrib-python-headless"
+            )
+        self.camera = camera
+        self.config = cfg
+        self.min_disparity, self.num_disparities = disparity_range(camera, cfg.z_min_m, cfg.z_max_m)
+        channels = 1  # matching on grey: colour adds cost with no gain on our scenes (see benchmarks)
+        area = channels * cfg.block_size**2
+        self._matcher = cv2.StereoSGBM_create(
+            minDisparity=self.min_disparity,
+            numDisparities=self.num_disparities,
+            blockSize=cfg.block_size,
+            P1=8 * area,
+            P2=32 * area,
+            disp12MaxDiff=cfg.disp12_max_diff,
+            preFilterCap=cfg.pre_filter_cap,
+            uniquenessRatio=cfg.uniqueness_ratio,
+            speckleWindowSize=cfg.speckle_window,
+            speckleRange=cfg.speckle_range,
+            mode=_MODES[cfg.mode],
+        )
+        self._wls = None
+        if cfg.post_filter == "wls":
+            self._right_matcher = cv2.ximgproc.createRightMatcher(self._matcher)
+            self._wls = cv2.ximgproc.createDisparityWLSFilter(self._matcher)
+            self._wls.setLambda(cfg.wls_lambda)
+            self._wls.setSigmaColor(cfg.wls_sigma)
+
+    def _grey(self, img: np.ndarray, name: str) -> np.ndarray:
+        h, w = self.camera.height, self.camera.width
+        if img.shape[:2] != (h, w):
+            raise ValueError(
+                f"SGBM: {name} image is {img.shape[1]}x{img.shape[0]}, the camera is {w}x{h}; "
+                "use camera.resized() for other resolutions"
+            )
+        if img.ndim == 2:
+            return np.ascontiguousarray(img, dtype=np.uint8)
+        return cv2.cvtColor(np.ascontiguousarray(img, dtype=np.uint8), cv2.COLOR_RGB2GRAY)
+
+    def disparity(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        """(H, W) float32 disparity in px, NaN where invalid or outside the working range."""
+        gl, gr = self._grey(left, "left"), self._grey(right, "right")
+        pad = self.min_disparity + self.num_disparities if self.config.pad_left else 0
+        if pad:
+            gl = cv2.copyMakeBorder(gl, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
+            gr = cv2.copyMakeBorder(gr, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
+        raw = self._matcher.compute(gl, gr)  # int16, 16 x disparity; minDisparity-1 marks invalid
+        invalid = raw < self.min_disparity * 16
+        if self._wls is not None:
+            raw_right = self._right_matcher.compute(gr, gl)
+            filtered = self._wls.filter(raw, gl, disparity_map_right=raw_right)
+            invalid = filtered < self.min_disparity * 16
+            if self.config.wls_min_confidence > 0:
+                invalid |= self._wls.getConfidenceMap() < self.config.wls_min_confidence
+            raw = filtered
+        raw, invalid = raw[:, pad:], invalid[:, pad:]
+        disp = raw.astype(np.float32) / 16.0
+        d_lo = self.camera.focal_baseline / self.config.z_max_m - self.camera.doffs
+        d_hi = self.camera.focal_baseline / self.config.z_min_m - self.camera.doffs
+        disp[invalid | (disp < d_lo) | (disp > d_hi)] = np.nan
+        return disp
+
+    def depth(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        """(H, W) float32 metric depth of the left camera, NaN where unknown."""
+        return self.camera.depth_from_disparity(self.disparity(left, right))
+
+    def estimate(self, frame: StereoFrame) -> np.ndarray:
+        if frame.camera != self.camera:
+            raise ValueError(
+                f"frame {frame.index} camera {frame.camera.size} differs from this SGBMDepth's camera "
+                f"{self.camera.size}; build one SGBMDepth per camera"
+            )
+        return self.depth(frame.left, frame.right)

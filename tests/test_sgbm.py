@@ -1,0 +1,88 @@
+import numpy as np
+import pytest
+
+from stereotrack import StereoCamera, StereoFrame
+from stereotrack.depth import CameraDepth, SGBMDepth, disparity_range, make_depth
+
+# Middlebury 2014 "Motorcycle" at quarter size as scikit-image ships it (calib.txt / 4).
+MOTO_F, MOTO_B, MOTO_DOFFS = 994.978, 0.193001, 31.086
+
+
+def test_disparity_range_covers_working_range() -> None:
+    cam = StereoCamera.from_fov(1280, 720, 700.0, 0.063)
+    lo, num = disparity_range(cam, 0.15, 2.0)
+    assert num % 16 == 0
+    assert lo <= 44.1 / 2.0 and lo + num - 1 >= 44.1 / 0.15  # d = fx*B/Z = 44.1/Z
+
+
+def test_middlebury_motorcycle_accuracy() -> None:
+    skdata = pytest.importorskip("skimage.data")
+    left, right, gt = skdata.stereo_motorcycle()  # gt: disparity, inf = unknown; x_right = x_left - d
+    h, w = gt.shape
+    cam = StereoCamera(MOTO_F, MOTO_F, w / 2, h / 2, MOTO_B, w, h, doffs=MOTO_DOFFS)
+    fb = cam.focal_baseline
+    sgbm = SGBMDepth(cam, z_min_m=fb / (64 + MOTO_DOFFS), z_max_m=fb / (4 + MOTO_DOFFS))
+    disp = sgbm.disparity(left, right)
+    valid_gt = np.isfinite(gt)
+    returned = np.isfinite(disp) & valid_gt
+    bad2 = float(np.mean(np.abs(disp[returned] - gt[returned]) > 2.0))
+    density = returned.sum() / valid_gt.sum()
+    assert bad2 <= 0.07, f"bad-2.0 {bad2:.3f}"
+    assert density >= 0.85, f"density {density:.3f}"
+    # depth() is disparity pushed through the camera model.
+    depth = sgbm.depth(left, right)
+    np.testing.assert_allclose(depth[returned], fb / (disp[returned] + MOTO_DOFFS), rtol=1e-5)
+
+
+def _shifted_pair(d: int, h: int = 120, w: int = 200) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(0)
+    tex = rng.integers(0, 256, (h, w + d), dtype=np.uint8)
+    tex = np.repeat(tex[..., None], 3, axis=2)
+    left = np.ascontiguousarray(tex[:, :w])  # x_right = x_left - d
+    right = np.ascontiguousarray(tex[:, d:])
+    return left, right
+
+
+def test_fronto_parallel_plane_recovers_disparity_and_depth() -> None:
+    cam = StereoCamera.from_fov(200, 120, 100.0, 0.1)  # fx*B = 10 px*m
+    left, right = _shifted_pair(20)  # d = 20 -> Z = 0.5 m
+    sgbm = SGBMDepth(cam, z_min_m=0.2, z_max_m=2.0)
+    disp = sgbm.disparity(left, right)
+    ok = np.isfinite(disp)
+    assert ok.mean() > 0.9  # the padded left strip is matched too
+    assert np.median(np.abs(disp[ok] - 20.0)) < 0.1
+    np.testing.assert_allclose(np.nanmedian(sgbm.depth(left, right)), 0.5, rtol=5e-3)
+
+
+def test_out_of_range_is_nan() -> None:
+    cam = StereoCamera.from_fov(200, 120, 100.0, 0.1)
+    left, right = _shifted_pair(20)  # Z = 0.5 m, outside 1-2 m
+    disp = SGBMDepth(cam, z_min_m=1.0, z_max_m=2.0).disparity(left, right)
+    assert np.isfinite(disp).mean() < 0.05
+
+
+def test_wls_post_filter_densifies() -> None:
+    cam = StereoCamera.from_fov(200, 120, 100.0, 0.1)
+    left, right = _shifted_pair(20)
+    left[40:80, 80:140] = 128  # a textureless patch on the surface, seen by both cameras
+    right[40:80, 60:120] = 128
+    plain = SGBMDepth(cam, 0.2, 2.0).disparity(left, right)
+    wls = SGBMDepth(cam, 0.2, 2.0, post_filter="wls").disparity(left, right)
+    assert np.isfinite(wls).mean() > np.isfinite(plain).mean()
+    assert np.nanmedian(np.abs(wls - 20.0)) < 0.5
+
+
+def test_estimate_and_errors() -> None:
+    cam = StereoCamera.from_fov(200, 120, 100.0, 0.1)
+    left, right = _shifted_pair(20)
+    frame = StereoFrame(left, right, cam)
+    est = make_depth("sgbm", cam)
+    assert np.nanmedian(est.estimate(frame)) == pytest.approx(0.5, rel=5e-3)
+    with pytest.raises(ValueError, match="--depth sgbm"):
+        CameraDepth(cam).estimate(frame)
+    with pytest.raises(ValueError, match="unknown depth backend"):
+        make_depth("lidar", cam)
+    with pytest.raises(ValueError, match="left image is 100x60"):
+        SGBMDepth(cam).disparity(left[:60, :100], right)
+    with pytest.raises(ValueError, match="z_min_m"):
+        SGBMDepth(cam, z_min_m=2.0, z_max_m=1.0)
