@@ -70,7 +70,7 @@ def test_yaml_round_trip(tmp_path, cam: StereoCamera) -> None:
 
 
 def test_yaml_errors_name_the_file(tmp_path) -> None:
-    with pytest.raises(FileNotFoundError, match="camera.yaml"):
+    with pytest.raises(FileNotFoundError, match=r"camera\.yaml"):
         StereoCamera.load(tmp_path / "camera.yaml")
     bad = tmp_path / "camera.yaml"
     bad.write_text("fx: 1.0\nfy: 1.0\n")

@@ -41,7 +41,11 @@ class TrackOutput:
     def __iter__(self) -> Iterator[ObjectMask]:
         for i in range(len(self)):
             yield ObjectMask(
-                int(self.ids[i]), self.masks[i], float(self.scores[i]), float(self.ious[i]), bool(self.present[i])
+                int(self.ids[i]),
+                self.masks[i],
+                float(self.scores[i]),
+                float(self.ious[i]),
+                bool(self.present[i]),
             )
 
     @classmethod
