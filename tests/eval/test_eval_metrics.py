@@ -27,7 +27,7 @@ def ref_mask_to_boundary(mask: np.ndarray, dilation_ratio: float = 0.02) -> np.n
     """bowenc0221/boundary-iou-api, boundary_iou/utils/boundary_utils.py."""
     h, w = mask.shape
     img_diag = np.sqrt(h**2 + w**2)
-    dilation = int(round(dilation_ratio * img_diag))
+    dilation = int(round(dilation_ratio * img_diag))  # noqa: RUF046 (verbatim port)
     if dilation < 1:
         dilation = 1
     new_mask = cv2.copyMakeBorder(mask, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
@@ -198,7 +198,10 @@ def test_boundary_iou_disc_shifted_4px_at_720p() -> None:
     # far beyond the 1e-12 tolerance above.
     for dd in (d - 1, d + 1):
         other = chebyshev_disc_band((h, w), 640, 360, r, dd), chebyshev_disc_band((h, w), 644, 360, r, dd)
-        assert abs(np.count_nonzero(other[0] & other[1]) / np.count_nonzero(other[0] | other[1]) - expected) > 0.003
+        assert (
+            abs(np.count_nonzero(other[0] & other[1]) / np.count_nonzero(other[0] | other[1]) - expected)
+            > 0.003
+        )
     eucl = [(np.hypot(x - c, y - 360) <= r) & (np.hypot(x - c, y - 360) > r - d) for c in (640, 644)]
     assert abs(np.count_nonzero(eucl[0] & eucl[1]) / np.count_nonzero(eucl[0] | eucl[1]) - expected) > 0.003
 
