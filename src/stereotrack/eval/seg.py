@@ -1,0 +1,272 @@
+"""Segmentation evaluation of a folder of predicted instance masks against a recording's ground truth.
+
+A mask folder is ``DIR/masks/`` (a run folder) or ``DIR/gt/masks/`` (a recording) holding uint16
+instance PNGs named by frame index (``000000.png``), 0 = background. Objects are matched by id.
+
+Averaging: each GT object is scored on every evaluated frame where it appears in the GT or in the
+prediction (a frame where only one side has it scores 0 on every metric; frames where neither has it
+are skipped, so an object entering late is not rewarded for the frames before it). Its scores are the
+means over those frames; the ``mean`` row averages over objects (each object weighs the same, as in
+DAVIS). Predicted ids that never occur in the GT masks are listed under ``extra_pred_ids``.
+
+JSON format (``evaluate_segmentation``'s return value, also ``stereotrack eval seg --json``)::
+
+    {"per_object": [{"id": 1, "label": "apple", "iou": 0.93, "biou": 0.71, "j_and_f": 0.88,
+                     "j": 0.93, "f": 0.83, "frames": 30}, ...],
+     "mean": {"iou": ..., "biou": ..., "j_and_f": ..., "j": ..., "f": ...},
+     "frames": [0, 1, 2, ...],
+     "skipped": {"missing_in_pred": [...], "missing_in_gt": [...]},
+     "extra_pred_ids": [...],
+     "pred_dir": "...", "gt_dir": "..."}
+
+``j`` (DAVIS J) equals ``iou``; ``f`` is the DAVIS boundary F-measure; ``frames`` per object is the
+number of frames it was scored on. ``label`` is null when gt/objects.json does not name the id; ``mean`` values are null without objects.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stereotrack.eval.metrics import boundary_iou, j_and_f_scores
+from stereotrack.sources.recording import read_uint16
+
+__all__ = [
+    "evaluate_segmentation",
+    "find_mask_dir",
+    "format_seg_table",
+    "frame_stems",
+    "read_labels",
+    "select_frames",
+]
+
+FramesArg = str | Sequence[int] | None
+
+
+def find_mask_dir(root: str | Path, prefer: str = "masks", what: str = "mask") -> Path:
+    """The mask folder of ``root``: ``root/masks`` or ``root/gt/masks``, ``prefer`` ("masks" or
+    "gt/masks") first; ``root`` itself when it directly holds numbered PNGs."""
+    root = Path(root)
+    if not root.is_dir():
+        raise FileNotFoundError(f"{what} folder not found: {root}")
+    order = ["masks", "gt/masks"] if prefer == "masks" else ["gt/masks", "masks"]
+    for sub in order:
+        if (root / sub).is_dir():
+            return root / sub
+    if frame_stems(root):
+        return root
+    raise FileNotFoundError(
+        f"{root} holds neither masks/ nor gt/masks/: pass a run folder (stereotrack run --out DIR "
+        f"writes DIR/masks/) or a recording with ground truth (stereotrack synth writes DIR/gt/masks/)"
+    )
+
+
+def frame_stems(folder: Path) -> dict[int, Path]:
+    """Frame index -> PNG path for the numbered PNGs (``000000.png``) of a folder."""
+    if not folder.is_dir():
+        return {}
+    return {int(p.stem): p for p in sorted(folder.glob("*.png")) if p.stem.isdigit()}
+
+
+def read_labels(root: str | Path) -> dict[int, str]:
+    """Instance id -> label from ``root/gt/objects.json`` (or ``root/objects.json``); {} when absent."""
+    root = Path(root)
+    for path in (root / "gt/objects.json", root / "objects.json"):
+        if path.is_file():
+            try:
+                data = json.loads(path.read_text())
+            except json.JSONDecodeError as err:
+                raise ValueError(f"{path}: not valid JSON ({err})") from err
+            return {int(k): (v["label"] if isinstance(v, dict) else str(v)) for k, v in data.items()}
+    return {}
+
+
+def _parse_frames(frames: FramesArg) -> tuple[str, int | list[int] | None]:
+    if frames is None:
+        return "all", None
+    if isinstance(frames, str):
+        text = frames.strip()
+        if text in ("", "all"):
+            return "all", None
+        if text.startswith("every:"):
+            try:
+                step = int(text[len("every:") :])
+            except ValueError:
+                step = 0
+            if step < 1:
+                raise ValueError(f"frames={frames!r}: 'every:N' needs a positive integer N, e.g. 'every:5'")
+            return "every", step
+        try:
+            return "list", [int(t) for t in text.replace(" ", "").split(",") if t]
+        except ValueError:
+            raise ValueError(
+                f"frames={frames!r}: expected 'every:N' or a comma-separated list of frame indices like '3,10,17'"
+            ) from None
+    return "list", [int(f) for f in frames]
+
+
+def select_frames(
+    pred_frames: Iterable[int],
+    gt_frames: Iterable[int],
+    frames: FramesArg = None,
+    pred_name: str = "prediction",
+    gt_name: str = "ground truth",
+) -> tuple[list[int], dict[str, list[int]]]:
+    """Frames to evaluate, and those skipped because one side lacks them.
+
+    ``frames``: None or "all" = every frame both sides have; "every:N" = every N-th of those, starting
+    with the first; a list or "3,10,17" = exactly those (each must exist on both sides, else an error
+    naming the folder).
+    """
+    pred_set, gt_set = set(pred_frames), set(gt_frames)
+    common = sorted(pred_set & gt_set)
+    kind, arg = _parse_frames(frames)
+    if kind == "list":
+        wanted = sorted(set(arg))  # type: ignore[arg-type]
+        for name, have in ((pred_name, pred_set), (gt_name, gt_set)):
+            missing = [f for f in wanted if f not in have]
+            if missing:
+                raise ValueError(
+                    f"frames {missing} are not in {name}; it has {_span(have)}. Pick frames both folders hold"
+                )
+        if not wanted:
+            raise ValueError("frames: the list of frames is empty")
+        return wanted, {"missing_in_pred": [], "missing_in_gt": []}
+    if not common:
+        raise ValueError(
+            f"no frame is in both {pred_name} ({_span(pred_set)}) and {gt_name} ({_span(gt_set)}): "
+            "masks are matched by file name (000000.png = frame 0); check that --pred and --gt "
+            "belong to the same recording"
+        )
+    skipped = {
+        "missing_in_pred": sorted(gt_set - pred_set),
+        "missing_in_gt": sorted(pred_set - gt_set),
+    }
+    return (common[:: int(arg)] if kind == "every" else common), skipped  # type: ignore[arg-type]
+
+
+def _span(frames: set[int]) -> str:
+    if not frames:
+        return "no numbered PNGs"
+    return f"{len(frames)} frames, {min(frames)}..{max(frames)}"
+
+
+def _read_mask(path: Path, shape: tuple[int, int] | None, other: Path) -> np.ndarray:
+    img = read_uint16(path)
+    if shape is not None and img.shape != shape:
+        raise ValueError(
+            f"{path} is {img.shape[1]}x{img.shape[0]} but {other} is {shape[1]}x{shape[0]}: predicted "
+            "masks must be at the recording's resolution (run the tracker at full size or resize the "
+            "masks with nearest-neighbour interpolation)"
+        )
+    return img
+
+
+def evaluate_segmentation(
+    pred_dir: str | Path,
+    gt_dir: str | Path,
+    frames: FramesArg = None,
+    dilation_ratio: float = 0.02,
+    bound_th: float = 0.008,
+) -> dict[str, Any]:
+    """Per-object and mean IoU, Boundary IoU and DAVIS J&F of ``pred_dir``'s masks against ``gt_dir``'s.
+
+    ``pred_dir``: a folder holding ``masks/`` (preferred) or ``gt/masks/``; ``gt_dir``: one holding
+    ``gt/masks/`` (preferred) or ``masks/``, with labels from ``gt_dir/gt/objects.json``. See the
+    module docstring for the frame selection, the averaging and the returned (JSON-able) dict.
+    """
+    pred_masks = find_mask_dir(pred_dir, prefer="masks", what="prediction")
+    gt_masks = find_mask_dir(gt_dir, prefer="gt/masks", what="ground-truth")
+    pred_files, gt_files = frame_stems(pred_masks), frame_stems(gt_masks)
+    selected, skipped = select_frames(pred_files, gt_files, frames, str(pred_masks), str(gt_masks))
+    labels = read_labels(gt_dir)
+
+    # Per object: sums of (iou, biou, j, f, j_and_f) and the number of frames scored.
+    sums: dict[int, np.ndarray] = {}
+    counts: dict[int, int] = {}
+    gt_ids: set[int] = set()
+    pred_only_ids: set[int] = set()
+    for index in selected:
+        gt = _read_mask(gt_files[index], None, gt_files[index])
+        pred = _read_mask(pred_files[index], gt.shape, gt_files[index])
+        in_gt = set(np.unique(gt).tolist()) - {0}
+        in_pred = set(np.unique(pred).tolist()) - {0}
+        gt_ids |= in_gt
+        pred_only_ids |= in_pred - in_gt
+        for obj in in_gt | in_pred:
+            g, p = gt == obj, pred == obj
+            jf = j_and_f_scores(p, g, bound_th)
+            scores = np.array([jf.j, boundary_iou(p, g, dilation_ratio), jf.j, jf.f, jf.j_and_f])
+            sums[obj] = sums.get(obj, np.zeros(5)) + scores
+            counts[obj] = counts.get(obj, 0) + 1
+
+    # Only ids the GT knows are objects; an id the GT never shows is a spurious track.
+    per_object = []
+    for obj in sorted(gt_ids):
+        m = sums[obj] / counts[obj]
+        per_object.append(
+            {
+                "id": int(obj),
+                "label": labels.get(obj),
+                "iou": float(m[0]),
+                "biou": float(m[1]),
+                "j_and_f": float(m[4]),
+                "j": float(m[2]),
+                "f": float(m[3]),
+                "frames": counts[obj],
+            }
+        )
+    keys = ("iou", "biou", "j_and_f", "j", "f")
+    mean = {k: (float(np.mean([o[k] for o in per_object])) if per_object else None) for k in keys}
+    return {
+        "per_object": per_object,
+        "mean": mean,
+        "frames": selected,
+        "skipped": skipped,
+        "extra_pred_ids": sorted(int(i) for i in pred_only_ids - gt_ids),
+        "pred_dir": str(pred_masks),
+        "gt_dir": str(gt_masks),
+    }
+
+
+def _fmt(v: float | None, digits: int = 3) -> str:
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{digits}f}"
+
+
+def format_seg_table(result: dict[str, Any]) -> str:
+    """Markdown table of an ``evaluate_segmentation`` result: one row per object, then the mean."""
+    lines = [
+        "| id | label | frames | IoU (J) | BIoU | F | J&F |",
+        "|---:|:------|-------:|--------:|-----:|--:|----:|",
+    ]
+    for o in result["per_object"]:
+        lines.append(
+            f"| {o['id']} | {o['label'] or '-'} | {o['frames']} | {_fmt(o['iou'])} | {_fmt(o['biou'])} | "
+            f"{_fmt(o.get('f'))} | {_fmt(o['j_and_f'])} |"
+        )
+    m = result["mean"]
+    lines.append(
+        f"| **mean** | {len(result['per_object'])} objects | {len(result['frames'])} | {_fmt(m['iou'])} | "
+        f"{_fmt(m['biou'])} | {_fmt(m.get('f'))} | {_fmt(m['j_and_f'])} |"
+    )
+    notes = []
+    skipped = result.get("skipped", {})
+    if skipped.get("missing_in_pred"):
+        notes.append(f"frames without predicted masks (not scored): {_compact(skipped['missing_in_pred'])}")
+    if skipped.get("missing_in_gt"):
+        notes.append(
+            f"predicted frames without ground truth (not scored): {_compact(skipped['missing_in_gt'])}"
+        )
+    if result.get("extra_pred_ids"):
+        notes.append(f"predicted ids absent from the ground truth: {result['extra_pred_ids']}")
+    return "\n".join(lines + (["", *notes] if notes else []))
+
+
+def _compact(frames: list[int], limit: int = 12) -> str:
+    text = ", ".join(str(f) for f in frames[:limit])
+    return text + (f", ... ({len(frames)} in all)" if len(frames) > limit else "")
