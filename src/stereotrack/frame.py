@@ -162,7 +162,7 @@ class FrameResult:
         h, w = self.shape if (self.masks is not None or self.frame is not None) else (0, 0)
         masks = self.masks if self.masks is not None else np.zeros((n, h, w), dtype=bool)
         scores = self.scores if self.scores is not None else np.full(n, np.nan)
-        present = self.present if self.present is not None else masks.reshape(n, -1).any(axis=1)
+        present = self.present if self.present is not None else masks.any(axis=(1, 2))
         med = self.depth_median_m if self.depth_median_m is not None else _empty(n)
         cen = self.centroids_m if self.centroids_m is not None else _empty(n, 3)
         ext = self.extents_m if self.extents_m is not None else _empty(n, 3)

@@ -1,0 +1,402 @@
+"""`stereotrack` command line: synth, run, demo, record, eval seg|depth.
+
+argparse rather than a dataclass-to-CLI generator: the prompt flags (`--box [ID:]x0,y0,x1,y1`,
+repeated `--point`) and nested `eval` subcommands are plain to express here and need no extra
+dependency; the dataclass configs stay the single source of defaults.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+EPILOG_SYNTH = """examples:
+  stereotrack synth --list
+  stereotrack synth fruit-1 --out data/fruit-1
+  stereotrack synth bottle --out data/bottle-1080 --frames 40 --resolution 1920x1080 --seed 3
+  stereotrack synth apple --out data/apple-clean --clean
+"""
+
+EPILOG_RUN = """examples:
+  stereotrack run --source synth:apple --box 1:250,170,330,240 --box 2:330,160,400,230 --out runs/apple
+  stereotrack run --source data/fruit-1 --point 1:300,200 --point 1:310,190 --video runs/fruit.mp4
+  stereotrack run --source data/fruit-3 --text "apple." --detector oracle --redetect-every 10 --out runs/f3
+  stereotrack run --source data/bottle --box 300,120,380,300 --refine auto --out runs/bottle --save-depth
+  stereotrack run --source data/rec --tracker sam2 --model facebook/sam2.1-hiera-tiny --device cuda --box ...
+"""
+
+EPILOG_EVAL = """examples:
+  stereotrack eval seg --pred runs/fruit-1 --gt data/fruit-1
+  stereotrack eval seg --pred runs/fruit-1 --gt data/fruit-1 --frames every:5 --json
+  stereotrack eval depth --pred sgbm --gt data/fruit-1
+  stereotrack eval depth --pred runs/bottle --gt data/bottle --json
+"""
+
+
+def _resolution(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"resolution {text!r}: expected WIDTHxHEIGHT, e.g. 640x360") from err
+    if w <= 0 or h <= 0:
+        raise argparse.ArgumentTypeError(f"resolution {text!r}: width and height must be positive")
+    return w, h
+
+
+def _split_id(text: str, flag: str) -> tuple[int | None, list[float]]:
+    obj_id: int | None = None
+    body = text
+    if ":" in text:
+        head, body = text.split(":", 1)
+        try:
+            obj_id = int(head)
+        except ValueError as err:
+            raise argparse.ArgumentTypeError(
+                f"{flag} {text!r}: the id before ':' must be an integer"
+            ) from err
+    try:
+        values = [float(v) for v in body.split(",")]
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"{flag} {text!r}: expected comma-separated numbers") from err
+    return obj_id, values
+
+
+def parse_prompts(boxes: Sequence[str], points: Sequence[str]) -> list[Any]:
+    """`--box [ID:]x0,y0,x1,y1` and `--point [ID:]x,y[,label]` -> PromptSpecs.
+
+    Prompts without an id get 1, 2, ... in the order given (skipping ids used explicitly);
+    several points with one id make one object.
+    """
+    from stereotrack.pipeline import PromptSpec
+
+    parsed: list[tuple[str, int | None, list[float]]] = []
+    for b in boxes:
+        obj_id, v = _split_id(b, "--box")
+        if len(v) != 4:
+            raise argparse.ArgumentTypeError(f"--box {b!r}: expected 4 numbers x0,y0,x1,y1")
+        parsed.append(("box", obj_id, v))
+    for p in points:
+        obj_id, v = _split_id(p, "--point")
+        if len(v) not in (2, 3):
+            raise argparse.ArgumentTypeError(f"--point {p!r}: expected x,y or x,y,label (1 fg, 0 bg)")
+        parsed.append(("point", obj_id, v))
+    used = {i for _, i, _ in parsed if i is not None}
+    next_id = 1
+    objects: dict[int, dict[str, Any]] = {}
+    for kind, obj_id, v in parsed:
+        if obj_id is None:
+            while next_id in used:
+                next_id += 1
+            obj_id = next_id
+            used.add(obj_id)
+        spec = objects.setdefault(obj_id, {"box": None, "points": [], "labels": []})
+        if kind == "box":
+            spec["box"] = tuple(v)
+        else:
+            spec["points"].append((v[0], v[1]))
+            spec["labels"].append(int(v[2]) if len(v) == 3 else 1)
+    return [
+        PromptSpec(obj_id=i, box=s["box"], points=tuple(s["points"]), point_labels=tuple(s["labels"]))
+        for i, s in objects.items()
+    ]
+
+
+# ---- synth ---------------------------------------------------------------------------------------
+def cmd_synth(args: argparse.Namespace) -> int:
+    from stereotrack.sources.synthetic import SynthConfig, list_scenarios, render_recording
+
+    if args.list:
+        for name, desc in list_scenarios():
+            print(f"{name:16s} {desc}")
+        return 0
+    if not args.scenario or not args.out:
+        print("stereotrack synth: give a SCENARIO and --out DIR (or --list)", file=sys.stderr)
+        return 2
+    options: dict[str, Any] = {"scenario": args.scenario, "frames": args.frames, "seed": args.seed}
+    if args.resolution:
+        options["resolution"] = args.resolution
+    if args.noise is not None:
+        options["noise_sigma"] = args.noise
+    if args.clean:
+        options["clean"] = True
+    path = render_recording(
+        SynthConfig(**options), args.out, progress=not args.quiet, overwrite=args.overwrite
+    )
+    print(f"wrote {args.frames} frames of '{args.scenario}' to {path}")
+    return 0
+
+
+# ---- eval ----------------------------------------------------------------------------------------
+def _frames_arg(text: str | None) -> Any:
+    if text is None or text.startswith("every:"):
+        return text
+    return [int(v) for v in text.replace("list:", "").split(",") if v]
+
+
+def cmd_eval_seg(args: argparse.Namespace) -> int:
+    from stereotrack.eval.seg import evaluate_segmentation, format_seg_table
+
+    result = evaluate_segmentation(args.pred, args.gt, frames=_frames_arg(args.frames))
+    print(json.dumps(result, indent=1) if args.json else format_seg_table(result))
+    return 0
+
+
+def cmd_eval_depth(args: argparse.Namespace) -> int:
+    from stereotrack.eval.depth import evaluate_depth, format_depth_table
+
+    z_range = tuple(float(v) for v in args.z_range.split(","))
+    result = evaluate_depth(args.pred, args.gt, z_range=z_range, frames=_frames_arg(args.frames))
+    print(json.dumps(result, indent=1) if args.json else format_depth_table(result))
+    return 0
+
+
+# ---- run -----------------------------------------------------------------------------------------
+def _source_options(args: argparse.Namespace) -> dict[str, Any]:
+    opts: dict[str, Any] = {}
+    if args.source.startswith("synth:"):
+        if args.frames:
+            opts["frames"] = args.frames
+        if args.resolution:
+            opts["resolution"] = args.resolution
+        if args.seed is not None:
+            opts["seed"] = args.seed
+    if getattr(args, "calib", None):
+        opts["calib"] = args.calib
+    return opts
+
+
+def build_sinks(args: argparse.Namespace, config_dict: dict[str, Any], pipeline: Any = None) -> list[Any]:
+    sinks: list[Any] = []
+    if args.video:
+        from stereotrack.sinks.video import VideoSink
+
+        sinks.append(VideoSink(args.video))
+    if args.viewer == "rerun" or args.rrd:
+        from stereotrack.sinks.rerun_sink import RerunSink
+
+        sinks.append(RerunSink(save=args.rrd))
+    if args.viewer == "window":
+        from stereotrack.sinks.window import WindowSink
+
+        sinks.append(WindowSink(pipeline))
+    if args.out:
+        from stereotrack.sinks.recorder import RunRecorder
+
+        sinks.append(
+            RunRecorder(
+                args.out, config_dict, save_depth=args.save_depth, save_ply=args.ply, overwrite=args.overwrite
+            )
+        )
+    return sinks
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from stereotrack.config import to_dict
+    from stereotrack.pipeline import Pipeline, PipelineConfig
+    from stereotrack.sinks.progress import ProgressReporter
+
+    prompts = tuple(parse_prompts(args.box or [], args.point or []))
+    if not prompts and args.text is None:
+        print(
+            "stereotrack run: give --box, --point or --text so there is something to track", file=sys.stderr
+        )
+        return 2
+    config = PipelineConfig(
+        source=args.source,
+        source_options=_source_options(args),
+        tracker=args.tracker,
+        model=args.model,
+        device=args.device,
+        depth=args.depth,
+        refine=args.refine,
+        prompts=prompts,
+        text=args.text,
+        detector=args.detector,
+        detector_model=args.detector_model,
+        redetect_every=args.redetect_every,
+        max_frames=args.frames if not args.source.startswith("synth:") else None,
+    )
+    pipeline = Pipeline(config)
+    try:
+        sinks = build_sinks(args, to_dict(config), pipeline)
+    except Exception:
+        pipeline.close()
+        raise
+    pipeline.sinks.extend(sinks)
+    reporter = ProgressReporter(pipeline, quiet=args.quiet)
+    pipeline.on_status = reporter.message
+    try:
+        for result in pipeline:
+            reporter.update(result)
+    except KeyboardInterrupt:
+        pipeline.stop_reason = "interrupted (Ctrl-C)"
+    finally:
+        pipeline.close()
+        reporter.close()
+    summary = pipeline.summary()
+    print(
+        f"{summary['frames']} frames, {reporter.fps:.1f} FPS, stopped: {summary['stop_reason']}"
+        + (f", {summary['dropped']} frames dropped" if summary["dropped"] else "")
+    )
+    if args.out:
+        print(f"run folder: {args.out}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from stereotrack.demo import run_demo
+
+    return run_demo(
+        scenarios=args.scenarios,
+        out=Path(args.out),
+        frames=args.frames,
+        resolution=args.resolution,
+        as_json=args.json,
+        overwrite=True,
+    )
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    from stereotrack.sources.base import open_source
+    from stereotrack.sources.record import record
+
+    opts: dict[str, Any] = {"calib": args.calib} if args.calib else {}
+    source = open_source(args.source, **opts)
+    n = record(source, args.out, frames=args.frames, seconds=args.seconds)
+    print(f"recorded {n} frames to {args.out}")
+    return 0
+
+
+# ---- parser --------------------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    fmt = argparse.RawDescriptionHelpFormatter
+    parser = argparse.ArgumentParser(
+        prog="stereotrack",
+        description="Object-level stereo vision: prompted masks, tracking, metric depth and 3-D objects.",
+        formatter_class=fmt,
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser(
+        "synth",
+        help="render a synthetic stereo scene with ground truth",
+        epilog=EPILOG_SYNTH,
+        formatter_class=fmt,
+    )
+    p.add_argument("scenario", nargs="?", help="scenario name (see --list)")
+    p.add_argument("--out", help="recording folder to write")
+    p.add_argument("--list", action="store_true", help="list the scenarios and exit")
+    p.add_argument("--frames", type=int, default=20, help="number of frames (default 20)")
+    p.add_argument("--resolution", type=_resolution, help="WxH, default 640x360 (fx scales with width)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same scene)")
+    p.add_argument("--noise", type=float, help="sensor noise sigma in grey levels")
+    p.add_argument("--clean", action="store_true", help="no blur, noise, JPEG or exposure difference")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing recording in --out")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(fn=cmd_synth)
+
+    p = sub.add_parser(
+        "run", help="track prompted objects on a source", epilog=EPILOG_RUN, formatter_class=fmt
+    )
+    p.add_argument("--source", required=True, help="recording folder, synth:SCENARIO, or a camera spec")
+    p.add_argument("--box", action="append", metavar="[ID:]x0,y0,x1,y1", help="box prompt (repeatable)")
+    p.add_argument(
+        "--point", action="append", metavar="[ID:]x,y[,l]", help="point prompt; l=0 background (repeatable)"
+    )
+    p.add_argument("--text", help='text prompt, GroundingDINO style: "apple. single banana."')
+    p.add_argument("--detector", default="grounding-dino", choices=["grounding-dino", "owlv2", "oracle"])
+    p.add_argument("--detector-model", help="detector checkpoint id or folder")
+    p.add_argument(
+        "--redetect-every", type=int, default=30, help="re-detect every N frames (0: start-up only)"
+    )
+    p.add_argument("--tracker", default="classical", choices=["classical", "sam2"])
+    p.add_argument("--model", default="facebook/sam2.1-hiera-tiny", help="SAM2 checkpoint id or local folder")
+    p.add_argument("--device", default="cpu", help="cpu or cuda")
+    p.add_argument("--depth", default="sgbm", choices=["sgbm", "camera", "gt"], help="depth source")
+    p.add_argument("--refine", default="none", choices=["none", "thesis", "plane", "quadric", "auto"])
+    p.add_argument("--calib", help="calibration file for stereo video / UVC sources")
+    p.add_argument("--frames", type=int, help="stop after N frames (synth: scene length)")
+    p.add_argument("--resolution", type=_resolution, help="synth sources: WxH")
+    p.add_argument("--seed", type=int, help="synth sources: scene seed")
+    p.add_argument("--out", help="run folder to write (results.jsonl, masks/, run.json)")
+    p.add_argument(
+        "--save-depth", action="store_true", help="also write the depth used for 3-D to OUT/depth/"
+    )
+    p.add_argument("--ply", action="store_true", help="also write a PLY point cloud per object and frame")
+    p.add_argument("--video", help="annotated MP4 to write")
+    p.add_argument("--viewer", default="none", choices=["none", "rerun", "window"])
+    p.add_argument("--rrd", help="save the rerun log to this .rrd file")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar / status line")
+    p.set_defaults(fn=cmd_run)
+
+    p = sub.add_parser(
+        "demo",
+        help="the main job: synthetic scenes through the full pipeline, annotated videos and a results table",
+        formatter_class=fmt,
+        epilog="examples:\n  stereotrack demo\n  stereotrack demo --scenarios apple occlusion --frames 30 --out runs/demo\n",
+    )
+    p.add_argument("--scenarios", nargs="*", help="scenarios to run (default: all)")
+    p.add_argument("--frames", type=int, default=20, help="frames per scenario")
+    p.add_argument("--resolution", type=_resolution, default=(640, 360), help="WxH (default 640x360)")
+    p.add_argument("--out", default="runs/demo", help="output folder (default runs/demo)")
+    p.add_argument("--json", action="store_true", help="print the table as JSON")
+    p.set_defaults(fn=cmd_demo)
+
+    p = sub.add_parser(
+        "record",
+        help="record any source into a recording folder",
+        formatter_class=fmt,
+        epilog="examples:\n  stereotrack record --source zed: --out data/rec1 --seconds 20\n"
+        "  stereotrack record --source video.avi --calib SN12345.conf --out data/rec2 --frames 300\n",
+    )
+    p.add_argument("--source", required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--frames", type=int)
+    p.add_argument("--seconds", type=float)
+    p.add_argument("--calib")
+    p.set_defaults(fn=cmd_record)
+
+    p = sub.add_parser(
+        "eval", help="evaluate runs against ground truth", epilog=EPILOG_EVAL, formatter_class=fmt
+    )
+    esub = p.add_subparsers(dest="eval_command", required=True, metavar="WHAT")
+    e = esub.add_parser(
+        "seg", help="IoU, boundary IoU and J&F per object", epilog=EPILOG_EVAL, formatter_class=fmt
+    )
+    e.add_argument("--pred", required=True, help="run folder (masks/) or any folder with masks/ or gt/masks/")
+    e.add_argument("--gt", required=True, help="recording with gt/masks/")
+    e.add_argument("--frames", help="every:N, or a list 0,5,10 (default: every common frame)")
+    e.add_argument("--json", action="store_true", help="machine-readable output (see README)")
+    e.set_defaults(fn=cmd_eval_seg)
+    e = esub.add_parser("depth", help="depth errors vs ground truth", epilog=EPILOG_EVAL, formatter_class=fmt)
+    e.add_argument("--pred", required=True, help="folder with depth/ (run or recording), or 'sgbm'")
+    e.add_argument("--gt", required=True, help="recording with gt/depth/")
+    e.add_argument(
+        "--z-range", default="0.2,1.0", help="metres, GT pixels outside are ignored (default 0.2,1.0)"
+    )
+    e.add_argument("--frames", help="every:N, or a list 0,5,10")
+    e.add_argument("--json", action="store_true")
+    e.set_defaults(fn=cmd_eval_depth)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.fn(args) or 0)
+    except (FileNotFoundError, FileExistsError, ValueError, ImportError, OSError) as err:
+        print(f"stereotrack {args.command}: error: {err}", file=sys.stderr)
+        return 1
+    except argparse.ArgumentTypeError as err:
+        parser.error(str(err))
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

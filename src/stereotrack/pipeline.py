@@ -1,0 +1,503 @@
+"""The real-time pipeline: source -> (depth beside tracking) -> refinement -> 3-D objects -> sinks.
+
+Threads: a capture thread reads the source into a bounded queue (live sources keep only the newest
+frame and count drops; recordings block, so every frame is processed); depth runs in a worker thread
+while the tracker runs on the calling thread (OpenCV and torch release the GIL); sinks run after each
+frame. Runtime commands (reset, prompts, refinement toggle, pause, stop) are queued from any thread
+and applied between frames.
+"""
+
+from __future__ import annotations
+
+import collections
+import queue
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from stereotrack.config import to_dict
+from stereotrack.frame import FrameResult, StereoFrame
+from stereotrack.sinks.base import Sink
+from stereotrack.sources.base import Source
+from stereotrack.track.base import Tracker, TrackOutput
+
+STAGES = ("capture", "depth", "detect", "track", "refine", "3d", "sinks")
+"""Per-stage timings every FrameResult carries (ms); 'total' is the frame's wall time after capture."""
+
+
+@dataclass(frozen=True)
+class PromptSpec:
+    """A spatial prompt for one object, in full-resolution pixels of the left image."""
+
+    obj_id: int
+    """Object id the prompt creates or corrects."""
+    box: tuple[float, float, float, float] | None = None
+    """[x0, y0, x1, y1] box."""
+    points: tuple[tuple[float, float], ...] = ()
+    """(x, y) clicks."""
+    point_labels: tuple[int, ...] = ()
+    """One per point: 1 foreground, 0 background."""
+    label: str = ""
+    """Name shown and stored with the object."""
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Everything a run needs; the CLI fills it from flags, run.json stores it."""
+
+    source: str = "synth:apple"
+    """Recording folder, ``synth:SCENARIO``, or a camera spec (see README 'Sources')."""
+    source_options: dict[str, Any] = field(default_factory=dict)
+    """Extra keyword arguments for the source (e.g. frames, resolution, calib)."""
+    tracker: str = "classical"
+    """Tracker backend: ``classical`` (CPU, no weights) or ``sam2``."""
+    model: str = "facebook/sam2.1-hiera-tiny"
+    """SAM2 checkpoint: hub id or local folder in transformers format (tracker=sam2 only)."""
+    device: str = "cpu"
+    """Torch device for model backends: cpu or cuda."""
+    depth: str = "sgbm"
+    """Depth backend: ``sgbm`` (from the pair), ``camera`` (the camera's own), ``gt`` (synthetic GT)."""
+    z_min_m: float = 0.15
+    """Nearest depth SGBM searches, m."""
+    z_max_m: float = 2.0
+    """Farthest depth SGBM searches, m."""
+    refine: str = "none"
+    """Depth refinement inside masks: none, thesis, plane, quadric, auto."""
+    prompts: tuple[PromptSpec, ...] = ()
+    """Spatial prompts applied on the first frame."""
+    text: str | None = None
+    """Text prompt ("apple. single banana."): objects found by the detector, also later in the stream."""
+    detector: str = "grounding-dino"
+    """Detector for text prompts: grounding-dino, owlv2, oracle (GT of synthetic recordings)."""
+    detector_model: str | None = None
+    """Detector checkpoint (hub id or folder); None = the backend's default."""
+    redetect_every: int = 30
+    """Re-run the detector every N frames to add objects that appear later (0 = start-up only)."""
+    max_frames: int | None = None
+    """Stop after this many frames (None = until the source ends)."""
+    queue_size: int = 2
+    """Capture queue length for recordings (live sources always keep only the newest frame)."""
+
+
+class PipelineError(RuntimeError):
+    """A stage failed; the message names the stage and the frame."""
+
+
+_END = object()
+
+
+class Pipeline:
+    """Iterate to process frames: ``for result in Pipeline(config): ...``.
+
+    Stages can be passed in as objects (for the Python API and tests); otherwise they are built
+    from ``config`` by their registered names. Use as a context manager or call ``close()``:
+    closing stops the capture thread and flushes every sink.
+    """
+
+    def __init__(
+        self,
+        config: PipelineConfig | None = None,
+        *,
+        source: Source | None = None,
+        tracker: Tracker | None = None,
+        depth: Any | None = None,
+        detector: Any | None = None,
+        sinks: Sequence[Sink] = (),
+        on_status: Callable[[str], None] | None = None,
+    ) -> None:
+        self.config = config or PipelineConfig()
+        cfg = self.config
+        self.source = source if source is not None else self._build_source()
+        self.camera = self.source.camera
+        self.depth = depth if depth is not None else self._build_depth()
+        self.tracker = tracker if tracker is not None else build_tracker(cfg, self.camera)
+        self.prompter = None
+        if cfg.text is not None:
+            self.prompter = self._build_prompter(detector)
+        self.sinks: list[Sink] = list(sinks)
+        self.on_status = on_status
+        self.refine_method = cfg.refine
+        self.labels: dict[int, str] = {}
+        self.dropped = 0
+        self.frames_done = 0
+        self._commands: collections.deque[Callable[[], None]] = collections.deque()
+        self._paused = threading.Event()
+        self._stop = threading.Event()
+        self._queue: queue.Queue[Any] = queue.Queue(
+            maxsize=1 if self.source.is_live else max(1, cfg.queue_size)
+        )
+        self._capture: threading.Thread | None = None
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="stereotrack-depth")
+        self._closed = False
+        self._previous: FrameResult | None = None
+        self.stop_reason: str | None = None
+        for p in cfg.prompts:
+            self.add_prompt(
+                p.obj_id, box=p.box, points=p.points or None, labels=p.point_labels or None, label=p.label
+            )
+
+    # ---- construction from names ---------------------------------------------------------------
+    def _build_source(self) -> Source:
+        from stereotrack.sources.base import open_source
+
+        return open_source(self.config.source, **self.config.source_options)
+
+    def _build_depth(self) -> Any:
+        from stereotrack.depth import make_depth
+
+        cfg = self.config
+        if cfg.depth == "sgbm":
+            return make_depth("sgbm", self.camera, z_min_m=cfg.z_min_m, z_max_m=cfg.z_max_m)
+        return make_depth(cfg.depth, self.camera)
+
+    def _build_prompter(self, detector: Any | None) -> Any:
+        from stereotrack.detect import Prompter, PrompterConfig, make_detector
+
+        cfg = self.config
+        if detector is None:
+            opts = {} if cfg.detector_model is None else {"model": cfg.detector_model}
+            if cfg.detector != "oracle":
+                opts["device"] = cfg.device
+            detector = make_detector(cfg.detector, **opts)
+        return Prompter(detector, cfg.text, PrompterConfig(redetect_every=cfg.redetect_every))
+
+    # ---- runtime commands (thread-safe; applied before the next frame) --------------------------
+    def add_prompt(
+        self,
+        obj_id: int | None = None,
+        *,
+        box: Sequence[float] | np.ndarray | None = None,
+        points: Sequence[Sequence[float]] | np.ndarray | None = None,
+        labels: Sequence[int] | np.ndarray | None = None,
+        mask: np.ndarray | None = None,
+        label: str = "",
+    ) -> int:
+        """Add an object, or correct an existing one (same id). Returns the id used."""
+        if obj_id is None:
+            obj_id = max([*self.labels, *self.tracker.object_ids, 0]) + 1
+        kwargs: dict[str, Any] = {}
+        if box is not None:
+            kwargs["box"] = np.asarray(box, dtype=np.float64)
+        if points is not None:
+            pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+            kwargs["points"] = pts
+            kwargs["labels"] = np.ones(len(pts), np.int64) if labels is None else np.asarray(labels, np.int64)
+        if mask is not None:
+            kwargs["mask"] = np.asarray(mask, dtype=bool)
+        if not kwargs:
+            raise ValueError(f"add_prompt({obj_id}): give a box, points or a mask")
+        self._check_prompt(obj_id, kwargs)
+        obj = int(obj_id)
+
+        def apply() -> None:
+            self.tracker.add_object(obj, **kwargs)
+            self.labels[obj] = label or self.labels.get(obj, "")
+
+        self._commands.append(apply)
+        return obj
+
+    def _check_prompt(self, obj_id: int, kwargs: dict[str, Any]) -> None:
+        w, h = self.camera.width, self.camera.height
+        if "box" in kwargs:
+            x0, y0, x1, y1 = kwargs["box"]
+            if not (0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h):
+                raise ValueError(
+                    f"box prompt for object {obj_id} {list(kwargs['box'])} is not inside the {w}x{h} image "
+                    "with x0 < x1, y0 < y1"
+                )
+        if "points" in kwargs:
+            p = kwargs["points"]
+            if ((p[:, 0] < 0) | (p[:, 0] >= w) | (p[:, 1] < 0) | (p[:, 1] >= h)).any():
+                raise ValueError(
+                    f"point prompt for object {obj_id} {p.tolist()} lies outside the {w}x{h} image"
+                )
+        if "mask" in kwargs and kwargs["mask"].shape != (h, w):
+            raise ValueError(f"mask prompt for object {obj_id} is {kwargs['mask'].shape}, expected {(h, w)}")
+
+    def remove_object(self, obj_id: int) -> None:
+        def apply() -> None:
+            self.tracker.remove_object(obj_id)
+            self.labels.pop(obj_id, None)
+
+        self._commands.append(apply)
+
+    def reset(self) -> None:
+        """Forget every object and the tracker memory; models stay loaded, the source keeps streaming."""
+
+        def apply() -> None:
+            self.tracker.reset()
+            self.labels.clear()
+            self._previous = None
+            if self.prompter is not None:
+                self.prompter.reset()
+
+        self._commands.append(apply)
+
+    def set_refinement(self, method: str) -> None:
+        """Switch depth refinement at runtime: none, thesis, plane, quadric, auto."""
+        if method != "none":
+            from stereotrack.refine import REFINERS
+
+            if method not in REFINERS:
+                raise ValueError(f"unknown refinement {method!r}; choose none or one of {sorted(REFINERS)}")
+        self._commands.append(lambda: setattr(self, "refine_method", method))
+
+    def toggle_refinement(self) -> None:
+        """Off when on; when off, back to the configured method (auto if the run started without one)."""
+        configured = self.config.refine if self.config.refine != "none" else "auto"
+        self.set_refinement("none" if self.refine_method != "none" else configured)
+
+    @property
+    def paused(self) -> bool:
+        return self._paused.is_set()
+
+    def pause(self) -> None:
+        self._paused.set()
+
+    def resume(self) -> None:
+        self._paused.clear()
+
+    def stop(self) -> None:
+        """Finish after the current frame (safe from any thread or a signal handler)."""
+        self._stop.set()
+        self._paused.clear()
+
+    # ---- capture -------------------------------------------------------------------------------
+    def _capture_loop(self) -> None:
+        live = self.source.is_live
+        try:
+            it = iter(self.source)
+            while not self._stop.is_set():
+                t0 = time.perf_counter()
+                try:
+                    frame = next(it)
+                except StopIteration:
+                    break
+                item = (frame, (time.perf_counter() - t0) * 1e3)
+                if live:  # keep only the newest frame: a robot wants now, not a backlog
+                    try:
+                        self._queue.put_nowait(item)
+                    except queue.Full:
+                        try:
+                            self._queue.get_nowait()
+                            self.dropped += 1
+                        except queue.Empty:
+                            pass
+                        self._queue.put_nowait(item)
+                else:
+                    while not self._stop.is_set():
+                        try:
+                            self._queue.put(item, timeout=0.1)
+                            break
+                        except queue.Full:
+                            continue
+        except Exception as err:  # a camera that disconnects ends the run cleanly, reported
+            self._put_final(err)
+            return
+        self._put_final(_END)
+
+    def _put_final(self, item: Any) -> None:
+        while True:
+            try:
+                self._queue.put(item, timeout=0.1)
+                return
+            except queue.Full:
+                if self._stop.is_set():
+                    try:
+                        self._queue.get_nowait()
+                    except queue.Empty:
+                        pass
+
+    # ---- processing ----------------------------------------------------------------------------
+    def _apply_commands(self) -> None:
+        while self._commands:
+            self._commands.popleft()()
+
+    def process(self, frame: StereoFrame, capture_ms: float = 0.0) -> FrameResult:
+        """Run every stage on one frame (also usable without the capture thread)."""
+        timings: dict[str, float] = {"capture": capture_ms}
+        t_frame = time.perf_counter()
+        needs_depth = bool(getattr(self.tracker, "uses_depth", False))
+        depth_future = None
+        depth: np.ndarray | None = None
+        if needs_depth:
+            t = time.perf_counter()
+            depth = self.depth.estimate(frame)
+            timings["depth"] = (time.perf_counter() - t) * 1e3
+        else:
+            depth_future = self._pool.submit(_timed, self.depth.estimate, frame)
+
+        t = time.perf_counter()
+        if self.prompter is not None:
+            for prompt in self.prompter.prompts(frame, self._previous):
+                self.tracker.add_object(prompt.obj_id, box=np.asarray(prompt.box, dtype=np.float64))
+                self.labels[prompt.obj_id] = prompt.label
+        timings["detect"] = (time.perf_counter() - t) * 1e3
+
+        t = time.perf_counter()
+        out: TrackOutput = self.tracker.step(frame.left, depth)
+        timings["track"] = (time.perf_counter() - t) * 1e3
+        if depth_future is not None:
+            depth, timings["depth"] = depth_future.result()
+        assert depth is not None
+
+        t = time.perf_counter()
+        masks = out.masks if len(out) else np.zeros((0, self.camera.height, self.camera.width), bool)
+        if self.refine_method != "none" and len(out):
+            from stereotrack.refine import refine_depth
+
+            depth = refine_depth(depth, masks, self.camera, method=self.refine_method).depth
+        timings["refine"] = (time.perf_counter() - t) * 1e3
+
+        t = time.perf_counter()
+        result = FrameResult(
+            index=frame.index,
+            timestamp=frame.timestamp,
+            ids=np.asarray(out.ids, dtype=np.int64),
+            labels=[self.labels.get(int(i), "") for i in out.ids],
+            masks=masks,
+            scores=np.asarray(out.scores, dtype=np.float64),
+            present=np.asarray(out.present, dtype=bool),
+            depth=depth,
+            frame=frame,
+            timings_ms=timings,
+        )
+        if len(out):
+            from stereotrack.geometry import objects_3d
+
+            fields3d = objects_3d(depth, masks, self.camera).as_fields()
+            result.depth_median_m = fields3d["depth_median_m"]
+            result.centroids_m = fields3d["centroids_m"]
+            result.extents_m = fields3d["extents_m"]
+            result.n_points = fields3d["n_points"]
+        timings["3d"] = (time.perf_counter() - t) * 1e3
+        timings["total"] = (time.perf_counter() - t_frame) * 1e3
+        return result
+
+    def _emit(self, result: FrameResult) -> None:
+        # Sinks that record results see every stage's time except their own; 'sinks' is the time the
+        # non-recording sinks (video, viewer, callbacks) took, measured before the recorder writes.
+        from stereotrack.sinks.recorder import RunRecorder
+
+        t = time.perf_counter()
+        recorders = [s for s in self.sinks if isinstance(s, RunRecorder)]
+        for sink in self.sinks:
+            if not isinstance(sink, RunRecorder):
+                sink.write(result)
+        result.timings_ms["sinks"] = (time.perf_counter() - t) * 1e3
+        for sink in recorders:
+            sink.write(result)
+
+    def __iter__(self) -> Iterator[FrameResult]:
+        if self._closed:
+            raise RuntimeError("this Pipeline is closed; build a new one")
+        if self._capture is None:
+            self._capture = threading.Thread(
+                target=self._capture_loop, name="stereotrack-capture", daemon=True
+            )
+            self._capture.start()
+        limit = self.config.max_frames
+        try:
+            while not self._stop.is_set() and (limit is None or self.frames_done < limit):
+                while self._paused.is_set() and not self._stop.is_set():
+                    time.sleep(0.02)
+                    self._apply_commands()
+                try:
+                    item = self._queue.get(timeout=0.1)
+                except queue.Empty:
+                    self._apply_commands()
+                    continue
+                if item is _END:
+                    self.stop_reason = "source ended"
+                    break
+                if isinstance(item, Exception):
+                    self.stop_reason = f"source failed: {item}"
+                    if self.on_status:
+                        self.on_status(f"source stopped: {item}; every processed frame is saved")
+                    break
+                frame, capture_ms = item
+                self._apply_commands()
+                try:
+                    result = self.process(frame, capture_ms)
+                except Exception as err:
+                    raise PipelineError(f"frame {frame.index}: {type(err).__name__}: {err}") from err
+                self._emit(result)
+                self._previous = result
+                self.frames_done += 1
+                yield result
+            else:
+                self.stop_reason = self.stop_reason or (
+                    "stopped" if self._stop.is_set() else "max_frames reached"
+                )
+        finally:
+            self.close()
+
+    def run(self) -> int:
+        """Process until the source ends (or stop()); returns the number of frames."""
+        for _ in self:
+            pass
+        return self.frames_done
+
+    def close(self) -> None:
+        """Stop capture, flush and close every sink, release the source. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        self._stop.set()
+        if self._capture is not None:
+            while self._capture.is_alive():
+                try:
+                    self._queue.get_nowait()
+                except queue.Empty:
+                    pass
+                self._capture.join(timeout=0.05)
+        self._pool.shutdown(wait=True)
+        errors = []
+        for sink in self.sinks:
+            try:
+                sink.close()
+            except Exception as err:  # keep closing the others: never lose a sink's data to another's bug
+                errors.append(f"{type(sink).__name__}: {err}")
+        self.source.close()
+        if errors:
+            raise PipelineError("sinks failed to close: " + "; ".join(errors))
+
+    def __enter__(self) -> Pipeline:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "frames": self.frames_done,
+            "dropped": self.dropped + int(getattr(self.source, "dropped", 0)),
+            "stop_reason": self.stop_reason,
+        }
+
+    def config_dict(self) -> dict[str, Any]:
+        return to_dict(self.config)
+
+
+def _timed(fn: Callable[[StereoFrame], np.ndarray], frame: StereoFrame) -> tuple[np.ndarray, float]:
+    t = time.perf_counter()
+    out = fn(frame)
+    return out, (time.perf_counter() - t) * 1e3
+
+
+def build_tracker(config: PipelineConfig, camera: Any) -> Tracker:
+    """The tracker backend named in the config."""
+    if config.tracker == "classical":
+        from stereotrack.track.classical import ClassicalTracker
+
+        return ClassicalTracker(camera)
+    if config.tracker == "sam2":
+        from stereotrack.track.sam2 import Sam2Tracker
+
+        return Sam2Tracker.from_pretrained(config.model, device=config.device)
+    raise ValueError(f"unknown tracker {config.tracker!r}; choose classical or sam2")
