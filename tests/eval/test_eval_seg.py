@@ -85,6 +85,7 @@ def test_frame_selection(folders: tuple[Path, Path, dict]) -> None:
     banana = next(o for o in r["per_object"] if o["id"] == 2)
     assert banana["iou"] == pytest.approx(0.5) and banana["frames"] == 2
     assert [o["id"] for o in r["per_object"]] == [1, 2]  # the cup is in no evaluated GT frame
+    assert evaluate_segmentation(run, gt_root, frames="list:1,3")["frames"] == [1, 3]
     r = evaluate_segmentation(run, gt_root, frames="1,3")
     assert r["frames"] == [1, 3]
     assert next(o for o in r["per_object"] if o["id"] == 2)["iou"] == pytest.approx((1 + shifted["iou"]) / 2)

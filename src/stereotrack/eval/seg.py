@@ -101,6 +101,7 @@ def _parse_frames(frames: FramesArg) -> tuple[str, int | list[int] | None]:
             if step < 1:
                 raise ValueError(f"frames={frames!r}: 'every:N' needs a positive integer N, e.g. 'every:5'")
             return "every", step
+        text = text.removeprefix("list:")
         try:
             return "list", [int(t) for t in text.replace(" ", "").split(",") if t]
         except ValueError:
@@ -120,7 +121,7 @@ def select_frames(
     """Frames to evaluate, and those skipped because one side lacks them.
 
     ``frames``: None or "all" = every frame both sides have; "every:N" = every N-th of those, starting
-    with the first; a list or "3,10,17" = exactly those (each must exist on both sides, else an error
+    with the first; a list, "3,10,17" or "list:3,10,17" = exactly those (each must exist on both sides, else an error
     naming the folder).
     """
     pred_set, gt_set = set(pred_frames), set(gt_frames)
