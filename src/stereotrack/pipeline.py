@@ -10,6 +10,7 @@ and applied between frames.
 from __future__ import annotations
 
 import collections
+import contextlib
 import queue
 import threading
 import time
@@ -308,10 +309,8 @@ class Pipeline:
                 return
             except queue.Full:
                 if self._stop.is_set():
-                    try:
+                    with contextlib.suppress(queue.Empty):
                         self._queue.get_nowait()
-                    except queue.Empty:
-                        pass
 
     # ---- processing ----------------------------------------------------------------------------
     def _apply_commands(self) -> None:
@@ -451,10 +450,8 @@ class Pipeline:
         self._stop.set()
         if self._capture is not None:
             while self._capture.is_alive():
-                try:
+                with contextlib.suppress(queue.Empty):
                     self._queue.get_nowait()
-                except queue.Empty:
-                    pass
                 self._capture.join(timeout=0.05)
         self._pool.shutdown(wait=True)
         errors = []

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
 import time
@@ -26,10 +27,8 @@ class ProgressReporter:
         self._bar = None
         self._live = bool(getattr(pipeline.source, "is_live", False))
         total = None
-        try:
+        with contextlib.suppress(TypeError):
             total = len(pipeline.source)
-        except TypeError:
-            pass
         if pipeline.config.max_frames is not None:
             total = min(total or pipeline.config.max_frames, pipeline.config.max_frames)
         if not quiet and not self._live:

@@ -56,7 +56,7 @@ def annotate(result: FrameResult, fps: float | None = None, with_depth: bool = T
     if result.frame is None:
         raise ValueError("annotate needs FrameResult.frame (the input image); keep frames for drawing sinks")
     img = result.frame.left.copy()
-    h, w = img.shape[:2]
+    _h, w = img.shape[:2]
     scale = max(0.4, w / 1600)
     if result.masks is not None and len(result):
         overlay = img.copy()
