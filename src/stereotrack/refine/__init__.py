@@ -1,0 +1,118 @@
+"""Object-level depth refinement: fill the depth holes inside each object's mask with a fitted surface.
+
+    from stereotrack.refine import refine_depth
+    res = refine_depth(depth, masks, camera)             # method="auto"
+    res.depth                                            # refined copy, float32, NaN still unknown
+    for r in res.reports: print(r.id, r.method, r.hole_ratio_before, r.hole_ratio_after, r.residual_m)
+
+Methods (``REFINERS``): ``auto`` (default: robust plane or quadric per object), ``plane`` (robust plane in
+inverse depth), ``quadric`` (robust quadric in inverse depth, for curved objects) and ``thesis`` (the
+thesis' RANSAC/WLS rule by hole ratio, for comparison). Only hole pixels inside masks change (unless
+``replace_outliers=True``, or ``thesis``, which writes its plane over the whole mask as the thesis did);
+pixels outside every mask are never touched.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import fields, replace
+
+import numpy as np
+
+from stereotrack.camera import StereoCamera
+from stereotrack.refine import auto as _auto  # noqa: F401  (registers "auto")
+from stereotrack.refine import fits as _fits  # noqa: F401  (registers "plane", "quadric", "thesis")
+from stereotrack.refine.base import (
+    REFINERS,
+    ObjectReport,
+    RefineConfig,
+    Refiner,
+    RefineResult,
+    gather,
+    register,
+)
+
+__all__ = ["REFINERS", "ObjectReport", "RefineConfig", "RefineResult", "Refiner", "refine_depth", "register"]
+
+_OPTION_NAMES = frozenset(f.name for f in fields(RefineConfig))
+
+
+def refine_depth(
+    depth: np.ndarray,
+    masks: np.ndarray,
+    camera: StereoCamera,
+    method: str = "auto",
+    config: RefineConfig | None = None,
+    **options: object,
+) -> RefineResult:
+    """Fill depth holes inside object masks; return the refined copy and a report per object.
+
+    Args:
+        depth: (H, W) float depth in metres of the left camera; NaN, inf or <= 0 mark holes.
+        masks: (N, H, W) bool stack (object ids are the rows) or an (H, W) integer instance map (ids are
+            its non-zero values, ascending). A 2-D bool array is one object with id 0.
+        camera: calibration at the depth's resolution (the fits work in ray coordinates).
+        method: a name in ``REFINERS``: "auto", "plane", "quadric" or "thesis".
+        config: a :class:`RefineConfig`; ``options`` override its fields, e.g.
+            ``refine_depth(d, m, cam, replace_outliers=True, min_points=100)``.
+
+    Returns:
+        :class:`RefineResult` with ``depth`` ((H, W) float32, input untouched) and ``reports``
+        (:class:`ObjectReport`: method used, hole ratio before/after, robust residual, time, skip reason).
+        Where masks overlap, the later object's fill wins. Objects with too few valid pixels are skipped
+        and keep their holes: nothing is invented.
+    """
+    t0 = time.perf_counter()
+    if method not in REFINERS:
+        raise ValueError(f"unknown refinement method {method!r}; available: {sorted(REFINERS)}")
+    unknown = sorted(set(options) - _OPTION_NAMES)
+    if unknown:
+        raise TypeError(
+            f"refine_depth: unknown option(s) {unknown}; RefineConfig fields are {sorted(_OPTION_NAMES)}"
+        )
+    cfg = replace(config or RefineConfig(), **options)
+    batch = gather(depth, masks, camera, cfg)
+    out = np.array(batch.depth, dtype=np.float32, copy=True)
+    if not len(batch):
+        return RefineResult(out, (), (time.perf_counter() - t0) * 1e3)
+    fit = REFINERS[method](batch, cfg)
+    flat = out.ravel()  # a view: writes land in ``out``
+    filled, replaced = [], []
+    for i in range(len(batch)):  # per object: scatter its already computed values
+        nf = nr = 0
+        if fit.replace_pix and len(fit.replace_pix[i]):
+            good = np.isfinite(fit.replace_depth[i])
+            flat[fit.replace_pix[i][good]] = fit.replace_depth[i][good]
+            nr = int(good.sum())
+        hd = fit.hole_depth[i]
+        if hd is not None and len(hd):
+            good = np.isfinite(hd)
+            flat[batch.hole_pix[i][good]] = hd[good]
+            nf = int(good.sum())
+        filled.append(nf)
+        replaced.append(nr)
+    ms = (time.perf_counter() - t0) * 1e3
+    n_fitted = max(1, sum(s is None for s in fit.skipped))
+    reports = []
+    for i in range(len(batch)):
+        n_mask = len(batch.mask_pix[i])
+        # valid pixels stay valid (every written depth is finite and > 0): only holes can change
+        z_after = flat[batch.hole_pix[i]]
+        holes_after = int(len(z_after) - np.count_nonzero(np.isfinite(z_after) & (z_after > 0)))
+        reports.append(
+            ObjectReport(
+                id=int(batch.ids[i]),
+                row=i,
+                method=fit.method[i],
+                n_mask=n_mask,
+                n_valid=len(batch.valid_pix[i]),
+                n_filled=filled[i],
+                n_replaced=replaced[i],
+                hole_ratio_before=len(batch.hole_pix[i]) / n_mask if n_mask else float("nan"),
+                hole_ratio_after=holes_after / n_mask if n_mask else float("nan"),
+                residual_m=float(fit.residual_m[i]),
+                ms=ms / n_fitted if fit.skipped[i] is None else 0.0,
+                skipped=fit.skipped[i],
+            )
+        )
+    return RefineResult(out, tuple(reports), ms)

@@ -1,0 +1,374 @@
+"""Object-level 3-D from a depth map and masks: point clouds, robust centroid, PCA box, normal.
+
+Pure math at the bottom of the dependency graph (numpy and the camera model only), so the pipeline,
+the refiner and the sinks can all use it. Camera frame: OpenCV optical frame (x right, y down,
+z forward), metres.
+
+Typical use (fills the per-object fields of a ``FrameResult``)::
+
+    objs = objects_3d(result.depth, result.masks, camera)
+    for name, value in objs.as_fields().items():
+        setattr(result, name, value)  # depth_median_m, centroids_m, extents_m, n_points
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stereotrack.camera import StereoCamera
+
+__all__ = [
+    "Object3D",
+    "Objects3D",
+    "dominant_normal",
+    "mask_indices",
+    "object_3d",
+    "objects_3d",
+    "pca_box",
+    "robust_centroid",
+    "robust_inliers",
+    "voxel_downsample",
+]
+
+
+# ---- masks ----------------------------------------------------------------------------------------
+def mask_indices(masks: np.ndarray, shape: tuple[int, int]) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Object ids and the sorted flat pixel indices of each object's mask.
+
+    ``masks`` is either an (N, H, W) bool stack (ids are the rows 0..N-1), an (H, W) bool mask (one
+    object, id 0), or an (H, W) integer instance map (ids are its non-zero values, ascending; 0 is
+    background). Only the bounding box of each mask is scanned, so a small object in a 720p frame
+    costs ~0.1 ms instead of a full-frame ``nonzero``.
+    """
+    masks = np.asarray(masks)
+    h, w = shape
+    if masks.ndim == 3:
+        if masks.shape[1:] != (h, w):
+            raise ValueError(
+                f"masks stack has shape {masks.shape}, expected (N, {h}, {w}) to match the depth"
+            )
+        if masks.dtype != bool:
+            raise ValueError(f"a 3-D masks stack must be bool, got {masks.dtype}; pass (N, H, W) bool masks")
+        return np.arange(len(masks), dtype=np.int64), [_flat_indices(m) for m in masks]
+    if masks.ndim != 2 or masks.shape != (h, w):
+        raise ValueError(
+            f"masks has shape {masks.shape}, expected an (N, {h}, {w}) bool stack or an ({h}, {w}) instance map"
+        )
+    if masks.dtype == bool:
+        return np.zeros(1, dtype=np.int64), [_flat_indices(masks)]
+    if not np.issubdtype(masks.dtype, np.integer):
+        raise ValueError(f"an instance map must have an integer dtype (uint16 ids), got {masks.dtype}")
+    fg = masks != 0
+    r0, r1, c0, c1 = _bbox(fg)
+    if r0 == r1:
+        return np.zeros(0, dtype=np.int64), []
+    crop = masks[r0:r1, c0:c1]
+    cv, cu = np.nonzero(crop)
+    flat = (cv + r0) * w + (cu + c0)  # row-major, so each object's indices stay sorted below
+    labels = crop[cv, cu]
+    order = np.argsort(labels, kind="stable")
+    ids, starts = np.unique(labels[order], return_index=True)
+    groups = np.split(flat[order], starts[1:])
+    return ids.astype(np.int64), [g.astype(np.int64) for g in groups]
+
+
+def _bbox(m: np.ndarray) -> tuple[int, int, int, int]:
+    rows = np.flatnonzero(m.any(axis=1))
+    if not len(rows):
+        return 0, 0, 0, 0
+    r0, r1 = int(rows[0]), int(rows[-1]) + 1
+    cols = np.flatnonzero(m[r0:r1].any(axis=0))
+    return r0, r1, int(cols[0]), int(cols[-1]) + 1
+
+
+def _flat_indices(m: np.ndarray) -> np.ndarray:
+    rows = np.flatnonzero(m.any(axis=1))
+    if not len(rows):
+        return np.zeros(0, dtype=np.int64)
+    r0, r1 = int(rows[0]), int(rows[-1]) + 1
+    # full-width row band: contiguous, so flatnonzero on it is ~5x faster than nonzero on a 2-D crop
+    return np.flatnonzero(m[r0:r1]) + r0 * m.shape[1]
+
+
+# ---- point-set statistics -------------------------------------------------------------------------
+def robust_inliers(points: np.ndarray, k: float = 4.0, min_scale_m: float = 0.002) -> np.ndarray:
+    """Bool (N,) of points within ``k`` robust sigmas (1.4826 * MAD) of the median on every axis.
+
+    Stereo outliers (edge fattening, mismatches) lie mostly along the viewing ray, far beyond a surface's
+    own spread, while a uniform surface patch has |x - median| <= 1.35 sigma_MAD, so k = 4 keeps every
+    point of a clean object. ``min_scale_m`` floors the scale so an exactly flat patch (MAD 0 in z) is
+    not cut to a sliver.
+    """
+    p = _check_points(points)
+    if len(p) == 0:
+        return np.zeros(0, dtype=bool)
+    med = np.median(p, axis=0)
+    dev = np.abs(p - med)
+    scale = np.maximum(1.4826 * np.median(dev, axis=0), min_scale_m)
+    return np.all(dev <= k * scale, axis=1)
+
+
+def robust_centroid(points: np.ndarray, k: float = 4.0, min_scale_m: float = 0.002) -> np.ndarray:
+    """(3,) mean of the :func:`robust_inliers` (NaN for an empty cloud): a trimmed mean, as precise as the
+    mean on clean data and insensitive to the background depth that leaks into mask edges."""
+    p = _check_points(points)
+    if len(p) == 0:
+        return np.full(3, np.nan)
+    return p[robust_inliers(p, k, min_scale_m)].mean(axis=0)
+
+
+def pca_box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Oriented bounding box by PCA: (centre (3,), rotation (3, 3), extents (3,)).
+
+    Rotation columns are the box axes, sorted by decreasing variance, forming a right-handed frame;
+    ``points @ rotation`` gives box coordinates. Extents are the full min-max spans along each axis and
+    the centre is the middle of those spans (not the mean). NaNs for fewer than 3 points.
+    """
+    p = _check_points(points)
+    if len(p) < 3:
+        return np.full(3, np.nan), np.full((3, 3), np.nan), np.full(3, np.nan)
+    mean = p.mean(axis=0)
+    q = p - mean
+    _, vecs = np.linalg.eigh(q.T @ q)  # ascending eigenvalues
+    rot = vecs[:, ::-1].copy()
+    if np.linalg.det(rot) < 0:
+        rot[:, 2] *= -1
+    local = q @ rot
+    lo, hi = local.min(axis=0), local.max(axis=0)
+    return mean + rot @ ((lo + hi) / 2), rot, hi - lo
+
+
+def dominant_normal(
+    points: np.ndarray,
+    threshold_m: float = 0.003,
+    trials: int = 64,
+    sample: int = 2048,
+    seed: int = 0,
+) -> np.ndarray:
+    """Unit normal (3,) of the largest planar part of the cloud, oriented towards the camera (n . c < 0).
+
+    A vectorised RANSAC (``trials`` 3-point planes scored on a ``sample``-point subset, inlier distance
+    ``threshold_m``) picks the dominant face, e.g. the top of a box even when a side is visible too; the
+    normal is then refined by PCA on that face's inliers. For a curved object it is the normal of the
+    best-supported tangent patch. NaN for fewer than 3 points.
+    """
+    p = _check_points(points)
+    if len(p) < 3:
+        return np.full(3, np.nan)
+    rng = np.random.default_rng(seed)
+    sub = p[rng.choice(len(p), size=min(sample, len(p)), replace=False)] if len(p) > sample else p
+    tri = sub[rng.integers(0, len(sub), size=(trials, 3))]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(n, axis=1)
+    ok = norm > 1e-12
+    if ok.any():
+        n = n[ok] / norm[ok, None]
+        d = np.abs((sub[None, :, :] - tri[ok, None, 0, :]) @ n[:, :, None])[..., 0]
+        k = int(np.argmax((d < threshold_m).sum(axis=1)))
+        inl = np.abs((p - tri[ok][k, 0]) @ n[k]) < threshold_m
+        if inl.sum() < 3:
+            inl = np.ones(len(p), dtype=bool)
+    else:  # all sampled triples collinear: fall back to PCA of everything
+        inl = np.ones(len(p), dtype=bool)
+    q = p[inl] - p[inl].mean(axis=0)
+    _, vecs = np.linalg.eigh(q.T @ q)
+    normal = vecs[:, 0]
+    if normal @ p[inl].mean(axis=0) > 0:
+        normal = -normal
+    return normal
+
+
+def voxel_downsample(points: np.ndarray, voxel_m: float, colors: np.ndarray | None = None):
+    """Average the points (and colours) falling into each cubic voxel of side ``voxel_m``.
+
+    Returns the (M, 3) downsampled points, or ``(points, colors)`` when ``colors`` (N, C) is given
+    (colours averaged and cast back to their dtype). Voxels are ordered by their integer grid key.
+    """
+    p = _check_points(points)
+    if not voxel_m > 0:
+        raise ValueError(f"voxel_downsample: voxel_m must be > 0, got {voxel_m}")
+    if colors is not None and len(colors) != len(p):
+        raise ValueError(f"voxel_downsample: {len(colors)} colours for {len(p)} points")
+    if len(p) == 0:
+        return (p, colors) if colors is not None else p
+    keys = np.floor(p / voxel_m).astype(np.int64)
+    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.ravel()
+    out = np.stack([np.bincount(inverse, weights=p[:, i]) for i in range(3)], axis=1) / counts[:, None]
+    if colors is None:
+        return out
+    c = np.asarray(colors)
+    cols = np.stack([np.bincount(inverse, weights=c[:, i]) for i in range(c.shape[1])], axis=1)
+    cols /= counts[:, None]
+    if np.issubdtype(c.dtype, np.integer):
+        cols = np.round(cols)
+    return out, cols.astype(c.dtype)
+
+
+def _check_points(points: np.ndarray) -> np.ndarray:
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"points must be an (N, 3) array, got shape {p.shape}")
+    return p
+
+
+# ---- objects --------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class Object3D:
+    """One object's 3-D summary in the left camera frame (metres). NaN fields when it has no valid depth."""
+
+    id: int
+    """Object id (instance-map value, or the row of a masks stack)."""
+    points: np.ndarray
+    """(M, 3) float64 point cloud of the valid depth pixels inside the mask (voxel-averaged if asked)."""
+    n_points: int
+    """Number of valid depth pixels inside the mask (before any voxel downsampling)."""
+    depth_median_m: float
+    """Median depth of those pixels."""
+    centroid_m: np.ndarray
+    """(3,) robust centroid: mean of the points within 4 robust sigmas of the median on every axis."""
+    box_center_m: np.ndarray
+    """(3,) centre of the PCA-oriented box of the inlier points."""
+    box_rotation: np.ndarray
+    """(3, 3) rotation whose columns are the box axes (largest spread first), right-handed."""
+    extents_m: np.ndarray
+    """(3,) box side lengths along those axes."""
+    normal: np.ndarray
+    """(3,) unit normal of the dominant planar part, pointing towards the camera."""
+    pixels: np.ndarray
+    """(n_points,) flat pixel indices (row * W + col) of the valid points, in row-major order."""
+
+
+@dataclass(frozen=True, eq=False)
+class Objects3D:
+    """All objects of one frame, as a tuple of :class:`Object3D` and struct-of-arrays views."""
+
+    objects: tuple[Object3D, ...]
+    """One entry per mask, in mask order."""
+
+    @property
+    def ids(self) -> np.ndarray:
+        return np.array([o.id for o in self.objects], dtype=np.int64)
+
+    @property
+    def depth_median_m(self) -> np.ndarray:
+        """(N,) median depth per object (FrameResult.depth_median_m)."""
+        return np.array([o.depth_median_m for o in self.objects], dtype=np.float64)
+
+    @property
+    def centroids_m(self) -> np.ndarray:
+        """(N, 3) robust centroids (FrameResult.centroids_m)."""
+        return np.array([o.centroid_m for o in self.objects], dtype=np.float64).reshape(-1, 3)
+
+    @property
+    def extents_m(self) -> np.ndarray:
+        """(N, 3) PCA-box extents (FrameResult.extents_m)."""
+        return np.array([o.extents_m for o in self.objects], dtype=np.float64).reshape(-1, 3)
+
+    @property
+    def n_points(self) -> np.ndarray:
+        """(N,) valid point counts (FrameResult.n_points)."""
+        return np.array([o.n_points for o in self.objects], dtype=np.int64)
+
+    @property
+    def normals(self) -> np.ndarray:
+        """(N, 3) dominant normals."""
+        return np.array([o.normal for o in self.objects], dtype=np.float64).reshape(-1, 3)
+
+    def as_fields(self) -> dict[str, np.ndarray]:
+        """The FrameResult fields this fills: depth_median_m, centroids_m, extents_m, n_points."""
+        return {
+            "depth_median_m": self.depth_median_m,
+            "centroids_m": self.centroids_m,
+            "extents_m": self.extents_m,
+            "n_points": self.n_points,
+        }
+
+    def __len__(self) -> int:
+        return len(self.objects)
+
+    def __iter__(self):
+        return iter(self.objects)
+
+
+def _points_from_pixels(depth: np.ndarray, flat: np.ndarray, camera: StereoCamera):
+    z = depth.ravel()[flat]
+    ok = np.isfinite(z) & (z > 0)
+    flat, z = flat[ok], z[ok].astype(np.float64)
+    v, u = np.divmod(flat, camera.width)
+    pts = np.stack([(u - camera.cx) * z / camera.fx, (v - camera.cy) * z / camera.fy, z], axis=1)
+    return pts, flat
+
+
+def object_3d(
+    obj_id: int,
+    points: np.ndarray,
+    pixels: np.ndarray | None = None,
+    voxel_m: float | None = None,
+    inlier_k: float = 4.0,
+    normal_threshold_m: float = 0.003,
+) -> Object3D:
+    """The :class:`Object3D` of one point cloud (N, 3) in the camera frame.
+
+    Statistics (centroid, box, normal) use the :func:`robust_inliers` of the full-resolution cloud;
+    ``voxel_m`` only thins the stored ``points``.
+    """
+    p = _check_points(points)
+    n = len(p)
+    if n == 0:
+        nan3 = np.full(3, np.nan)
+        return Object3D(obj_id, p, 0, np.nan, nan3, nan3, np.full((3, 3), np.nan), nan3, nan3,
+                        np.zeros(0, dtype=np.int64))  # fmt: skip
+    inl = robust_inliers(p, inlier_k)
+    core = p[inl]
+    centre, rot, ext = pca_box(core)
+    return Object3D(
+        id=int(obj_id),
+        points=voxel_downsample(p, voxel_m) if voxel_m else p,
+        n_points=n,
+        depth_median_m=float(np.median(p[:, 2])),
+        centroid_m=core.mean(axis=0),
+        box_center_m=centre,
+        box_rotation=rot,
+        extents_m=ext,
+        normal=dominant_normal(core, normal_threshold_m),
+        pixels=np.zeros(0, dtype=np.int64) if pixels is None else np.asarray(pixels, dtype=np.int64),
+    )
+
+
+def objects_3d(
+    depth: np.ndarray,
+    masks: np.ndarray,
+    camera: StereoCamera,
+    voxel_m: float | None = None,
+    inlier_k: float = 4.0,
+    normal_threshold_m: float = 0.003,
+) -> Objects3D:
+    """3-D summaries of every object in a frame.
+
+    Args:
+        depth: (H, W) metric depth (m) of the left camera; NaN, inf and <= 0 mean unknown.
+        masks: (N, H, W) bool stack, or an (H, W) uint16 instance map (0 = background); see
+            :func:`mask_indices` for how ids are assigned.
+        camera: calibration at the depth map's resolution.
+        voxel_m: when set, each object's stored cloud is voxel-averaged at this size (statistics are
+            always computed at full resolution).
+        inlier_k: robust-sigma cut of :func:`robust_inliers` for centroid, box and normal.
+        normal_threshold_m: RANSAC inlier distance of :func:`dominant_normal`.
+
+    Returns:
+        :class:`Objects3D`; ``.as_fields()`` gives the arrays of FrameResult's per-object fields.
+    """
+    depth = np.asarray(depth)
+    if depth.shape != (camera.height, camera.width):
+        raise ValueError(
+            f"objects_3d: depth has shape {depth.shape}, camera expects {(camera.height, camera.width)}"
+        )
+    ids, groups = mask_indices(masks, depth.shape)
+    out = []
+    for obj_id, flat in zip(ids, groups, strict=True):  # per object, all pixel work is vectorised
+        pts, pix = _points_from_pixels(depth, flat, camera)
+        out.append(object_3d(int(obj_id), pts, pix, voxel_m, inlier_k, normal_threshold_m))
+    return Objects3D(tuple(out))
