@@ -49,7 +49,8 @@ def test_fronto_parallel_plane_recovers_disparity_and_depth() -> None:
     sgbm = SGBMDepth(cam, z_min_m=0.2, z_max_m=2.0)
     disp = sgbm.disparity(left, right)
     ok = np.isfinite(disp)
-    assert ok.mean() > 0.9  # the padded left strip is matched too
+    assert not ok[:, :20].any()  # x < d: the point is outside the right image, never guessed
+    assert ok[:, 20:].mean() > 0.95  # the rest of the left strip is matched thanks to the padding
     assert np.median(np.abs(disp[ok] - 20.0)) < 0.1
     np.testing.assert_allclose(np.nanmedian(sgbm.depth(left, right)), 0.5, rtol=5e-3)
 
@@ -61,14 +62,15 @@ def test_out_of_range_is_nan() -> None:
     assert np.isfinite(disp).mean() < 0.05
 
 
-def test_wls_post_filter_densifies() -> None:
+def test_wls_post_filter_fills_unmatchable_pixels() -> None:
     cam = StereoCamera.from_fov(200, 120, 100.0, 0.1)
     left, right = _shifted_pair(20)
-    left[40:80, 80:140] = 128  # a textureless patch on the surface, seen by both cameras
-    right[40:80, 60:120] = 128
+    patch = (slice(40, 80), slice(80, 140))
+    left[patch] = np.random.default_rng(5).integers(0, 256, (40, 60, 1), dtype=np.uint8)  # no true match
     plain = SGBMDepth(cam, 0.2, 2.0).disparity(left, right)
     wls = SGBMDepth(cam, 0.2, 2.0, post_filter="wls").disparity(left, right)
-    assert np.isfinite(wls).mean() > np.isfinite(plain).mean()
+    assert np.isfinite(wls[patch]).mean() > np.isfinite(plain[patch]).mean() + 0.05
+    assert np.isfinite(wls).mean() >= np.isfinite(plain).mean()
     assert np.nanmedian(np.abs(wls - 20.0)) < 0.5
 
 

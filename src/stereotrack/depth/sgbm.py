@@ -43,8 +43,9 @@ class SGBMConfig:
     pre_filter_cap: int = 63
     """Clamp of the x-derivative prefilter."""
     pad_left: bool = True
-    """Pad both images on the left (edge-replicated) by the search range so the left strip, which the
-    matcher otherwise leaves empty, is matched too: +6-9 points density on Middlebury, ~+20% time."""
+    """Pad both images on the left (mirrored) by the search range so the left strip, which the matcher
+    otherwise leaves empty, is matched too; matches that fall outside the real right image are then
+    dropped. Middlebury: density 82 -> 91 %; fruit-1: strip error rate 2 % vs 1 % elsewhere; ~+20% time."""
     post_filter: str = "none"
     """'none' or 'wls' (cv2.ximgproc weighted-least-squares filter with a right matcher; fills holes)."""
     wls_lambda: float = 8000.0
@@ -97,6 +98,11 @@ class SGBMDepth:
         self.camera = camera
         self.config = cfg
         self.min_disparity, self.num_disparities = disparity_range(camera, cfg.z_min_m, cfg.z_max_m)
+        if cfg.post_filter == "wls":
+            # The WLS filter reads SGBM's invalid code ((minDisparity - 1) * 16) as a real disparity
+            # unless minDisparity is 0, so search from 0 (the range check below still applies).
+            span = self.min_disparity + self.num_disparities
+            self.min_disparity, self.num_disparities = 0, math.ceil(span / 16) * 16
         channels = 1  # matching on grey: colour adds cost with no gain on our scenes (see benchmarks)
         area = channels * cfg.block_size**2
         self._matcher = cv2.StereoSGBM_create(
@@ -135,8 +141,9 @@ class SGBMDepth:
         gl, gr = self._grey(left, "left"), self._grey(right, "right")
         pad = self.min_disparity + self.num_disparities if self.config.pad_left else 0
         if pad:
-            gl = cv2.copyMakeBorder(gl, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
-            gr = cv2.copyMakeBorder(gr, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
+            # Mirrored padding: replicated or black columns attract false matches (13-21 % bad vs 2 %).
+            gl = cv2.copyMakeBorder(gl, 0, 0, pad, 0, cv2.BORDER_REFLECT_101)
+            gr = cv2.copyMakeBorder(gr, 0, 0, pad, 0, cv2.BORDER_REFLECT_101)
         raw = self._matcher.compute(gl, gr)  # int16, 16 x disparity; minDisparity-1 marks invalid
         invalid = raw < self.min_disparity * 16
         if self._wls is not None:
@@ -150,7 +157,10 @@ class SGBMDepth:
         disp = raw.astype(np.float32) / 16.0
         d_lo = self.camera.focal_baseline / self.config.z_max_m - self.camera.doffs
         d_hi = self.camera.focal_baseline / self.config.z_min_m - self.camera.doffs
-        disp[invalid | (disp < d_lo) | (disp > d_hi)] = np.nan
+        outside = (
+            np.arange(disp.shape[1], dtype=np.float32)[None, :] - disp < 0
+        )  # match left of the right image
+        disp[invalid | (disp < d_lo) | (disp > d_hi) | outside] = np.nan
         return disp
 
     def depth(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
