@@ -34,8 +34,19 @@ def colour_of(obj_id: int) -> tuple[int, int, int]:
     return int(c[0]), int(c[1]), int(c[2])
 
 
-def colourise_depth(depth: np.ndarray, z_min: float = 0.15, z_max: float = 1.5) -> np.ndarray:
+def depth_range(depth: np.ndarray) -> tuple[float, float]:
+    """Robust display range of a depth map (2nd-98th percentile of the valid pixels)."""
+    valid = depth[np.isfinite(depth)]
+    if valid.size < 10:
+        return 0.15, 1.5
+    lo, hi = np.percentile(valid[:: max(1, valid.size // 20000)], [2, 98])
+    return float(lo), float(max(hi, lo + 0.05))
+
+
+def colourise_depth(depth: np.ndarray, z_min: float | None = None, z_max: float | None = None) -> np.ndarray:
     """Turbo colour map of metric depth (near = red, far = blue), unknown = black. RGB uint8."""
+    if z_min is None or z_max is None:
+        z_min, z_max = depth_range(depth)
     scaled = np.clip((z_max - np.nan_to_num(depth, nan=z_max)) / (z_max - z_min), 0, 1)
     img = cv2.applyColorMap((scaled * 255).astype(np.uint8), cv2.COLORMAP_TURBO)
     img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
@@ -51,7 +62,12 @@ def _text(
     cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, colour, thick, cv2.LINE_AA)
 
 
-def annotate(result: FrameResult, fps: float | None = None, with_depth: bool = True) -> np.ndarray:
+def annotate(
+    result: FrameResult,
+    fps: float | None = None,
+    with_depth: bool = True,
+    z_range: tuple[float, float] | None = None,
+) -> np.ndarray:
     """The left image with masks, contours and per-object text; depth colour map beside it. RGB uint8."""
     if result.frame is None:
         raise ValueError("annotate needs FrameResult.frame (the input image); keep frames for drawing sinks")
@@ -87,7 +103,8 @@ def annotate(result: FrameResult, fps: float | None = None, with_depth: bool = T
         status += f"  {fps:.1f} FPS"
     _text(img, status, (8, int(28 * scale / 0.5)), (255, 255, 255), scale)
     if with_depth and result.depth is not None:
-        img = np.concatenate([img, colourise_depth(result.depth)], axis=1)
+        lo, hi = z_range if z_range is not None else depth_range(result.depth)
+        img = np.concatenate([img, colourise_depth(result.depth, lo, hi)], axis=1)
     return img
 
 
@@ -101,6 +118,7 @@ class VideoSink:
         self._writer: cv2.VideoWriter | None = None
         self._last: float | None = None
         self._rate = float("nan")
+        self._z_range: tuple[float, float] | None = None
 
     def write(self, result: FrameResult) -> None:
         now = time.perf_counter()
@@ -108,7 +126,11 @@ class VideoSink:
             inst = 1.0 / max(now - self._last, 1e-9)
             self._rate = inst if not math.isfinite(self._rate) else 0.8 * self._rate + 0.2 * inst
         self._last = now
-        img = annotate(result, self._rate, self.with_depth)
+        if result.depth is not None:  # smoothed display range: no colour flicker between frames
+            lo, hi = depth_range(result.depth)
+            old = self._z_range or (lo, hi)
+            self._z_range = (0.8 * old[0] + 0.2 * lo, 0.8 * old[1] + 0.2 * hi)
+        img = annotate(result, self._rate, self.with_depth, self._z_range)
         if self._writer is None:
             h, w = img.shape[:2]
             self._writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*"mp4v"), self.fps, (w, h))
