@@ -1,0 +1,123 @@
+"""Object 3-D summaries against analytic boxes and planes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stereotrack.camera import StereoCamera
+from stereotrack.frame import FrameResult
+from stereotrack.geometry import (
+    dominant_normal,
+    mask_indices,
+    objects_3d,
+    pca_box,
+    robust_centroid,
+    voxel_downsample,
+)
+from stereotrack.refine.synth import planar_patch, rotation_xy
+
+CAM = StereoCamera.from_fov(1280, 720, 700.0, 0.063)
+R_BOOK = rotation_xy(np.deg2rad(30), np.deg2rad(20))
+C_BOOK = np.array([0.02, -0.01, 0.5])
+
+
+def _box_points(n: int, dims: np.ndarray, rot: np.ndarray, centre: np.ndarray, seed: int = 0) -> np.ndarray:
+    local = (np.random.default_rng(seed).random((n, 3)) - 0.5) * dims
+    return local @ rot.T + centre
+
+
+def test_pca_box_of_a_solid_box() -> None:
+    dims = np.array([0.3, 0.2, 0.1])
+    rot = rotation_xy(0.4, -0.7)
+    centre = np.array([0.1, -0.2, 0.8])
+    c, r, ext = pca_box(_box_points(40_000, dims, rot, centre))
+    np.testing.assert_allclose(ext, dims, atol=2e-3)
+    np.testing.assert_allclose(c, centre, atol=1e-3)
+    np.testing.assert_allclose(np.abs(r.T @ rot), np.eye(3), atol=0.02)  # same axes up to sign
+    assert np.linalg.det(r) == pytest.approx(1.0)
+
+
+def test_plane_object_from_depth() -> None:
+    """A 20 x 15 cm book cover at 0.5 m, tilted: extents, normal and centroid from its depth map."""
+    depth, mask = planar_patch(CAM, tuple(C_BOOK), (0.2, 0.15), R_BOOK)
+    depth = np.where(mask, depth, 2.0).astype(np.float32)  # background depth must not enter
+    (obj,) = objects_3d(depth, mask[None], CAM).objects
+    assert obj.n_points == mask.sum() == len(obj.points)
+    # extents: the side lengths, within a pixel footprint (~1 mm at 0.5-0.6 m); thickness ~0
+    np.testing.assert_allclose(obj.extents_m, [0.2, 0.15, 0.0], atol=2e-3)
+    np.testing.assert_allclose(np.abs(obj.box_rotation[:, 0] @ R_BOOK[:, 0]), 1.0, atol=1e-3)
+    # normal: the patch's, pointing at the camera
+    n_true = R_BOOK[:, 2] if R_BOOK[:, 2] @ C_BOOK < 0 else -R_BOOK[:, 2]
+    np.testing.assert_allclose(obj.normal, n_true, atol=1e-3)
+    # box centre: the patch centre; centroid: the mean of camera.backproject (independent code path)
+    np.testing.assert_allclose(obj.box_center_m, C_BOOK, atol=2e-3)
+    np.testing.assert_allclose(obj.centroid_m, CAM.backproject(depth, mask).mean(axis=0), atol=1e-9)
+    assert obj.depth_median_m == pytest.approx(float(np.median(depth[mask])))
+
+
+def test_robust_centroid_ignores_background_leaks() -> None:
+    pts = _box_points(20_000, np.array([0.1, 0.1, 0.01]), np.eye(3), np.array([0.0, 0.0, 0.5]))
+    leaks = pts[:2000] + np.array([0.0, 0.0, 0.3])  # 9% of edge pixels take the table behind: 30 cm further
+    both = np.vstack([pts, leaks])
+    assert np.linalg.norm(both.mean(axis=0) - pts.mean(axis=0)) > 0.02  # the plain mean moves 2.7 cm
+    np.testing.assert_allclose(robust_centroid(both), pts.mean(axis=0), atol=1e-3)
+    np.testing.assert_allclose(robust_centroid(pts), pts.mean(axis=0), atol=1e-12)  # clean data: the mean
+
+
+def test_dominant_normal_picks_the_largest_face() -> None:
+    rng = np.random.default_rng(1)
+    top = np.c_[rng.uniform(-0.1, 0.1, 8000), np.full(8000, 0.0), rng.uniform(0.5, 0.7, 8000)]  # y = 0 plane
+    side = np.c_[rng.uniform(-0.1, 0.1, 2000), rng.uniform(0.0, 0.05, 2000), np.full(2000, 0.5)]  # z = 0.5
+    n = dominant_normal(np.vstack([top, side]) + np.array([0.0, 0.1, 0.0]))  # the face lies below the camera
+    # y down: "towards the camera" is -y; side points within the 3 mm inlier band tilt it by < 0.3 deg
+    np.testing.assert_allclose(n, [0.0, -1.0, 0.0], atol=5e-3)
+
+
+def test_voxel_downsample_averages_per_voxel() -> None:
+    g = (np.arange(10) + 0.5) * 1e-3  # a 1 cm cube of 1000 points, 1 mm apart
+    pts = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    cols = np.zeros((len(pts), 3), dtype=np.uint8)
+    cols[pts[:, 0] < 0.005] = 200
+    out, oc = voxel_downsample(pts, 0.005, cols)
+    assert out.shape == (8, 3)
+    np.testing.assert_allclose(np.sort(np.unique(out.round(6))), [0.0025, 0.0075])
+    np.testing.assert_array_equal(oc[:, 0] == 200, out[:, 0] < 0.005)  # colours averaged per voxel
+    assert oc.dtype == np.uint8
+    assert len(voxel_downsample(pts, 0.02)) == 1
+    with pytest.raises(ValueError, match="voxel_m"):
+        voxel_downsample(pts, 0.0)
+
+
+def test_objects_3d_fills_frame_result_and_handles_empty_masks() -> None:
+    depth, mask = planar_patch(CAM, tuple(C_BOOK), (0.2, 0.15), R_BOOK)
+    masks = np.stack([mask, np.zeros_like(mask)])
+    objs = objects_3d(depth, masks, CAM, voxel_m=0.005)
+    res = FrameResult(index=0, timestamp=0.0, ids=np.array([4, 9]), labels=["book", "gone"], masks=masks)
+    for name, value in objs.as_fields().items():
+        setattr(res, name, value)
+    book, gone = list(res.objects())
+    assert book.n_points == mask.sum() and gone.n_points == 0
+    assert np.isnan(gone.centroid_m).all() and np.isnan(gone.depth_median_m)
+    np.testing.assert_allclose(book.extent_m, objs.objects[0].extents_m)
+    assert len(objs.objects[0].points) < 0.1 * mask.sum()  # voxel-thinned cloud, full-res statistics
+    # the same objects through an instance map
+    inst = mask.astype(np.uint16) * 5
+    (same,) = objects_3d(depth, inst, CAM).objects
+    assert same.id == 5
+    np.testing.assert_allclose(same.centroid_m, objs.objects[0].centroid_m)
+
+
+def test_mask_indices_conventions() -> None:
+    inst = np.zeros((4, 5), dtype=np.uint16)
+    inst[0, 1], inst[2, 3], inst[3, 0] = 7, 2, 7
+    ids, groups = mask_indices(inst, (4, 5))
+    assert ids.tolist() == [2, 7]
+    assert [g.tolist() for g in groups] == [[13], [1, 15]]
+    stack = np.stack([inst == 2, inst == 7])
+    ids2, groups2 = mask_indices(stack, (4, 5))
+    assert ids2.tolist() == [0, 1] and [g.tolist() for g in groups2] == [[13], [1, 15]]
+    with pytest.raises(ValueError, match="expected"):
+        mask_indices(inst[:3], (4, 5))
+    with pytest.raises(ValueError, match="bool"):
+        mask_indices(stack.astype(np.uint8), (4, 5))
