@@ -152,3 +152,27 @@ def test_sigkill_leaves_a_readable_run(tmp_path: Path) -> None:
         png = cv2.imread(str(out / "masks" / f"{line['index']:06d}.png"), cv2.IMREAD_UNCHANGED)
         assert png is not None
         np.testing.assert_array_equal(png == 1, rle_to_mask(line["objects"][0]["mask_rle"]))
+
+
+def test_refinement_and_ply_outputs(tmp_path: Path) -> None:
+    pytest.importorskip("trimesh")
+    import trimesh
+
+    rec = write_recording(tmp_path / "rec", 3)
+    source = RecordingSource(rec)
+    frames = list(source)
+    out = tmp_path / "run"
+    config = PipelineConfig(refine="auto", prompts=(PromptSpec(1, box=(50, 40, 80, 70)),))
+    pipe = Pipeline(
+        config,
+        source=source,
+        tracker=ReplayTracker(frames),
+        depth=SGBMDepth(CAM, 0.2, 2.0),
+        sinks=[RunRecorder(out, save_depth=True, save_ply=True)],
+    )
+    results = list(pipe)
+    assert all(r.timings_ms["refine"] > 0 for r in results)
+    cloud = trimesh.load(out / "objects" / "000002_1.ply")
+    assert np.median(np.asarray(cloud.vertices)[:, 2]) == pytest.approx(0.4, abs=0.01)
+    depth_png = cv2.imread(str(out / "depth" / "000002.png"), cv2.IMREAD_UNCHANGED)
+    assert depth_png[55, 65] == pytest.approx(400, abs=10)  # mm, inside the square

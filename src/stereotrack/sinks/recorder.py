@@ -141,13 +141,13 @@ class RunRecorder:
             and result.masks is not None
             and result.frame is not None
         ):
-            from stereotrack.sinks.ply import write_object_ply
+            from stereotrack.sinks.ply import write_ply
 
             for obj_id, mask in zip(result.ids, result.masks, strict=True):
                 points = result.frame.camera.backproject(result.depth, mask)
                 if len(points):
                     colours = result.frame.left[mask & np.isfinite(result.depth) & (result.depth > 0)]
-                    write_object_ply(self.root / "objects" / f"{name}_{int(obj_id)}.ply", points, colours)
+                    write_ply(self.root / "objects" / f"{name}_{int(obj_id)}.ply", points, colours)
         self._lines.write(json.dumps(result_to_record(result)) + "\n")
         self._lines.flush()
         self.frames += 1
