@@ -1,0 +1,90 @@
+"""Loading Hugging Face checkpoints for the detector backends, with errors that say how to run offline."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import TypeVar
+
+T = TypeVar("T")
+
+
+class DetectorWeightsNotFoundError(OSError):
+    """A detector checkpoint is neither a local folder nor available from the Hugging Face cache/hub."""
+
+
+def _offline_env() -> bool:
+    return any(
+        os.environ.get(k, "").lower() in ("1", "true", "yes", "on")
+        for k in ("HF_HUB_OFFLINE", "TRANSFORMERS_OFFLINE")
+    )
+
+
+def _looks_like_path(model_id: str) -> bool:
+    return model_id.startswith(("/", "./", "../", "~", ".\\")) or Path(model_id).expanduser().exists()
+
+
+def offline_help(model_id: str, what: str) -> str:
+    return (
+        f"To run {what} offline: on a machine with internet access download it once "
+        f"(`hf download {model_id}` or `huggingface-cli download {model_id}`; copy ~/.cache/huggingface "
+        f"if that machine is another one) and set HF_HUB_OFFLINE=1 so nothing is fetched at start-up; "
+        f"or save the model folder (config.json, model.safetensors, tokenizer and preprocessor files) and "
+        f"pass that folder as model_id."
+    )
+
+
+def load_pretrained(
+    loader: Callable[..., T], model_id: str, *, what: str, local_files_only: bool, part: str, **kwargs: object
+) -> T:
+    """Call ``loader(model_id, ...)`` (a ``from_pretrained``), trying the local cache before the network.
+
+    The cache is tried first with ``local_files_only=True`` because an offline machine would otherwise spend
+    ~40 s in HTTP retries before failing. ``part`` names what is loaded (model, tokenizer, image processor).
+    """
+    if _looks_like_path(model_id):
+        folder = Path(model_id).expanduser()
+        if not folder.is_dir():
+            raise DetectorWeightsNotFoundError(
+                f"{what}: model folder {str(folder)!r} does not exist. Pass an existing folder saved with "
+                f"save_pretrained (config.json, model.safetensors, tokenizer and preprocessor files) or a hub id."
+            )
+        try:
+            return loader(str(folder), local_files_only=True, **kwargs)
+        except (OSError, ValueError) as e:
+            raise DetectorWeightsNotFoundError(
+                f"{what}: could not load the {part} from folder {str(folder)!r} ({e}). The folder must hold what "
+                f"save_pretrained writes for the model, its tokenizer and its image processor."
+            ) from e
+    try:
+        return loader(model_id, local_files_only=True, **kwargs)
+    except OSError as cached_error:
+        if local_files_only or _offline_env():
+            raise DetectorWeightsNotFoundError(
+                f"{what}: the {part} of {model_id!r} is not in the local Hugging Face cache and downloads are off "
+                f"({'local_files_only=True' if local_files_only else 'HF_HUB_OFFLINE/TRANSFORMERS_OFFLINE is set'}). "
+                + offline_help(model_id, what)
+            ) from cached_error
+    try:
+        return loader(model_id, **kwargs)
+    except OSError as e:
+        raise DetectorWeightsNotFoundError(
+            f"{what}: could not load the {part} of {model_id!r}: not cached locally and the download failed ({e}). "
+            + offline_help(model_id, what)
+        ) from e
+
+
+def require_models_extra(what: str) -> None:
+    """Fail with the pip extra to install when torch/transformers are missing."""
+    missing = []
+    for mod in ("torch", "transformers"):
+        try:
+            __import__(mod)
+        except ImportError:
+            missing.append(mod)
+    if missing:
+        raise ImportError(
+            f"{what} needs {' and '.join(missing)}; install them with `pip install 'stereotrack[models]'` "
+            "(or use the 'oracle' detector on recordings with ground truth)"
+        )

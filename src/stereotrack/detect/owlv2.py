@@ -1,0 +1,126 @@
+"""OWLv2 through transformers (``Owlv2ForObjectDetection``, ``Owlv2ImageProcessorPil``; needs scipy).
+
+Each phrase is one text query; a box takes the phrase of its best query. torch and transformers are
+imported when a detector is built, not when this module is imported.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from stereotrack.detect._loading import load_pretrained, require_models_extra
+from stereotrack.detect.base import (
+    Detections,
+    check_rgb,
+    nms_per_phrase,
+    parse_text_prompt,
+    register_detector,
+)
+
+if TYPE_CHECKING:
+    from stereotrack.frame import StereoFrame
+
+
+@dataclass(frozen=True)
+class Owlv2DetectorConfig:
+    """Options of the ``owlv2`` detector."""
+
+    model_id: str = "google/owlv2-base-patch16-ensemble"
+    """Hub id or local folder (saved with save_pretrained) holding model, tokenizer and preprocessor config."""
+    score_threshold: float = 0.1
+    """Keep a box when the sigmoid of its best query logit exceeds this (transformers' default 0.1)."""
+    query_template: str = "{}"
+    """Text sent per phrase; ``"a photo of a {}"`` is the CLIP-style alternative."""
+    nms_iou: float | None = 0.3
+    """OWLv2 emits one box per patch, so overlapping boxes of a phrase are suppressed above this IoU."""
+    max_detections: int = 50
+    """Return at most this many boxes (best first)."""
+    device: str = "cpu"
+    """torch device the model runs on."""
+    local_files_only: bool = False
+    """Never touch the network: load from a folder or the local Hugging Face cache only."""
+
+
+@register_detector("owlv2")
+class Owlv2Detector:
+    """Open-vocabulary boxes with OWLv2. ``make_detector("owlv2", score_threshold=0.2)`` overrides config fields."""
+
+    def __init__(self, config: Owlv2DetectorConfig | None = None, **options: Any) -> None:
+        self.config = dataclasses.replace(config or Owlv2DetectorConfig(), **options)
+        cfg = self.config
+        if "{}" not in cfg.query_template:
+            raise ValueError(
+                f"owlv2 detector: query_template {cfg.query_template!r} needs a '{{}}' for the phrase"
+            )
+        what = f"OWLv2 detector ({cfg.model_id})"
+        require_models_extra(what)
+        try:
+            import scipy  # noqa: F401  (Owlv2ImageProcessorPil resizes with scipy)
+        except ImportError as e:
+            raise ImportError(f"{what} needs scipy for its image processor; `pip install scipy`") from e
+        import torch
+        from transformers import AutoTokenizer, Owlv2ForObjectDetection, Owlv2ImageProcessorPil
+
+        common = {"what": what, "local_files_only": cfg.local_files_only}
+        self.image_processor = load_pretrained(
+            Owlv2ImageProcessorPil.from_pretrained, cfg.model_id, part="image processor", **common
+        )
+        self.tokenizer = load_pretrained(
+            AutoTokenizer.from_pretrained, cfg.model_id, part="tokenizer", **common
+        )
+        self.model = load_pretrained(
+            Owlv2ForObjectDetection.from_pretrained, cfg.model_id, part="model", **common
+        )
+        self.model.to(cfg.device).eval()
+        self._torch = torch
+        self._max_text = int(self.model.config.text_config.max_position_embeddings)
+
+    def _encode_queries(self, phrases: list[str]) -> dict[str, Any]:
+        queries = [self.config.query_template.format(p) for p in phrases]
+        lengths = [len(self.tokenizer(q)["input_ids"]) for q in queries]
+        too_long = [q for q, n in zip(queries, lengths, strict=True) if n > self._max_text]
+        if too_long:
+            raise ValueError(
+                f"owlv2 detector: queries {too_long} exceed the text encoder's {self._max_text} tokens; shorten them"
+            )
+        # OWL's text encoder pools at the end-of-text token, so pad every query to the fixed length it was trained at.
+        enc = self.tokenizer(queries, padding="max_length", max_length=self._max_text, return_tensors="pt")
+        return {"input_ids": enc["input_ids"], "attention_mask": enc["attention_mask"]}
+
+    def detect(
+        self, rgb: np.ndarray, text: str | Sequence[str], frame: StereoFrame | None = None
+    ) -> Detections:
+        rgb = check_rgb(rgb, "OWLv2 detector")
+        cfg = self.config
+        torch = self._torch
+        phrases = parse_text_prompt(text)
+        pixels = self.image_processor(images=rgb, return_tensors="pt")
+        inputs = {k: v.to(cfg.device) for k, v in {**pixels, **self._encode_queries(phrases)}.items()}
+        with torch.inference_mode():
+            out = self.model(**inputs)
+        logits = out.logits[0].float().cpu().numpy()  # (patches, phrases)
+        boxes_cxcywh = out.pred_boxes[0].float().cpu().numpy()
+        return self.postprocess(logits, boxes_cxcywh, phrases, rgb.shape[1], rgb.shape[0])
+
+    def postprocess(
+        self, logits: np.ndarray, boxes_cxcywh: np.ndarray, phrases: list[str], width: int, height: int
+    ) -> Detections:
+        """Query logits (Q, P) + boxes relative to the padded square -> pixel Detections labelled by phrase."""
+        cfg = self.config
+        best = logits.argmax(axis=1)
+        scores = 1.0 / (1.0 + np.exp(-logits[np.arange(len(best)), best]))
+        keep = scores > cfg.score_threshold
+        cx, cy, w, h = boxes_cxcywh[keep].T
+        # The processor pads the image to a square (bottom/right) before resizing, so boxes are relative
+        # to the long side for both axes.
+        side = max(width, height)
+        boxes = np.stack([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2], axis=1) * side
+        boxes = np.clip(boxes, 0, [width, height, width, height])
+        dets = Detections(boxes, scores[keep], [phrases[i] for i in best[keep]])
+        dets = dets[dets.areas > 0]  # boxes wholly in the padding
+        return nms_per_phrase(dets, cfg.nms_iou)[: cfg.max_detections]
