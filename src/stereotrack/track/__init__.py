@@ -1,0 +1,32 @@
+"""Trackers: object identities and masks over a stream.
+
+``Sam2Tracker`` and ``MemoryConfig`` are imported lazily (they need torch); importing this package does not.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from stereotrack.track.base import TRACKERS, ObjectMask, Tracker, TrackOutput, register_tracker
+
+if TYPE_CHECKING:
+    from stereotrack.track.sam2 import MemoryConfig, Sam2Tracker
+
+_LAZY = {"Sam2Tracker": "stereotrack.track.sam2", "MemoryConfig": "stereotrack.track.sam2"}
+
+__all__ = [
+    "TRACKERS",
+    "MemoryConfig",
+    "ObjectMask",
+    "Sam2Tracker",
+    "TrackOutput",
+    "Tracker",
+    "register_tracker",
+]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

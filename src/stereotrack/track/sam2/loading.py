@@ -1,0 +1,160 @@
+"""Load SAM2-family video checkpoints (transformers format, safetensors only) with clear offline errors."""
+
+from __future__ import annotations
+
+import copy
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import torch
+
+if TYPE_CHECKING:
+    from transformers import PreTrainedConfig, PreTrainedModel
+
+# model_type in config.json -> transformers class name. EdgeTAM's memory attention (perceiver-resampled 1D/2D
+# memories) needs a different memory path, so it is rejected with an explanation rather than run wrongly.
+SUPPORTED_MODEL_TYPES: dict[str, str] = {
+    "sam2_video": "Sam2VideoModel",
+    "sam2": "Sam2VideoModel",
+    "sam3_tracker_video": "Sam3TrackerVideoModel",
+    "sam3_video": "Sam3TrackerVideoModel",
+}
+UNSUPPORTED_MODEL_TYPES: dict[str, str] = {
+    "edgetam_video": "EdgeTAM compresses memories with a perceiver resampler and uses a different memory "
+    "attention; the stereotrack engine implements SAM2's memory path only",
+    "edgetam": "EdgeTAM compresses memories with a perceiver resampler; not supported by this engine",
+}
+
+
+class WeightsNotFoundError(FileNotFoundError):
+    """The checkpoint is neither a usable local folder nor available from the hub (or its cache)."""
+
+
+def _offline_from_env() -> bool:
+    return os.environ.get("HF_HUB_OFFLINE", "0").lower() in ("1", "true", "yes", "on") or os.environ.get(
+        "TRANSFORMERS_OFFLINE", "0"
+    ).lower() in ("1", "true", "yes", "on")
+
+
+def _how_to_get(id_or_path: str, reason: str) -> str:
+    return (
+        f"Could not load SAM2 weights {id_or_path!r}: {reason}.\n"
+        f"Pre-download them while online:\n"
+        f"    hf download {id_or_path}            (or: huggingface-cli download {id_or_path})\n"
+        f"then run with HF_HUB_OFFLINE=1 to use the cache, or pass a local folder in transformers format "
+        f"(config.json + *.safetensors), e.g. Sam2Tracker.from_pretrained('/path/to/sam2.1-hiera-tiny')."
+    )
+
+
+def _check_local_folder(path: Path) -> None:
+    if not (path / "config.json").is_file():
+        raise WeightsNotFoundError(_how_to_get(str(path), f"the folder {path} has no config.json"))
+    if not any(path.glob("*.safetensors")):
+        bins = [p.name for p in path.glob("*.bin")] + [p.name for p in path.glob("*.pt")]
+        extra = f" (found {', '.join(bins)}: only safetensors are loaded, for safety)" if bins else ""
+        raise WeightsNotFoundError(
+            _how_to_get(str(path), f"the folder {path} has no *.safetensors file{extra}")
+        )
+
+
+def load_config(id_or_path: str | os.PathLike[str], local_files_only: bool | None = None) -> PreTrainedConfig:
+    """The checkpoint's config (SAM3 video configs are reduced to their tracker part)."""
+    from transformers import AutoConfig
+
+    name = str(id_or_path)
+    path = Path(name).expanduser()
+    offline = _offline_from_env() if local_files_only is None else local_files_only
+    if path.exists():
+        if not path.is_dir():
+            raise WeightsNotFoundError(
+                _how_to_get(name, f"{path} is a file; pass the folder holding config.json")
+            )
+        _check_local_folder(path)
+    elif name.startswith((".", "/", "~")) or name.count("/") > 1:
+        raise WeightsNotFoundError(_how_to_get(name, f"the local folder {path} does not exist"))
+    try:
+        config = AutoConfig.from_pretrained(str(path) if path.exists() else name, local_files_only=offline)
+    except (OSError, ValueError) as e:  # hub/cache misses surface as OSError subclasses
+        mode = (
+            "offline (HF_HUB_OFFLINE / local_files_only) and not in the cache" if offline else "not reachable"
+        )
+        raise WeightsNotFoundError(_how_to_get(name, f"{mode}: {type(e).__name__}: {e}")) from e
+    model_type = getattr(config, "model_type", None)
+    if model_type in UNSUPPORTED_MODEL_TYPES:
+        raise NotImplementedError(
+            f"{name!r} is a {model_type!r} checkpoint: {UNSUPPORTED_MODEL_TYPES[model_type]}"
+        )
+    if model_type not in SUPPORTED_MODEL_TYPES:
+        raise ValueError(
+            f"{name!r} has model_type {model_type!r}; expected one of {sorted(SUPPORTED_MODEL_TYPES)} "
+            "(a SAM2 / SAM2.1 / SAM3-tracker video checkpoint in transformers format)"
+        )
+    if model_type == "sam3_video":
+        config = config.tracker_config
+    elif model_type == "sam2":
+        from transformers import Sam2VideoConfig
+
+        config = Sam2VideoConfig(**{k: v for k, v in config.to_dict().items() if k != "model_type"})
+    return config
+
+
+def resize_config(config: PreTrainedConfig, image_size: int) -> PreTrainedConfig:
+    """A copy of ``config`` for a different square input size (all weights are size independent)."""
+    if image_size % 64 != 0:
+        raise ValueError(
+            f"image_size must be a multiple of 64 (feature stride 16, mask stride 4), got {image_size}"
+        )
+    cfg = copy.deepcopy(config)
+    old = cfg.image_size if isinstance(cfg.image_size, int) else cfg.image_size[0]
+    if old == image_size:
+        return cfg
+    scale = image_size / old
+    vision = cfg.vision_config
+    vision.backbone_feature_sizes = [
+        [round(h * scale), round(w * scale)] for h, w in vision.backbone_feature_sizes
+    ]
+    backbone = getattr(vision, "backbone_config", None)
+    if backbone is not None and hasattr(backbone, "image_size"):
+        backbone.image_size = (
+            [image_size, image_size] if not isinstance(backbone.image_size, int) else image_size
+        )
+    if hasattr(vision, "image_size"):
+        vision.image_size = image_size
+    cfg.prompt_encoder_config.image_size = image_size
+    cfg.memory_attention_rope_feat_sizes = list(vision.backbone_feature_sizes[-1])
+    cfg.image_size = image_size
+    return cfg
+
+
+def load_model(
+    id_or_path: str | os.PathLike[str],
+    *,
+    device: str | torch.device = "cpu",
+    dtype: torch.dtype = torch.float32,
+    image_size: int | None = None,
+    local_files_only: bool | None = None,
+    **kwargs: Any,
+) -> PreTrainedModel:
+    """Load the video model (safetensors only) in eval mode on ``device``."""
+    import transformers
+
+    config = load_config(id_or_path, local_files_only)
+    if image_size is not None:
+        config = resize_config(config, image_size)
+    cls = getattr(transformers, SUPPORTED_MODEL_TYPES[config.model_type])
+    name = str(id_or_path)
+    path = Path(name).expanduser()
+    offline = _offline_from_env() if local_files_only is None else local_files_only
+    try:
+        model = cls.from_pretrained(
+            str(path) if path.exists() else name,
+            config=config,
+            dtype=dtype,
+            use_safetensors=True,
+            local_files_only=offline,
+            **kwargs,
+        )
+    except OSError as e:
+        raise WeightsNotFoundError(_how_to_get(name, f"{type(e).__name__}: {e}")) from e
+    return model.to(device).eval()
