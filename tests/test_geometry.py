@@ -42,7 +42,7 @@ def test_plane_object_from_depth() -> None:
     """A 20 x 15 cm book cover at 0.5 m, tilted: extents, normal and centroid from its depth map."""
     depth, mask = planar_patch(CAM, tuple(C_BOOK), (0.2, 0.15), R_BOOK)
     depth = np.where(mask, depth, 2.0).astype(np.float32)  # background depth must not enter
-    (obj,) = objects_3d(depth, mask[None], CAM).objects
+    (obj,) = objects_3d(depth, mask[None], CAM, max_points=None).objects
     assert obj.n_points == mask.sum() == len(obj.points)
     # extents: the side lengths, within a pixel footprint (~1 mm at 0.5-0.6 m); thickness ~0
     np.testing.assert_allclose(obj.extents_m, [0.2, 0.15, 0.0], atol=2e-3)
@@ -54,6 +54,17 @@ def test_plane_object_from_depth() -> None:
     np.testing.assert_allclose(obj.box_center_m, C_BOOK, atol=2e-3)
     np.testing.assert_allclose(obj.centroid_m, CAM.backproject(depth, mask).mean(axis=0), atol=1e-9)
     assert obj.depth_median_m == pytest.approx(float(np.median(depth[mask])))
+
+
+def test_subsampled_statistics_match_full_resolution() -> None:
+    depth, mask = planar_patch(CAM, tuple(C_BOOK), (0.2, 0.15), R_BOOK)
+    depth = np.where(mask, depth, 2.0).astype(np.float32)
+    (full,) = objects_3d(depth, mask[None], CAM, max_points=None).objects
+    (fast,) = objects_3d(depth, mask[None], CAM).objects  # default: ~8k-point subsample
+    assert fast.n_points == full.n_points == mask.sum() and len(fast.points) < 9000
+    np.testing.assert_allclose(fast.centroid_m, full.centroid_m, atol=5e-4)
+    np.testing.assert_allclose(fast.extents_m, full.extents_m, atol=2e-3)
+    np.testing.assert_allclose(fast.normal, full.normal, atol=1e-3)
 
 
 def test_robust_centroid_ignores_background_leaks() -> None:
