@@ -1,0 +1,71 @@
+"""Settings of the classical (CPU, no weights) tracker."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+_FLOW_PRESETS = ("ultrafast", "fast", "medium")
+
+
+@dataclass(frozen=True)
+class ClassicalTrackerConfig:
+    """Tuning of ``ClassicalTracker``; the defaults are what the synthetic benchmark was tuned on."""
+
+    work_long_side: int = 640
+    """Long side (px) of the internal working resolution; larger frames are downscaled, masks upsampled."""
+    flow_preset: str = "medium"
+    """DIS optical-flow preset: 'ultrafast', 'fast' or 'medium' (accuracy vs. speed)."""
+    hist_bins: int = 16
+    """Colour histogram bins per RGB channel (bins^3 joint bins) for appearance memory and re-ID."""
+    init_iterations: int = 5
+    """GrabCut iterations when an object is prompted."""
+    track_iterations: int = 2
+    """GrabCut iterations per frame while tracking (the flow-warped mask is already a good start)."""
+    band_frac: float = 0.12
+    """Half-width of the uncertain band around the warped mask, as a fraction of sqrt(mask area)."""
+    band_min_px: int = 5
+    """Smallest uncertain band half-width, px (at working resolution)."""
+    core_frac: float = 0.12
+    """Erosion depth of the sure-foreground core, as a fraction of sqrt(mask area)."""
+    box_margin_frac: float = 0.15
+    """Context added around a box prompt (fraction of its size) so GrabCut sees background on every side."""
+    box_depth_refine: bool = True
+    """After the box GrabCut, run a second pass with depth as a soft cue (needs depth in ``step``)."""
+    depth_gate_m: float = 0.06
+    """Slack (m) beyond the object's own 3-D radius within which pixels may belong to it (soft cue)."""
+    plane_inlier_m: float = 0.008
+    """RANSAC inlier distance of the support plane at 1 m depth (grows with depth squared)."""
+    plane_min_height_m: float = 0.01
+    """Pixels this far above the support plane count as 'above the table' for re-identification."""
+    lost_area_ratio: float = 0.2
+    """Object judged lost when its mask shrinks below this fraction of the remembered area."""
+    lost_min_similarity: float = 0.45
+    """Object judged lost when its colour histogram's similarity to memory falls below this."""
+    max_jump_m: float = 0.2
+    """Object judged lost when its 3-D centroid jumps farther than this between frames (m)."""
+    reid_threshold: float = 0.55
+    """Back-projected P(object | colour) above which a pixel is a re-identification candidate."""
+    reid_min_area_frac: float = 0.3
+    """A re-identification candidate must cover at least this fraction of the remembered area."""
+    reid_max_area_frac: float = 3.0
+    """... and at most this multiple of it."""
+    reid_min_similarity: float = 0.6
+    """Histogram similarity to memory a candidate needs to be accepted as the lost object."""
+    reid_gate_m: float = 0.25
+    """Re-identification searches within this 3-D distance (m) of the last known position ..."""
+    reid_gate_growth_m: float = 0.02
+    """... plus this much per frame lost (the object may have moved while hidden)."""
+    memory_rate: float = 0.2
+    """Rate at which the appearance memory (histogram, area) follows confident frames (EMA weight)."""
+    smooth_sigma: float = 0.0
+    """Gaussian blur (px) of the image before GrabCut; 0 disables (sensor noise is mostly harmless)."""
+
+    def __post_init__(self) -> None:
+        if self.flow_preset not in _FLOW_PRESETS:
+            raise ValueError(f"flow_preset {self.flow_preset!r} unknown; choose one of {_FLOW_PRESETS}")
+        if self.work_long_side < 64:
+            raise ValueError(f"work_long_side must be >= 64 px, got {self.work_long_side}")
+        if not 2 <= self.hist_bins <= 64:
+            raise ValueError(f"hist_bins must be in 2..64, got {self.hist_bins}")
+        if self.init_iterations < 1 or self.track_iterations < 1:
+            raise ValueError("init_iterations and track_iterations must be >= 1")

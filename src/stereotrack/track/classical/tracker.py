@@ -1,0 +1,632 @@
+"""ClassicalTracker: CPU tracking without learned weights (DESIGN.md §5b).
+
+Per frame, at a working resolution (long side ``work_long_side``):
+
+1. one dense DIS optical flow (current -> previous frame) shared by all objects;
+2. each tracked object's previous mask is warped by the flow and re-segmented with colour GrabCut
+   in a band around it; other objects are sure background there, so objects do not steal pixels;
+   depth is only a soft cue (pixels far from the object in 3-D are demoted, never the mask's core);
+3. overlaps left between objects are resolved (previous owner, then the nearer object);
+4. a loss test (area collapse, colour mismatch with memory, 3-D jump) marks objects lost: they are
+   reported present=False with an empty mask instead of following whatever covered them;
+5. lost objects are searched for by back-projecting their remembered colour histogram over pixels
+   above the support plane (RANSAC on stereo depth) and near their last 3-D position, verified by
+   size and colour similarity, then re-segmented with GrabCut and reported under their original id.
+
+The appearance memory (colour histogram, background histogram, area, 3-D position and radius) follows
+only confident frames, like SAM2's memory bank keeps only valid frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from stereotrack.camera import StereoCamera
+from stereotrack.track.base import TrackOutput, register_tracker
+from stereotrack.track.classical.appearance import (
+    back_project,
+    bin_index,
+    colour_histogram,
+    ratio_table,
+    similarity,
+)
+from stereotrack.track.classical.config import ClassicalTrackerConfig
+from stereotrack.track.classical.plane import Plane, fit_plane, point_map
+from stereotrack.track.classical.segment import (
+    BGD,
+    FGD,
+    PR_BGD,
+    PR_FGD,
+    bbox,
+    dilate,
+    erode,
+    grow_from_points,
+    keep_components,
+    refine_mask,
+    run_grabcut,
+    segment_box,
+)
+
+_FLOW_PRESETS = {
+    "ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
+    "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
+    "medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
+}
+_MIN_AREA_PX = 20  # below this (working resolution) a mask carries no usable appearance
+_MIN_DEPTH_POINTS = 20  # valid depth pixels needed for a 3-D position
+
+
+@dataclass
+class _Prompt:
+    box: np.ndarray | None = None
+    points: np.ndarray | None = None
+    labels: np.ndarray | None = None
+    mask: np.ndarray | None = None
+
+
+@dataclass
+class _Memory:
+    """Last valid appearance of an object (updated only on confident frames)."""
+
+    hist: np.ndarray
+    bg_hist: np.ndarray
+    area: float
+    position: np.ndarray | None
+    radius_m: float
+
+
+@dataclass
+class _Track:
+    id: int
+    mask: np.ndarray
+    memory: _Memory
+    lost: bool = False
+    frames_lost: int = 0
+    score: float = 1.0
+    quality: float = float("nan")
+    position: np.ndarray | None = None
+
+
+@dataclass
+class _Frame:
+    """Per-frame data shared by all objects, at working resolution."""
+
+    image: np.ndarray
+    gray: np.ndarray
+    index: np.ndarray
+    points: np.ndarray | None = None
+    height: np.ndarray | None = None
+    plane: Plane | None = None
+    claimed: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), bool))
+
+
+def _robust_position(points: np.ndarray | None, mask: np.ndarray) -> tuple[np.ndarray | None, float]:
+    """Median 3-D point of a mask and its radius (80th percentile distance), or (None, 0)."""
+    if points is None:
+        return None, 0.0
+    p = points[mask]
+    p = p[np.isfinite(p[:, 2])]
+    if len(p) < _MIN_DEPTH_POINTS:
+        return None, 0.0
+    c = np.median(p, axis=0)
+    r = float(np.percentile(np.linalg.norm(p - c, axis=1), 80))
+    return c.astype(np.float32), min(r, 0.5)
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    u = np.count_nonzero(a | b)
+    return np.count_nonzero(a & b) / u if u else float("nan")
+
+
+@register_tracker("classical")
+class ClassicalTracker:
+    """Colour + stereo-depth tracker for the CPU: DIS flow warp, GrabCut, histogram re-identification.
+
+    ``camera`` gives the intrinsics used to turn depth into 3-D points (support plane, 3-D gates); it
+    may be at another resolution than the frames (same field of view is assumed). Without it a
+    pinhole with fx = fy = image width is assumed, which keeps the depth cues roughly right.
+    Depth is optional in ``step``; without it the tracker runs on colour and flow alone.
+    """
+
+    def __init__(self, camera: StereoCamera | None = None, config: ClassicalTrackerConfig | None = None):
+        self.camera = camera
+        self.config = config or ClassicalTrackerConfig()
+        self._dis = cv2.DISOpticalFlow_create(_FLOW_PRESETS[self.config.flow_preset])
+        self._rng = np.random.default_rng(0)
+        self._tracks: dict[int, _Track] = {}
+        self._pending: dict[int, _Prompt] = {}
+        self._prev_gray: np.ndarray | None = None
+        self._work_size: tuple[int, int] | None = None
+        self.last_plane: Plane | None = None
+        """Support plane found in the last frame (working-resolution camera frame), None if none."""
+
+    # ---- prompts --------------------------------------------------------------------------------
+    def add_object(
+        self,
+        obj_id: int,
+        *,
+        box: np.ndarray | None = None,
+        points: np.ndarray | None = None,
+        labels: np.ndarray | None = None,
+        mask: np.ndarray | None = None,
+    ) -> None:
+        """Prompt a new object or correct an existing one; applied on the next ``step``.
+
+        Exactly one of ``box`` ([x0, y0, x1, y1] px), ``points`` (K, 2) (x, y) with ``labels`` (K,)
+        (1 foreground, 0 background; all foreground when omitted) or ``mask`` (H, W) bool.
+        """
+        given = [name for name, v in (("box", box), ("points", points), ("mask", mask)) if v is not None]
+        if len(given) != 1:
+            raise ValueError(
+                f"add_object({obj_id}): give exactly one of box=, points= (with labels=) or mask=; got {given or 'none'}"
+            )
+        if labels is not None and points is None:
+            raise ValueError(f"add_object({obj_id}): labels= needs points=")
+        prompt = _Prompt()
+        if box is not None:
+            b = np.asarray(box, dtype=np.float64).reshape(-1)
+            if b.size != 4 or not np.isfinite(b).all() or b[2] <= b[0] or b[3] <= b[1]:
+                raise ValueError(
+                    f"add_object({obj_id}): box must be finite [x0, y0, x1, y1] with x1 > x0, y1 > y0; got {np.asarray(box).tolist()}"
+                )
+            prompt.box = b
+        elif points is not None:
+            p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+            lab = (
+                np.ones(len(p), np.int64)
+                if labels is None
+                else np.asarray(labels).reshape(-1).astype(np.int64)
+            )
+            if len(p) == 0 or len(lab) != len(p) or not np.isin(lab, (0, 1)).all():
+                raise ValueError(
+                    f"add_object({obj_id}): need K >= 1 points (K, 2) and K labels in {{0, 1}}; got {len(p)} points, labels {lab.tolist()}"
+                )
+            if not (lab == 1).any():
+                raise ValueError(f"add_object({obj_id}): at least one point must be foreground (label 1)")
+            prompt.points, prompt.labels = p, lab
+        else:
+            m = np.asarray(mask)
+            if m.ndim != 2:
+                raise ValueError(f"add_object({obj_id}): mask must be 2-D (H, W), got shape {m.shape}")
+            if not m.any():
+                raise ValueError(f"add_object({obj_id}): mask is empty")
+            prompt.mask = m.astype(bool)
+        if self.camera is not None:  # frame size known now: fail at the call, not a frame later
+            self._check_prompt(obj_id, prompt, self.camera.width, self.camera.height)
+        self._pending[int(obj_id)] = prompt
+
+    def remove_object(self, obj_id: int) -> None:
+        if obj_id not in self._tracks and obj_id not in self._pending:
+            raise KeyError(f"remove_object({obj_id}): unknown id; tracked ids are {self.object_ids}")
+        self._tracks.pop(obj_id, None)
+        self._pending.pop(obj_id, None)
+
+    def reset(self) -> None:
+        """Forget all objects, prompts and memory (the flow engine stays built)."""
+        self._tracks.clear()
+        self._pending.clear()
+        self._prev_gray = None
+        self._work_size = None
+        self.last_plane = None
+
+    @property
+    def object_ids(self) -> list[int]:
+        return sorted(set(self._tracks) | set(self._pending))
+
+    @staticmethod
+    def _check_prompt(obj_id: int, p: _Prompt, width: int, height: int) -> None:
+        if p.box is not None:
+            x0, y0, x1, y1 = p.box
+            if x1 <= 0 or y1 <= 0 or x0 >= width or y0 >= height:
+                raise ValueError(
+                    f"object {obj_id}: box {p.box.tolist()} lies outside the {width}x{height} image"
+                )
+        if p.points is not None:
+            out = (p.points[:, 0] < 0) | (p.points[:, 1] < 0) | (p.points[:, 0] > width - 1)
+            out |= p.points[:, 1] > height - 1
+            if out.any():
+                raise ValueError(
+                    f"object {obj_id}: point(s) {p.points[out].tolist()} outside the {width}x{height} image"
+                )
+        if p.mask is not None and p.mask.shape != (height, width):
+            raise ValueError(
+                f"object {obj_id}: mask is {p.mask.shape[1]}x{p.mask.shape[0]}, the image is {width}x{height}"
+            )
+
+    # ---- frame ------------------------------------------------------------------------------------
+    def step(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> TrackOutput:
+        """Track every object into this (H, W, 3) uint8 RGB frame (depth in m, NaN unknown, optional)."""
+        rgb = np.asarray(rgb)
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+            raise ValueError(f"step: expected an (H, W, 3) uint8 RGB image, got {rgb.shape} {rgb.dtype}")
+        H, W = rgb.shape[:2]
+        if depth is not None and np.asarray(depth).shape != (H, W):
+            raise ValueError(f"step: depth is {np.asarray(depth).shape}, the image is {(H, W)}")
+        for obj_id, p in self._pending.items():
+            self._check_prompt(obj_id, p, W, H)
+        cfg = self.config
+        for t in self._tracks.values():
+            t.frames_lost += int(t.lost)
+        s = min(1.0, cfg.work_long_side / max(H, W))
+        w, h = max(round(W * s), 1), max(round(H * s), 1)
+        if self._work_size != (w, h):
+            self._resize_state(w, h)
+        frame = self._prepare(rgb, depth, W, H, w, h)
+
+        # Flow once for all objects: calc(cur, prev) gives cur(x) ~ prev(x + f(x)), the map remap needs.
+        flow = None
+        tracked = [t for i, t in self._tracks.items() if not t.lost and i not in self._pending]
+        if tracked and self._prev_gray is not None:
+            flow = self._dis.calc(frame.gray, self._prev_gray, None)
+        grid = None
+        if flow is not None:
+            gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+            grid = (gx + flow[..., 0], gy + flow[..., 1])
+
+        # 1. Prompts (new objects and corrections) segment this frame from scratch.
+        prompted: dict[int, np.ndarray] = {}
+        for obj_id, p in self._pending.items():
+            prompted[obj_id] = self._segment_prompt(p, frame, s, W, H)
+        self._pending.clear()
+
+        # 2. Propagate tracked objects: warp, then GrabCut in a band with the others as sure background.
+        warped: dict[int, np.ndarray] = {}
+        for t in tracked:
+            if grid is None:
+                warped[t.id] = t.mask.copy()
+            else:
+                m = cv2.remap(t.mask.astype(np.float32), grid[0], grid[1], cv2.INTER_LINEAR, borderValue=0)
+                warped[t.id] = m > 0.5
+        prompt_union = np.zeros((h, w), bool)
+        for m in prompted.values():
+            prompt_union |= m
+        cores = {i: erode(m, self._core_px(m)) for i, m in warped.items()}
+        proposals: dict[int, np.ndarray] = {}
+        for t in tracked:
+            prior = warped[t.id] & ~prompt_union
+            if np.count_nonzero(prior) < _MIN_AREA_PX:
+                proposals[t.id] = np.zeros((h, w), bool)
+                continue
+            others = prompt_union.copy()
+            for j, c in cores.items():
+                if j != t.id:
+                    others |= c
+            proposals[t.id] = refine_mask(
+                frame.image,
+                prior,
+                core_px=self._core_px(prior),
+                band_px=self._band_px(prior),
+                iterations=cfg.track_iterations,
+                sure_bg=others,
+                far=self._far(frame, t.position, t.memory.radius_m),
+            )
+
+        # 3. Resolve overlaps: prompts win, then the previous owner, then the nearer object.
+        self._resolve_overlaps(proposals, warped, frame)
+
+        # 4. Loss test and memory update; prompted objects get a fresh memory.
+        frame.claimed = prompt_union.copy()
+        for obj_id, m in prompted.items():
+            self._start_track(obj_id, m, frame)
+        for t in tracked:
+            self._update_track(t, proposals[t.id], warped[t.id], frame)
+            if not t.lost:
+                frame.claimed |= t.mask
+
+        # 5. Re-identify lost objects among the pixels nobody holds.
+        for t in self._tracks.values():
+            if t.lost and t.id not in prompted:
+                self._reidentify(t, frame)
+
+        self._prev_gray = frame.gray
+        self.last_plane = frame.plane
+        return self._output(W, H, s)
+
+    # ---- per-frame preparation ------------------------------------------------------------------
+    def _resize_state(self, w: int, h: int) -> None:
+        """A new working size (first frame or a resolution change): rescale masks, restart flow."""
+        for t in self._tracks.values():
+            t.mask = cv2.resize(t.mask.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
+        self._prev_gray = None
+        self._work_size = (w, h)
+
+    def _prepare(self, rgb: np.ndarray, depth: np.ndarray | None, W: int, H: int, w: int, h: int) -> _Frame:
+        cfg = self.config
+        img = rgb if (w, h) == (W, H) else cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
+        img = np.ascontiguousarray(img)
+        seg_img = img if cfg.smooth_sigma <= 0 else cv2.GaussianBlur(img, (0, 0), cfg.smooth_sigma)
+        frame = _Frame(
+            image=seg_img,
+            gray=cv2.cvtColor(img, cv2.COLOR_RGB2GRAY),
+            index=bin_index(img, cfg.hist_bins),
+        )
+        if depth is not None:
+            z = np.asarray(depth, dtype=np.float32)
+            if (w, h) != (W, H):
+                z = cv2.resize(z, (w, h), interpolation=cv2.INTER_NEAREST)
+            z = np.where(np.isfinite(z) & (z > 0), z, np.nan).astype(np.float32)
+            cam = self.camera.resized(w, h) if self.camera is not None else None
+            fx, fy, cx, cy = (
+                (cam.fx, cam.fy, cam.cx, cam.cy) if cam else (float(w), float(w), (w - 1) / 2, (h - 1) / 2)
+            )
+            frame.points = point_map(z, fx, fy, cx, cy)
+            step = 4  # a grid subsample is plenty for a plane and keeps RANSAC at ~1-2 ms
+            frame.plane = fit_plane(
+                frame.points[::step, ::step].reshape(-1, 3), self._rng, inlier_m=cfg.plane_inlier_m
+            )
+            if frame.plane is not None:
+                frame.height = frame.plane.height(frame.points)
+        return frame
+
+    def _core_px(self, m: np.ndarray) -> int:
+        return int(self.config.core_frac * np.sqrt(np.count_nonzero(m)))
+
+    def _band_px(self, m: np.ndarray) -> int:
+        return max(self.config.band_min_px, int(self.config.band_frac * np.sqrt(np.count_nonzero(m))))
+
+    def _far(self, frame: _Frame, position: np.ndarray | None, radius_m: float) -> np.ndarray | None:
+        """Pixels whose valid depth puts them outside the object's 3-D neighbourhood (soft cue)."""
+        if frame.points is None or position is None:
+            return None
+        d = np.linalg.norm(frame.points - position, axis=-1)
+        with np.errstate(invalid="ignore"):
+            return d > 1.5 * radius_m + self.config.depth_gate_m  # NaN (no depth) is never far
+
+    # ---- prompts -> masks -----------------------------------------------------------------------
+    def _segment_prompt(self, p: _Prompt, frame: _Frame, s: float, W: int, H: int) -> np.ndarray:
+        cfg = self.config
+        h, w = frame.gray.shape
+        if p.mask is not None:
+            if (w, h) == (W, H):
+                return p.mask.copy()
+            return cv2.resize(p.mask.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
+        if p.box is not None:
+            # Box corners to working pixels (pixel-centre convention), clipped to the image.
+            x0, y0, x1, y1 = ((p.box + 0.5) * s - 0.5).tolist()
+            b = (
+                int(np.clip(np.floor(x0), 0, w - 1)),
+                int(np.clip(np.floor(y0), 0, h - 1)),
+                int(np.clip(np.ceil(x1) + 1, 1, w)),
+                int(np.clip(np.ceil(y1) + 1, 1, h)),
+            )
+            margin = max(4, int(cfg.box_margin_frac * max(b[2] - b[0], b[3] - b[1])))
+            m = segment_box(frame.image, b, margin, cfg.init_iterations)
+            if not m.any():  # GrabCut found nothing: the box itself is the honest fallback
+                m = np.zeros((h, w), bool)
+                m[b[1] : b[3], b[0] : b[2]] = True
+            return self._depth_refine_box(m, b, frame)
+        assert p.points is not None and p.labels is not None
+        pts = (p.points + 0.5) * s - 0.5
+        pts = np.clip(np.round(pts), 0, [w - 1, h - 1])
+        z = None if frame.points is None else frame.points[..., 2]
+        region = grow_from_points(frame.image, pts, p.labels, z, colour_tol=20.0, depth_tol_m=0.05)
+        seeds = np.zeros((h, w), np.uint8)
+        for x, y in pts[p.labels == 1].astype(int):
+            cv2.circle(seeds, (int(x), int(y)), 3, 1, -1)
+        region |= seeds > 0
+        if np.count_nonzero(region) < 4 * _MIN_AREA_PX:
+            region = dilate(region, 10)
+        bg = np.zeros((h, w), np.uint8)
+        for x, y in pts[p.labels == 0].astype(int):
+            cv2.circle(bg, (int(x), int(y)), 3, 1, -1)
+        # The grown region usually under-covers a textured object: let GrabCut grow it in rounds
+        # (each round's band scales with the mask) until the mask stops growing.
+        far = self._far(frame, *_robust_position(frame.points, region))
+        m = region
+        for _ in range(4):
+            grown = refine_mask(
+                frame.image,
+                m,
+                core_px=0,
+                band_px=max(self._band_px(m), int(0.4 * np.sqrt(np.count_nonzero(m)))),
+                iterations=cfg.init_iterations,
+                sure_bg=bg > 0,
+                far=far,
+                sure_fg=seeds > 0,
+            )
+            if not grown.any():
+                break
+            done = np.count_nonzero(grown) <= 1.1 * np.count_nonzero(m)
+            m = grown
+            if done:
+                break
+        return m if m.any() else region
+
+    def _depth_refine_box(self, m: np.ndarray, b: tuple[int, int, int, int], frame: _Frame) -> np.ndarray:
+        """Second GrabCut pass inside the box with depth as a soft cue.
+
+        Pixels near the object in 3-D and above the table become probable foreground (recovers dark
+        parts GrabCut missed); pixels far from it become probable background. Nothing is forced:
+        stereo sees the table through translucent objects, so the colour model has the last word.
+        """
+        if frame.points is None or not self.config.box_depth_refine:
+            return m
+        pos, radius = _robust_position(frame.points, erode(m, self._core_px(m)))
+        if pos is None:
+            return m
+        x0, y0, x1, y1 = b
+        h, w = m.shape
+        inbox = np.zeros((h, w), bool)
+        inbox[y0:y1, x0:x1] = True
+        d = np.linalg.norm(frame.points - pos, axis=-1)
+        with np.errstate(invalid="ignore"):
+            near = d <= 1.5 * radius + self.config.depth_gate_m
+            far = d > 1.5 * radius + self.config.depth_gate_m
+            if frame.height is not None:
+                near &= frame.height > self.config.plane_min_height_m
+        labels = np.full((h, w), BGD, np.uint8)
+        labels[inbox] = PR_BGD
+        labels[inbox & near] = PR_FGD
+        labels[m] = PR_FGD
+        labels[m & far] = PR_BGD
+        labels[erode(m, self._core_px(m))] = FGD
+        crop_box = bbox(dilate(inbox, 6))
+        assert crop_box is not None
+        cx0, cy0, cx1, cy1 = crop_box
+        crop = (slice(cy0, cy1), slice(cx0, cx1))
+        fg = run_grabcut(frame.image[crop], labels[crop], self.config.track_iterations)
+        if fg is None:
+            return m
+        out = np.zeros_like(m)
+        out[crop] = keep_components(fg, labels[crop] == FGD, min_frac=0.05)
+        return out if out.any() else m
+
+    # ---- overlaps, loss test, memory ------------------------------------------------------------
+    @staticmethod
+    def _resolve_overlaps(
+        proposals: dict[int, np.ndarray], warped: dict[int, np.ndarray], frame: _Frame
+    ) -> None:
+        ids = [i for i, m in proposals.items() if m.any()]
+        if len(ids) < 2:
+            return
+        stack = np.stack([proposals[i] for i in ids])
+        overlap = stack.sum(axis=0) > 1
+        if not overlap.any():
+            return
+        prio = stack.astype(np.float32) * (1.0 + 2.0 * np.stack([warped[i] for i in ids]))
+        if frame.points is not None:  # nearer object wins ties: it is the one in front
+            z = [np.nanmedian(frame.points[..., 2][proposals[i]]) for i in ids]
+            order = np.argsort(np.nan_to_num(np.asarray(z), nan=np.inf))
+            rank = np.empty(len(ids))
+            rank[order] = np.arange(len(ids))
+            prio += (stack * (0.5 - 0.5 * rank / len(ids))[:, None, None]).astype(np.float32)
+        winner = np.argmax(prio, axis=0)
+        for k, i in enumerate(ids):
+            proposals[i] = proposals[i] & (~overlap | (winner == k))
+
+    def _new_memory(self, m: np.ndarray, frame: _Frame) -> _Memory:
+        cfg = self.config
+        pos, radius = _robust_position(frame.points, m)
+        return _Memory(
+            hist=colour_histogram(frame.index, m, cfg.hist_bins),
+            bg_hist=colour_histogram(frame.index, ~dilate(m, 3), cfg.hist_bins),
+            area=float(np.count_nonzero(m)),
+            position=pos,
+            radius_m=radius,
+        )
+
+    def _start_track(self, obj_id: int, m: np.ndarray, frame: _Frame) -> None:
+        mem = self._new_memory(m, frame)
+        self._tracks[obj_id] = _Track(
+            id=obj_id,
+            mask=m,
+            memory=mem,
+            lost=not m.any(),
+            score=1.0 if m.any() else 0.0,
+            position=mem.position,
+        )
+
+    def _update_track(self, t: _Track, m: np.ndarray, warped: np.ndarray, frame: _Frame) -> None:
+        cfg = self.config
+        mem = t.memory
+        area = float(np.count_nonzero(m))
+        lost = area < max(cfg.lost_area_ratio * mem.area, _MIN_AREA_PX)
+        sim, pos = 0.0, None
+        if not lost:
+            hist = colour_histogram(frame.index, m, cfg.hist_bins)
+            sim = similarity(hist, mem.hist)
+            pos, radius = _robust_position(frame.points, m)
+            lost = sim < cfg.lost_min_similarity
+            if pos is not None and t.position is not None:
+                lost |= float(np.linalg.norm(pos - t.position)) > cfg.max_jump_m
+        if lost:
+            self._mark_lost(t, frame.gray.shape)
+            return
+        ratio = min(area / mem.area, mem.area / area)
+        t.mask, t.lost, t.frames_lost = m, False, 0
+        t.score = float(np.clip(sim * np.sqrt(ratio), 0.0, 1.0))
+        t.quality = _iou(m, warped)
+        if pos is not None:
+            t.position = pos
+        # Memory follows confident frames only, so a gradual occlusion cannot rewrite it.
+        if ratio > 0.75 and sim > 0.7:
+            a = cfg.memory_rate
+            mem.hist = (1 - a) * mem.hist + a * hist
+            mem.bg_hist = (1 - a) * mem.bg_hist + a * colour_histogram(
+                frame.index, ~dilate(m, 3), cfg.hist_bins
+            )
+            mem.area = (1 - a) * mem.area + a * area
+            if pos is not None:
+                mem.position = pos
+                mem.radius_m = (1 - a) * mem.radius_m + a * radius if mem.radius_m > 0 else radius
+
+    def _mark_lost(self, t: _Track, shape: tuple[int, int]) -> None:
+        t.lost, t.frames_lost = True, 1
+        t.mask = np.zeros(shape, bool)
+        t.score, t.quality = 0.0, float("nan")
+
+    def _reidentify(self, t: _Track, frame: _Frame) -> None:
+        cfg = self.config
+        mem = t.memory
+        prob = back_project(frame.index, ratio_table(mem.hist, mem.bg_hist))
+        prob = cv2.blur(prob, (5, 5))  # per-pixel colour votes are noisy; vote over a neighbourhood
+        cand = (prob > cfg.reid_threshold) & ~frame.claimed
+        with np.errstate(invalid="ignore"):
+            if frame.height is not None:
+                cand &= ~(frame.height < cfg.plane_min_height_m)  # on/below the table (NaN kept)
+            ref = mem.position if mem.position is not None else t.position
+            if frame.points is not None and ref is not None:
+                gate = cfg.reid_gate_m + cfg.reid_gate_growth_m * t.frames_lost
+                cand &= ~(np.linalg.norm(frame.points - ref, axis=-1) > gate)
+        cand = cv2.morphologyEx(cand.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+        _, lab, stats, _ = cv2.connectedComponentsWithStats(cand, connectivity=8)
+        areas = stats[1:, cv2.CC_STAT_AREA]
+        ok = np.flatnonzero(
+            (areas >= cfg.reid_min_area_frac * mem.area) & (areas <= cfg.reid_max_area_frac * mem.area)
+        )
+        best, best_sim = None, cfg.reid_min_similarity
+        for k in ok[np.argsort(-areas[ok])][:8] + 1:  # a handful of components, not pixels
+            comp = lab == k
+            sim = similarity(colour_histogram(frame.index, comp, cfg.hist_bins), mem.hist)
+            if sim > best_sim:
+                best, best_sim = comp, sim
+        if best is None:
+            return
+        m = refine_mask(
+            frame.image,
+            best,
+            core_px=self._core_px(best),
+            band_px=self._band_px(best),
+            iterations=cfg.init_iterations,
+            sure_bg=frame.claimed,
+        )
+        area = float(np.count_nonzero(m))
+        if area < cfg.reid_min_area_frac * mem.area:
+            return
+        sim = similarity(colour_histogram(frame.index, m, cfg.hist_bins), mem.hist)
+        if sim < cfg.reid_min_similarity:
+            return
+        ratio = min(area / mem.area, mem.area / area)
+        t.mask, t.lost, t.frames_lost = m, False, 0
+        t.score = float(np.clip(sim * np.sqrt(ratio), 0.0, 1.0))
+        t.quality = _iou(m, best)
+        pos, _ = _robust_position(frame.points, m)
+        t.position = pos if pos is not None else t.position
+        frame.claimed |= m
+
+    # ---- output -----------------------------------------------------------------------------------
+    def _output(self, W: int, H: int, s: float) -> TrackOutput:
+        ids = sorted(self._tracks)
+        if not ids:
+            return TrackOutput.empty(H, W)
+        masks = np.zeros((len(ids), H, W), bool)
+        for k, i in enumerate(ids):
+            m = self._tracks[i].mask
+            if not m.any():
+                continue
+            if s == 1.0:
+                masks[k] = m
+            else:  # smooth upsampling: threshold a linearly interpolated mask, not nearest blocks
+                up = cv2.resize(m.astype(np.uint8) * 255, (W, H), interpolation=cv2.INTER_LINEAR)
+                masks[k] = up > 127
+        tr = [self._tracks[i] for i in ids]
+        return TrackOutput(
+            ids=np.asarray(ids, np.int64),
+            masks=masks,
+            scores=np.asarray([t.score for t in tr], np.float64),
+            ious=np.asarray([t.quality for t in tr], np.float64),
+            present=np.asarray([not t.lost for t in tr], bool),
+        )

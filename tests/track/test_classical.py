@@ -1,0 +1,234 @@
+"""ClassicalTracker: protocol behaviour on small numpy scenes, accuracy and re-identification on the
+synthetic scenarios (SGBM depth, realism on). Full-length figures: benchmarks/classical_scenes.py."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from stereotrack.eval import iou
+from stereotrack.track.base import TRACKERS, Tracker, TrackOutput
+from stereotrack.track.classical import ClassicalTracker, ClassicalTrackerConfig
+
+
+# ---- small numpy scenes -------------------------------------------------------------------------------
+def _texture(rng: np.random.Generator, h: int, w: int, base: tuple[int, int, int], amp: float) -> np.ndarray:
+    import cv2
+
+    noise = cv2.GaussianBlur(rng.normal(0, 1, (h, w, 3)).astype(np.float32), (0, 0), 2.0)
+    img = np.asarray(base, np.float32) + amp * noise / (noise.std() + 1e-6)
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def _disc_scene(
+    frames: int = 8,
+    size: tuple[int, int] = (320, 240),
+    radius: int = 30,
+    start: tuple[int, int] = (100, 120),
+    velocity: tuple[int, int] = (6, 0),
+    seed: int = 0,
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """A textured red disc sliding over a textured grey-green table: (images, GT masks)."""
+    rng = np.random.default_rng(seed)
+    w, h = size
+    bg = _texture(rng, h, w, (90, 110, 90), 18)
+    fg = _texture(rng, h, w, (200, 50, 40), 18)
+    yy, xx = np.mgrid[0:h, 0:w]
+    images, masks = [], []
+    for k in range(frames):
+        cx, cy = start[0] + velocity[0] * k, start[1] + velocity[1] * k
+        m = (xx - cx) ** 2 + (yy - cy) ** 2 <= radius**2
+        img = bg.copy()
+        img[m] = np.roll(fg, (velocity[1] * k, velocity[0] * k), axis=(0, 1))[m]  # texture moves with it
+        images.append(img)
+        masks.append(m)
+    return images, masks
+
+
+def _box(m: np.ndarray, pad: int = 3) -> np.ndarray:
+    ys, xs = np.nonzero(m)
+    return np.array([xs.min() - pad, ys.min() - pad, xs.max() + pad, ys.max() + pad], float)
+
+
+def test_registered_and_satisfies_protocol() -> None:
+    assert TRACKERS["classical"] is ClassicalTracker
+    assert isinstance(ClassicalTracker(), Tracker)
+
+
+def test_box_prompt_tracks_moving_disc_without_depth() -> None:
+    images, masks = _disc_scene()
+    tr = ClassicalTracker()
+    tr.add_object(7, box=_box(masks[0]))
+    assert tr.object_ids == [7]
+    ious = []
+    for img, gt in zip(images, masks, strict=True):
+        out = tr.step(img)
+        assert isinstance(out, TrackOutput)
+        assert out.ids.tolist() == [7] and out.masks.shape == (1, *gt.shape) and out.masks.dtype == bool
+        assert out.present.tolist() == [True]
+        assert 0.0 <= out.scores[0] <= 1.0
+        ious.append(iou(out.masks[0], gt))
+    assert min(ious) > 0.85, ious
+
+
+def test_points_prompt_segments_the_object() -> None:
+    images, masks = _disc_scene(frames=1)
+    tr = ClassicalTracker()
+    tr.add_object(1, points=np.array([[100, 120], [110, 112], [20, 20]]), labels=np.array([1, 1, 0]))
+    out = tr.step(images[0])
+    assert iou(out.masks[0], masks[0]) > 0.85
+
+
+def test_mask_prompt_is_used_as_given_and_reprompt_corrects() -> None:
+    images, masks = _disc_scene(frames=3)
+    tr = ClassicalTracker()
+    tr.add_object(1, mask=masks[0])
+    out = tr.step(images[0])
+    assert np.array_equal(out.masks[0], masks[0])
+    # A wrong box puts the object on the table; re-prompting the same id re-anchors it.
+    tr.add_object(1, box=np.array([240, 10, 300, 60]))
+    wrong = tr.step(images[1])
+    assert iou(wrong.masks[0], masks[1]) < 0.1
+    tr.add_object(1, mask=masks[2])
+    fixed = tr.step(images[2])
+    assert fixed.ids.tolist() == [1] and iou(fixed.masks[0], masks[2]) == 1.0
+
+
+def test_high_resolution_input_is_processed_downscaled_and_returned_full_size() -> None:
+    images, masks = _disc_scene(frames=4, size=(1280, 960), radius=120, start=(400, 480), velocity=(20, 0))
+    tr = ClassicalTracker(config=ClassicalTrackerConfig(work_long_side=320))
+    tr.add_object(1, box=_box(masks[0], pad=10))
+    for img, gt in zip(images, masks, strict=True):
+        out = tr.step(img)
+        assert out.masks.shape == (1, 960, 1280)
+        assert iou(out.masks[0], gt) > 0.85
+
+
+def test_two_objects_never_share_pixels() -> None:
+    # Two discs of the same colour touching: the tracker must split, not double-count, the pixels.
+    a_imgs, a_masks = _disc_scene(frames=5, start=(120, 120), velocity=(3, 0))
+    b_imgs, b_masks = _disc_scene(frames=5, start=(182, 120), velocity=(-3, 0), seed=1)
+    images = [np.where(bm[..., None], bi, ai) for ai, bi, bm in zip(a_imgs, b_imgs, b_masks, strict=True)]
+    tr = ClassicalTracker()
+    tr.add_object(1, box=_box(a_masks[0]))
+    tr.add_object(2, box=_box(b_masks[0]))
+    for img in images:
+        out = tr.step(img)
+        assert not (out.masks[0] & out.masks[1]).any()
+        assert out.masks[0].any() and out.masks[1].any()
+
+
+def test_lost_object_reports_absent_and_comes_back() -> None:
+    images, masks = _disc_scene(frames=10, velocity=(0, 0))
+    bg = _disc_scene(frames=1, radius=0)[0][0]
+    hidden = {4, 5, 6}
+    images = [bg if k in hidden else img for k, img in enumerate(images)]
+    tr = ClassicalTracker()
+    tr.add_object(3, box=_box(masks[0]))
+    for k, img in enumerate(images):
+        out = tr.step(img)
+        if k in hidden:
+            assert out.present.tolist() == [False] and not out.masks[0].any(), k
+        else:
+            assert out.present.tolist() == [True], k
+            assert iou(out.masks[0], masks[k]) > 0.85, k
+
+
+def test_prompt_errors_name_the_problem() -> None:
+    tr = ClassicalTracker()
+    tr.add_object(1, box=np.array([400, 10, 500, 60]))
+    with pytest.raises(
+        ValueError, match=r"box \[400\.0, 10\.0, 500\.0, 60\.0\] lies outside the 320x240 image"
+    ):
+        tr.step(np.zeros((240, 320, 3), np.uint8))
+    with pytest.raises(ValueError, match="exactly one of"):
+        tr.add_object(2, box=np.array([0, 0, 5, 5]), mask=np.ones((4, 4), bool))
+    with pytest.raises(ValueError, match="x1 > x0"):
+        tr.add_object(2, box=np.array([10, 10, 5, 20]))
+    with pytest.raises(ValueError, match="foreground"):
+        tr.add_object(2, points=np.array([[3, 3]]), labels=np.array([0]))
+    with pytest.raises(KeyError, match="unknown id"):
+        tr.remove_object(99)
+
+
+def test_remove_and_reset() -> None:
+    images, masks = _disc_scene(frames=2)
+    tr = ClassicalTracker()
+    tr.add_object(1, box=_box(masks[0]))
+    tr.add_object(2, box=np.array([10, 10, 60, 60]))
+    assert len(tr.step(images[0])) == 2
+    tr.remove_object(2)
+    assert tr.step(images[1]).ids.tolist() == [1]
+    tr.reset()
+    assert tr.object_ids == []
+    out = tr.step(images[1])
+    assert len(out) == 0 and out.masks.shape == (0, 240, 320)
+
+
+# ---- synthetic scenarios ------------------------------------------------------------------------------
+def _render(name: str, frames: int, resolution: tuple[int, int]):
+    synthetic = pytest.importorskip("stereotrack.sources.synthetic")
+    from stereotrack.depth import SGBMDepth
+
+    os.environ.setdefault(synthetic.RENDERER_ENV, "tiny")
+    with synthetic.SyntheticSource.from_spec(name, frames=frames, resolution=resolution) as src:
+        sgbm = SGBMDepth(src.camera)
+        seq = [(f.left, sgbm.depth(f.left, f.right), f.gt.masks) for f in src]
+        return src.camera, seq
+
+
+def _gt_box(m: np.ndarray, pad: float = 0.05) -> np.ndarray:
+    ys, xs = np.nonzero(m)
+    dx, dy = pad * (np.ptp(xs) + 1), pad * (np.ptp(ys) + 1)
+    return np.array([xs.min() - dx, ys.min() - dy, xs.max() + dx, ys.max() + dy])
+
+
+def _mean_iou(name: str, frames: int, resolution: tuple[int, int]) -> float:
+    camera, seq = _render(name, frames, resolution)
+    tr = ClassicalTracker(camera)
+    ids = [int(i) for i in np.unique(seq[0][2]) if i]
+    for i in ids:
+        tr.add_object(i, box=_gt_box(seq[0][2] == i))
+    per_obj: dict[int, list[float]] = {i: [] for i in ids}
+    for left, depth, gt in seq:
+        out = tr.step(left, depth)
+        assert not (out.masks.sum(axis=0) > 1).any(), "objects share pixels"
+        for r, i in enumerate(out.ids.tolist()):
+            g = gt == i
+            if g.any() or out.masks[r].any():
+                per_obj[i].append(iou(out.masks[r], g))
+    return float(np.mean([np.mean(v) for v in per_obj.values()]))
+
+
+@pytest.mark.slow
+def test_apple_gt_boxes_mean_iou() -> None:
+    # Fewer frames than the benchmark's 30 means faster camera motion: a harder version of the claim.
+    assert _mean_iou("apple", frames=10, resolution=(640, 360)) >= 0.85
+
+
+@pytest.mark.slow
+def test_fruit_1_gt_boxes_mean_iou() -> None:
+    assert _mean_iou("fruit-1", frames=10, resolution=(640, 360)) >= 0.75
+
+
+@pytest.mark.slow
+def test_occlusion_apple_is_refound_with_its_id() -> None:
+    camera, seq = _render("occlusion", frames=16, resolution=(640, 360))
+    apple = 1
+    tr = ClassicalTracker(camera)
+    for i in [int(v) for v in np.unique(seq[0][2]) if v]:
+        tr.add_object(i, box=_gt_box(seq[0][2] == i))
+    areas = [int((gt == apple).sum()) for _, _, gt in seq]
+    hidden = [k for k, a in enumerate(areas) if a == 0]
+    assert hidden and hidden[-1] < len(seq) - 2, f"scenario changed: apple areas {areas}"
+    refound = []
+    for k, (left, depth, gt) in enumerate(seq):
+        out = tr.step(left, depth)
+        r = out.ids.tolist().index(apple)
+        if areas[k] == 0:
+            assert not out.present[r] and not out.masks[r].any(), f"frame {k}: hallucinated a hidden apple"
+        elif k > hidden[-1] and areas[k] > 0.5 * areas[0]:
+            refound.append(bool(out.present[r]) and iou(out.masks[r], gt == apple) > 0.7)
+    assert refound and all(refound[-2:]), refound
