@@ -40,18 +40,38 @@ def register_source(name: str) -> Callable[[Callable[..., Source]], Callable[...
 # Scheme -> "module:factory"; imported only when used so optional SDKs stay optional.
 _LAZY_SOURCES = {
     "synth": "stereotrack.sources.synthetic:SyntheticSource.from_spec",
+    "zed": "stereotrack.sources.zed:open_zed",  # zed: (first camera), zed:SERIAL, zed:FILE.svo2
+    "realsense": "stereotrack.sources.realsense:open_realsense",  # realsense:, realsense:SERIAL, realsense:FILE.db3
+    "uvc": "stereotrack.sources.stereo_video:open_stereo_video",  # uvc:0, uvc:/dev/video0, uvc:0,1 (+ calib=)
+    "video": "stereotrack.sources.stereo_video:open_stereo_video",  # video:FILE or video:LEFT,RIGHT (+ calib=)
+}
+# Recorded files by suffix -> scheme (a bare path with one of these suffixes needs no scheme).
+_FILE_SUFFIXES = {
+    ".svo": "zed",
+    ".svo2": "zed",
+    ".bag": "realsense",
+    ".db3": "realsense",
+    **{s: "video" for s in (".mp4", ".avi", ".mkv", ".mov", ".webm", ".m4v")},
 }
 
 
 def open_source(spec: str, **options: object) -> Source:
     """Open a source from a CLI-style spec: a recording folder, or ``scheme:argument``.
 
-    Examples: ``runs/rec1`` (recording folder), ``synth:fruit-1`` (synthetic scenario).
+    Examples: ``runs/rec1`` (recording folder), ``synth:fruit-1`` (synthetic scenario), ``zed:`` /
+    ``zed:12345678`` / ``cap.svo2`` (ZED SDK), ``realsense:`` / ``rec.db3`` / ``rec.bag`` (RealSense),
+    ``uvc:0`` + ``calib=SN123.conf`` (side-by-side UVC device), ``video.mkv`` + ``calib=stereo.yaml``
+    (side-by-side video), ``left.mp4,right.mp4`` + ``calib=...`` (two files).
     """
     import importlib
     from pathlib import Path
 
     scheme, sep, arg = spec.partition(":")
+    if not (sep and (scheme in SOURCES or scheme in _LAZY_SOURCES)):
+        # "left.mp4,right.mp4" is a pair of files; the suffix of the first one picks the backend.
+        suffix = Path(spec.split(",", 1)[0]).suffix.lower()
+        if suffix in _FILE_SUFFIXES and not Path(spec).is_dir():
+            scheme, sep, arg = _FILE_SUFFIXES[suffix], ":", spec
     if sep and (scheme in SOURCES or scheme in _LAZY_SOURCES):
         if scheme not in SOURCES:
             module, _, attr = _LAZY_SOURCES[scheme].partition(":")

@@ -1,0 +1,327 @@
+"""ZED cameras through the Stereolabs SDK (``pyzed.sl``): live by serial number, SVO/SVO2 playback.
+
+``pyzed`` ships with the ZED SDK installer (https://www.stereolabs.com/developers/release), which
+needs CUDA; it is not on PyPI. Without the SDK, read the camera as a UVC device with its factory
+calibration instead: ``uvc:0`` + ``calib=SN<serial>.conf`` (see stereo_video.py).
+
+Frames carry the rectified left/right images the SDK produces, the SDK's depth in metres (NaN where
+unknown: the SDK marks occlusions NaN and out-of-range pixels +-inf) and the SDK's rectified intrinsics.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+
+from stereotrack.camera import StereoCamera
+from stereotrack.frame import StereoFrame
+from stereotrack.sources.live import CorruptFrame, LiveConfig, LiveSource, NoFrameYet
+
+log = logging.getLogger(__name__)
+
+RESOLUTIONS = {
+    "2k": "HD2K",
+    "hd2k": "HD2K",
+    "1080p": "HD1080",
+    "hd1080": "HD1080",
+    "1200p": "HD1200",
+    "hd1200": "HD1200",
+    "720p": "HD720",
+    "hd720": "HD720",
+    "600p": "SVGA",
+    "svga": "SVGA",
+    "vga": "VGA",
+    "376p": "VGA",
+}
+DEPTH_MODES = ("NEURAL", "NEURAL_PLUS", "NEURAL_LIGHT", "ULTRA", "QUALITY", "PERFORMANCE", "NONE")
+
+
+def require_pyzed() -> ModuleType:
+    """Import ``pyzed.sl`` or explain where it comes from."""
+    try:
+        import pyzed.sl as sl
+    except ImportError as err:
+        raise ImportError(
+            "the ZED SDK backend needs pyzed, which comes with the Stereolabs ZED SDK installer (CUDA), not "
+            "PyPI: install the SDK from https://www.stereolabs.com/developers/release, then run its "
+            "get_python_api.py in this environment. Without the SDK, read the ZED as a UVC camera: "
+            "--source uvc:0 --calib SN<serial>.conf"
+        ) from err
+    return sl
+
+
+@dataclass(frozen=True)
+class ZedConfig:
+    """How to open a ZED camera or SVO file."""
+
+    serial: int | None = None
+    """Live camera serial number; None opens the first camera found."""
+    svo: str | None = None
+    """SVO/SVO2 file to play back instead of a live camera."""
+    resolution: str = "720p"
+    """Live capture mode: 2K, 1080p, 1200p (ZED X), 720p, 600p (ZED X), VGA; SVOs keep their own."""
+    fps: int = 30
+    """Live frame rate (the SDK picks the nearest supported)."""
+    depth_mode: str = "NEURAL"
+    """SDK depth: NEURAL (default), NEURAL_PLUS, NEURAL_LIGHT, ULTRA, QUALITY, PERFORMANCE, or NONE (no depth)."""
+    depth_min_m: float = 0.15
+    """Nearest depth the SDK reports, metres."""
+    depth_max_m: float = 5.0
+    """Farthest depth the SDK reports, metres."""
+    svo_real_time: bool = False
+    """SVO playback at recorded speed (dropping frames) instead of every frame as fast as possible."""
+    live: LiveConfig = field(default_factory=LiveConfig)
+    """Live cameras: reconnection and drop behaviour."""
+
+
+def _enum(ns: object, name: str, what: str, choices: object) -> object:
+    try:
+        return getattr(ns, name)
+    except AttributeError:
+        raise ValueError(f"ZED {what} {name!r} is not known to this SDK; choose from {choices}") from None
+
+
+class _ZedCamera:
+    """One ``sl.Camera`` and its reusable buffers; shared by the live grabber and SVO playback."""
+
+    def __init__(self, config: ZedConfig) -> None:
+        self.sl = require_pyzed()
+        self.config = config
+        self.zed: object | None = None
+        self.camera: StereoCamera
+        self.index = 0
+        self.with_depth = config.depth_mode.upper() != "NONE"
+
+    def open(self) -> None:
+        sl, cfg = self.sl, self.config
+        init = sl.InitParameters()
+        init.coordinate_units = sl.UNIT.METER
+        init.depth_mode = _enum(sl.DEPTH_MODE, cfg.depth_mode.upper(), "depth mode", DEPTH_MODES)
+        init.depth_minimum_distance = cfg.depth_min_m
+        init.depth_maximum_distance = cfg.depth_max_m
+        if cfg.svo is not None:
+            path = Path(cfg.svo)
+            if not path.is_file():
+                raise FileNotFoundError(f"SVO file not found: {path}")
+            init.set_from_svo_file(str(path))
+            init.svo_real_time_mode = cfg.svo_real_time
+            what = f"SVO {path}"
+        else:
+            res = RESOLUTIONS.get(cfg.resolution.lower().replace(" ", ""))
+            if res is None:
+                raise ValueError(
+                    f"ZED resolution {cfg.resolution!r} unknown; choose from {sorted(set(RESOLUTIONS))}"
+                )
+            init.camera_resolution = _enum(sl.RESOLUTION, res, "resolution", sorted(RESOLUTIONS))
+            init.camera_fps = int(cfg.fps)
+            if cfg.serial is not None:
+                init.set_from_serial_number(int(cfg.serial))
+            what = f"ZED camera {cfg.serial if cfg.serial is not None else '(first found)'}"
+        zed = sl.Camera()
+        err = zed.open(init)
+        if err != sl.ERROR_CODE.SUCCESS:
+            hint = (
+                "check the serial (ZED_Explorer --all lists cameras) and the USB 3 cable"
+                if cfg.svo is None
+                else "is it a complete SVO/SVO2 recording?"
+            )
+            raise OSError(f"cannot open {what}: {err}; {hint}")
+        self.zed = zed
+        self.runtime = sl.RuntimeParameters()
+        self._left, self._right, self._depth = sl.Mat(), sl.Mat(), sl.Mat()
+        self.camera = self._read_camera()
+
+    def _read_camera(self) -> StereoCamera:
+        info = self.zed.get_camera_information()  # type: ignore[union-attr]
+        conf = getattr(info, "camera_configuration", info)  # SDK >= 4 nests it; 3.x did not
+        calib = conf.calibration_parameters
+        left = calib.left_cam
+        res = conf.resolution
+        # In coordinate_units (metres, set in open); the accessor moved between SDK versions.
+        if hasattr(calib, "get_camera_baseline"):
+            baseline = float(calib.get_camera_baseline())
+        elif hasattr(calib, "stereo_transform"):
+            baseline = abs(float(calib.stereo_transform.get_translation().get()[0]))
+        else:  # SDK 3.x
+            baseline = abs(float(calib.T[0]))
+        right = calib.right_cam
+        return StereoCamera(
+            fx=float(left.fx),
+            fy=float(left.fy),
+            cx=float(left.cx),
+            cy=float(left.cy),
+            baseline_m=baseline,
+            width=int(res.width),
+            height=int(res.height),
+            doffs=float(right.cx) - float(left.cx),
+        )
+
+    @property
+    def svo_frames(self) -> int:
+        return int(self.zed.get_svo_number_of_frames()) if self.zed is not None else 0  # type: ignore[attr-defined]
+
+    def grab(self) -> StereoFrame | None:
+        """The next frame; None at the end of an SVO; CorruptFrame / OSError on failures."""
+        sl, zed = self.sl, self.zed
+        if zed is None:
+            raise OSError("ZED camera is closed")
+        err = zed.grab(self.runtime)  # type: ignore[attr-defined]
+        if err != sl.ERROR_CODE.SUCCESS:
+            name = _code_name(sl, err)
+            if name == "END_OF_SVOFILE_REACHED":
+                return None
+            if name == "CORRUPTED_FRAME":
+                self.index += 1
+                raise CorruptFrame(name)
+            if name in ("CAMERA_REBOOTING", "NOT_A_NEW_FRAME") or "TIMEOUT" in name:
+                raise NoFrameYet(name)
+            raise OSError(f"ZED grab failed: {name}")
+        zed.retrieve_image(self._left, sl.VIEW.LEFT)  # type: ignore[attr-defined]
+        zed.retrieve_image(self._right, sl.VIEW.RIGHT)  # type: ignore[attr-defined]
+        depth = None
+        if self.with_depth:
+            zed.retrieve_measure(self._depth, sl.MEASURE.DEPTH)  # type: ignore[attr-defined]
+            depth = np.array(self._depth.get_data(), dtype=np.float32, copy=True)
+            depth[~np.isfinite(depth) | (depth <= 0)] = np.nan
+        ts = zed.get_timestamp(sl.TIME_REFERENCE.IMAGE).get_nanoseconds() * 1e-9  # type: ignore[attr-defined]
+        index = int(zed.get_svo_position()) if self.config.svo is not None else self.index  # type: ignore[attr-defined]
+        self.index += 1
+        try:
+            return StereoFrame(
+                left=_bgra_to_rgb(self._left.get_data()),
+                right=_bgra_to_rgb(self._right.get_data()),
+                camera=self.camera,
+                index=index,
+                timestamp=float(ts),
+                depth=depth,
+            )
+        except ValueError as err:  # wrong size / dtype from the SDK
+            raise CorruptFrame(str(err)) from err
+
+    def close(self) -> None:
+        if self.zed is not None:
+            self.zed.close()  # type: ignore[attr-defined]
+            self.zed = None
+
+
+def _code_name(sl: ModuleType, err: object) -> str:
+    """Name of an sl.ERROR_CODE (compared by identity first: str() formats differ across SDK versions)."""
+    for name in ("END_OF_SVOFILE_REACHED", "CORRUPTED_FRAME", "CAMERA_REBOOTING", "NOT_A_NEW_FRAME"):
+        if err == getattr(sl.ERROR_CODE, name, object()):
+            return name
+    return str(getattr(err, "name", err))
+
+
+def _bgra_to_rgb(img: np.ndarray) -> np.ndarray:
+    img = np.asarray(img)
+    if img.ndim != 3 or img.shape[2] not in (3, 4):
+        raise ValueError(f"ZED image has shape {img.shape}, expected (H, W, 4) BGRA")
+    return np.ascontiguousarray(img[..., 2::-1], dtype=np.uint8)
+
+
+class _ZedGrabber:
+    """Live Grabber: a grab that returns None (no SVO end for cameras) means the camera went away."""
+
+    def __init__(self, cam: _ZedCamera) -> None:
+        self.cam = cam
+        self.camera: StereoCamera
+
+    def open(self) -> None:
+        self.cam.open()
+        self.camera = self.cam.camera
+
+    def grab(self) -> StereoFrame:
+        frame = self.cam.grab()
+        if frame is None:
+            raise OSError("ZED stream ended")
+        return frame
+
+    def close(self) -> None:
+        self.cam.close()
+
+
+class ZedSource:
+    """StereoFrames from a ZED camera (live, newest frame only) or an SVO/SVO2 file (every frame)."""
+
+    def __init__(self, config: ZedConfig | None = None) -> None:
+        self.config = cfg = config or ZedConfig()
+        self.is_live = cfg.svo is None
+        self._cam = _ZedCamera(cfg)
+        self._live: LiveSource | None = None
+        self.frames_read = 0
+        self.corrupt = 0
+        self.stop_reason: str | None = None
+        if self.is_live:
+            self._live = LiveSource(_ZedGrabber(self._cam), cfg.live, name=f"zed:{cfg.serial or ''}")
+        else:
+            self._cam.open()
+        self.camera: StereoCamera = self._cam.camera
+
+    @property
+    def stats(self) -> object:
+        if self._live is not None:
+            return self._live.stats
+        return {"frames": self.frames_read, "corrupt": self.corrupt, "stop_reason": self.stop_reason}
+
+    def __len__(self) -> int:
+        if self.is_live:
+            raise TypeError("a live ZED camera has no length")
+        return self._cam.svo_frames
+
+    def __iter__(self) -> Iterator[StereoFrame]:
+        if self._live is not None:
+            yield from self._live
+            return
+        while True:
+            try:
+                frame = self._cam.grab()
+            except CorruptFrame as err:
+                self.corrupt += 1
+                log.warning("%s: corrupt frame skipped (%s)", self.config.svo, err)
+                continue
+            except (OSError, NoFrameYet) as err:
+                self.stop_reason = f"SVO read failed after {self.frames_read} frames: {err}"
+                log.warning("%s: %s", self.config.svo, self.stop_reason)
+                return
+            if frame is None:
+                self.stop_reason = "end of file"
+                return
+            self.frames_read += 1
+            yield frame
+
+    def close(self) -> None:
+        if self._live is not None:
+            self._live.close()
+        self._cam.close()
+
+    def __enter__(self) -> ZedSource:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def open_zed(arg: str = "", **options: object) -> ZedSource:
+    """``open_source`` factory: '' (first camera), a serial number, or an .svo/.svo2 path.
+
+    Options are ZedConfig fields (resolution='1080p', fps=30, depth_mode='ULTRA', ...).
+    """
+    arg = str(arg).strip()
+    fields = dict(options)
+    if arg.lower().endswith((".svo", ".svo2")):
+        fields["svo"] = arg
+    elif arg:
+        if not arg.isdigit():
+            raise ValueError(f"zed:{arg}: expected a serial number (digits) or an .svo/.svo2 file")
+        fields["serial"] = int(arg)
+    unknown = sorted(set(fields) - set(ZedConfig.__dataclass_fields__))
+    if unknown:
+        raise TypeError(
+            f"zed source: unknown option(s) {unknown}; known: {sorted(ZedConfig.__dataclass_fields__)}"
+        )
+    return ZedSource(ZedConfig(**fields))  # type: ignore[arg-type]
