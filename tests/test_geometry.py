@@ -132,3 +132,24 @@ def test_mask_indices_conventions() -> None:
         mask_indices(inst[:3], (4, 5))
     with pytest.raises(ValueError, match="bool"):
         mask_indices(stack.astype(np.uint8), (4, 5))
+
+
+def test_fruit1_apple_centroids_from_sgbm_within_5mm() -> None:
+    """Issue 5's claim: centroid from SGBM depth + GT mask within 5 mm of the centroid from GT depth + GT
+    mask, for each apple of ``fruit-1`` at 640x360, median over frames (camera ~0.85 m -> ~0.25 m)."""
+    synthetic = pytest.importorskip("stereotrack.sources.synthetic.source")
+    depth_mod = pytest.importorskip("stereotrack.depth")
+    errors: dict[int, list[float]] = {}
+    with synthetic.SyntheticSource.from_spec("fruit-1", frames=6, resolution=(640, 360)) as src:
+        sgbm = depth_mod.SGBMDepth(src.camera)
+        apples = [k for k, v in src.labels.items() if v == "apple"]
+        assert len(apples) == 3
+        for f in src:
+            masks = f.gt.masks[None] == np.array(apples)[:, None, None]
+            ref = objects_3d(f.gt.depth, masks, f.camera).centroids_m
+            got = objects_3d(sgbm.depth(f.left, f.right), masks, f.camera).centroids_m
+            for k, e in zip(apples, np.linalg.norm(got - ref, axis=1), strict=True):
+                errors.setdefault(k, []).append(float(e))
+    medians = {k: float(np.median(v)) for k, v in errors.items()}
+    assert all(len(v) == 6 and np.isfinite(v).all() for v in errors.values())
+    assert max(medians.values()) <= 0.005, medians

@@ -80,7 +80,7 @@ def test_auto_never_changes_valid_pixels_and_is_not_worse_than_raw(outliers: flo
     """Per object: measured pixels come back bit-identical; with realistic stereo noise (0.25 px plus 3%
     mismatches) the whole refined mask is no worse than the raw valid pixels; on the flat object also
     with Gaussian noise alone. (A quadric's ~2 mm model error on the apple exceeds 0.25 px Gaussian noise
-    at 0.45 m, so that case is reported, not asserted, in benchmarks/refine_scenes.py's sibling table.)"""
+    at 0.45 m, so that case is reported, not asserted: table 0 of benchmarks/refine_scenes.py.)"""
     book_gt, book_m = planar_patch(
         CAM, (0.02, -0.01, 0.5), (0.2, 0.15), rotation_xy(np.deg2rad(30), np.deg2rad(20))
     )

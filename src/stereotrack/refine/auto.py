@@ -5,20 +5,19 @@ from __future__ import annotations
 import numpy as np
 
 from stereotrack.refine.base import Fit, ObjectBatch, RefineConfig, register
-from stereotrack.refine.fits import fit_surface, outliers, too_few
+from stereotrack.refine.fits import fit_surfaces, outliers, too_few
 
 
 def _coverage(batch: ObjectBatch) -> np.ndarray:
-    """(N,) min over the two image axes of std(valid pixel coords) / std(mask pixel coords)."""
-    out = np.zeros(len(batch))
-    w = batch.camera.width
-    for i, (valid, mask) in enumerate(zip(batch.fit_pix, batch.mask_pix, strict=True)):
-        if len(valid) < 2:
-            continue
-        vv, vu = np.divmod(valid, w)
-        mv, mu = np.divmod(mask[(np.arange(4096) * len(mask)) // 4096] if len(mask) > 4096 else mask, w)
-        out[i] = min(vu.std() / max(mu.std(), 1e-9), vv.std() / max(mv.std(), 1e-9))
-    return out
+    """(N,) min over the two image axes of std(valid pixel coords) / std(mask pixel coords): the
+    coordinates are normalised to unit std over the mask, so this is the fit points' own std."""
+    s, t, real, _ = batch.fit_data()
+    n = np.maximum(real.sum(axis=1), 1)
+    out = []
+    for c in (s, t):
+        m = np.where(real, c, 0.0).sum(axis=1) / n
+        out.append(np.sqrt(np.where(real, (c - m[:, None]) ** 2, 0.0).sum(axis=1) / n))
+    return np.minimum(*out)
 
 
 @register("auto")
@@ -26,12 +25,12 @@ def refine_auto(batch: ObjectBatch, cfg: RefineConfig) -> Fit:
     """Fit a robust plane and a robust quadric (both in inverse depth, all objects batched) and keep,
     per object, the quadric only when it explains the valid pixels clearly better (robust residual below
     ``quadric_gain`` x the plane's), there are ``min_points_quadric`` valid pixels and they cover the mask
-    (``min_coverage``); otherwise the plane. Objects with fewer than ``min_points`` valid pixels or a
-    degenerate layout are skipped. Only holes are filled unless ``replace_outliers``.
+    (``min_coverage``); otherwise the plane. Objects with fewer than ``min_points`` valid pixels, a
+    degenerate layout, or a residual above ``max_residual_m`` are skipped (their report keeps the
+    residual). Only holes are filled unless ``replace_outliers``.
     """
     skipped = too_few(batch, cfg)
-    plane = fit_surface(batch, cfg, "plane")
-    quad = fit_surface(batch, cfg, "quadric")
+    plane, quad = fit_surfaces(batch, cfg, ("plane", "quadric"))  # one batched IRLS for both
     cover = _coverage(batch)
     use_quad = (
         ~quad.degenerate
@@ -42,6 +41,14 @@ def refine_auto(batch: ObjectBatch, cfg: RefineConfig) -> Fit:
     for i in range(len(batch)):
         if skipped[i] is None and plane.degenerate[i] and not use_quad[i]:
             skipped[i] = "valid pixels do not determine a plane (degenerate layout)"
+    fitted = np.array([s is None for s in skipped], dtype=bool)
+    chosen = np.where(fitted, np.where(use_quad, quad.residual_m, plane.residual_m), np.nan)
+    for i in range(len(batch)):
+        if skipped[i] is None and cfg.max_residual_m is not None and chosen[i] > cfg.max_residual_m:
+            skipped[i] = (
+                f"fit residual {chosen[i] * 1e3:.1f} mm > max_residual_m={cfg.max_residual_m * 1e3:.1f} mm: "
+                "neither a plane nor a quadric describes this object"
+            )
     ok = np.array([s is None for s in skipped], dtype=bool)
     qrows, prows = np.flatnonzero(ok & use_quad), np.flatnonzero(ok & ~use_quad)
     holes = {**plane.fill_holes(batch, prows, cfg.depth_range_factor),
@@ -54,7 +61,7 @@ def refine_auto(batch: ObjectBatch, cfg: RefineConfig) -> Fit:
     return Fit(
         method=["none" if not ok[i] else ("quadric" if use_quad[i] else "plane") for i in range(len(batch))],
         hole_depth=[holes.get(i) for i in range(len(batch))],
-        residual_m=np.where(ok, np.where(use_quad, quad.residual_m, plane.residual_m), np.nan),
+        residual_m=chosen,
         skipped=skipped,
         replace_pix=rp,
         replace_depth=rz,

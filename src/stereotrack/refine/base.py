@@ -26,19 +26,23 @@ class RefineConfig:
     """``auto`` picks the quadric only when the valid pixels span at least this fraction of the mask's
     spread (std of the pixel coordinates) on both image axes: a quadric extrapolates badly into a
     one-sided hole."""
+    max_residual_m: float | None = 0.01
+    """``auto`` skips an object whose chosen fit leaves a robust residual above this (metres): the surface
+    model does not describe it and a fill would invent depth. On SGBM depth at 640x360 the dark cup's
+    residuals were 10-26 mm (fills 30-47 mm off), apples' and the bottle's <= 8 mm; None disables."""
     replace_outliers: bool = False
     """Also replace valid pixels whose residual exceeds ``outlier_sigma`` robust sigmas (plane, quadric,
     auto). Off by default: refinement then never changes a measured pixel."""
     outlier_sigma: float = 4.0
     """Residual threshold (robust sigmas) for ``replace_outliers``."""
-    irls_iters: int = 6
+    irls_iters: int = 5
     """Iteratively reweighted least-squares iterations (2 Huber, then Tukey biweight)."""
     tukey_c: float = 4.685
     """Tukey biweight cut-off in robust sigmas (95% efficiency under Gaussian noise)."""
-    max_fit_points: int = 2048
+    max_fit_points: int = 1500
     """Valid pixels used for a plane/quadric fit are subsampled (evenly, deterministically) to at most
-    this many: 2048 points pin 3-6 parameters to ~sigma * sqrt(6 / 2048) = 0.05 sigma, and keep a fit
-    under 1 ms. (``thesis`` uses every valid pixel, as the thesis did.)"""
+    this many: 1500 points pin 3-6 parameters to ~sigma * sqrt(6 / 1500) = 0.06 sigma of the stereo
+    noise, and keep the fits ~1 ms. (``thesis`` uses every valid pixel, as the thesis did.)"""
     depth_range_factor: float = 2.0
     """Filled depths must lie within [min/f, max*f] of the object's valid depths; others stay holes."""
     thesis_ransac_threshold_m: float = 0.002
@@ -178,13 +182,14 @@ class ObjectBatch:
         return self._cache["fit"]  # type: ignore[return-value]
 
     def pixel_coords(self, row: int, pix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Normalised coordinates (s, t) of one object's flat pixel indices (no padding)."""
+        """Normalised float32 coordinates (s, t) of one object's flat pixel indices (no padding)."""
         cam = self.camera
         v = pix // cam.width
         u = pix - v * cam.width
         mean, scale = self.coord_mean[row], self.coord_scale[row]
-        s = u * (1.0 / (cam.fx * scale[0])) + (-cam.cx / cam.fx - mean[0]) / scale[0]
-        t = v * (1.0 / (cam.fy * scale[1])) + (-cam.cy / cam.fy - mean[1]) / scale[1]
+        f = np.float32  # hole pixels are many and their depth is float32 anyway: half the memory traffic
+        s = u.astype(f) * f(1.0 / (cam.fx * scale[0])) + f((-cam.cx / cam.fx - mean[0]) / scale[0])
+        t = v.astype(f) * f(1.0 / (cam.fy * scale[1])) + f((-cam.cy / cam.fy - mean[1]) / scale[1])
         return s, t
 
 
@@ -273,8 +278,7 @@ def gather(depth: np.ndarray, masks: np.ndarray, camera: StereoCamera, cfg: Refi
             v = sub // camera.width
             xs, ys = (sub - v * camera.width - camera.cx) / camera.fx, (v - camera.cy) / camera.fy
             mean[i] = xs.mean(), ys.mean()
-            # half range / sqrt(3): the std of a uniform spread, without a second pass over the pixels
-            scale[i] = max(np.ptp(xs) / 3.4641, 1e-6), max(np.ptp(ys) / 3.4641, 1e-6)
+            scale[i] = max(xs.std(), 1e-6), max(ys.std(), 1e-6)  # so mask coordinates have unit std
     return ObjectBatch(ids, depth, camera, mask_pix, valid_pix, hole_pix, fit_pix, mean, scale)
 
 

@@ -84,7 +84,10 @@ def irls(
         aty = np.matmul(at, (w * y)[..., None])[..., 0]
         tr = np.trace(ata, axis1=1, axis2=2)[:, None, None] / k
         if it == 0:
-            ev = np.linalg.eigvalsh(ata / np.maximum(tr, 1e-300))
+            norm = ata / np.maximum(tr, 1e-300)
+            diag = np.einsum("nii->ni", norm)
+            diag[diag == 0] = 1.0  # all-zero columns (a plane inside a quadric batch) are not degeneracy
+            ev = np.linalg.eigvalsh(norm)
             degenerate = ev[:, 0] < 1e-7
         coef = np.linalg.solve(ata + (1e-12 * tr + 1e-300) * eye, aty[..., None])[..., 0]
         if it == iters - 1:
@@ -116,13 +119,16 @@ class SurfaceFit:
     n_fit: np.ndarray  # (N,) valid points used
 
     def depth_at(self, s: np.ndarray, t: np.ndarray, rows: np.ndarray, factor: float) -> np.ndarray:
-        """(R, M) depth of objects ``rows`` at padded coordinates; NaN where the surface is behind the
-        camera or outside [min / factor, max * factor] of the object's valid depths."""
-        yhat = poly(self.coef[rows], s, t)
+        """(R, M) depth of objects ``rows`` at padded coordinates (computed in the dtype of ``s``); NaN
+        where the surface is behind the camera or outside [min / factor, max * factor] of the object's
+        valid depths."""
+        coef = self.coef[rows].astype(s.dtype)
+        yhat = poly(coef, s, t)
+        z0 = self.z0[rows, None].astype(s.dtype)
+        # range test on 1/Z: z in [lo, hi]  <=>  yhat in [z0 / hi, z0 / lo]
+        ok = (yhat >= z0 / (self.zrange[rows, 1:] * factor)) & (yhat <= z0 / (self.zrange[rows, :1] / factor))
         with np.errstate(divide="ignore", invalid="ignore"):
-            z = self.z0[rows, None] / yhat
-        ok = (yhat > 0) & (z >= self.zrange[rows, :1] / factor) & (z <= self.zrange[rows, 1:] * factor)
-        return np.where(ok, z, np.nan)
+            return np.where(ok, z0 / yhat, np.nan)
 
     def fill_holes(self, batch: ObjectBatch, rows: np.ndarray, factor: float) -> dict[int, np.ndarray]:
         """Depth at each hole pixel of the objects ``rows``: {row: (n_holes,) depth}. Evaluated per object
@@ -137,6 +143,12 @@ class SurfaceFit:
 
 def fit_surface(batch: ObjectBatch, cfg: RefineConfig, kind: str) -> SurfaceFit:
     """Robust fit of a plane or quadric in inverse depth to every object's valid pixels."""
+    return fit_surfaces(batch, cfg, (kind,))[0]
+
+
+def fit_surfaces(batch: ObjectBatch, cfg: RefineConfig, kinds: tuple[str, ...]) -> list[SurfaceFit]:
+    """Robust fits of several surface kinds to every object, in one batched IRLS: a plane is a quadric
+    whose second-order columns are zero (the ridge term then pins those coefficients to 0)."""
     s, t, real, z = batch.fit_data()
     n_fit = real.sum(axis=1)
     z0 = np.array([np.median(zz[:n]) if n else 1.0 for zz, n in zip(z, n_fit, strict=True)])
@@ -144,14 +156,29 @@ def fit_surface(batch: ObjectBatch, cfg: RefineConfig, kind: str) -> SurfaceFit:
         [(zz[:n].min(), zz[:n].max()) if n else (np.nan, np.nan) for zz, n in zip(z, n_fit, strict=True)]
     )
     y = np.where(real, z0[:, None] / z, 0.0)
-    a = design(s, t, kind) * real[..., None]
-    coef, sigma, _, degenerate = irls(a, y, real, cfg.irls_iters, cfg.tukey_c)
-    degenerate |= n_fit < N_PARAMS[kind]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        zhat = z0[:, None] / poly(coef, s, t)
-    residual_m = robust_scale(np.where(real, z - zhat, 0.0), real)
-    residual_m[n_fit == 0] = np.nan
-    return SurfaceFit(kind, coef, z0, sigma, residual_m, zr, degenerate, n_fit)
+    k = max(N_PARAMS[kd] for kd in kinds)
+    full = design(s, t, "quadric" if k == 6 else "plane") * real[..., None]
+    blocks = []
+    for kd in kinds:
+        a = full.copy() if len(kinds) > 1 else full
+        a[..., N_PARAMS[kd] :] = 0.0
+        blocks.append(a)
+    nk = len(kinds)
+    coef, sigma, _, degenerate = irls(
+        np.concatenate(blocks), np.tile(y, (nk, 1)), np.tile(real, (nk, 1)), cfg.irls_iters, cfg.tukey_c
+    )
+    out = []
+    nb = len(batch)
+    for j, kd in enumerate(kinds):
+        rows = slice(j * nb, (j + 1) * nb)
+        c = coef[rows, : N_PARAMS[kd]]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            zhat = z0[:, None] / poly(c, s, t)
+        residual_m = robust_scale(np.where(real, z - zhat, 0.0), real)
+        residual_m[n_fit == 0] = np.nan
+        degen = degenerate[rows] | (n_fit < N_PARAMS[kd])
+        out.append(SurfaceFit(kd, c, z0, sigma[rows], residual_m, zr, degen, n_fit))
+    return out
 
 
 def outliers(
