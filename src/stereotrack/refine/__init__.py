@@ -82,13 +82,13 @@ def refine_depth(
         nf = nr = 0
         if fit.replace_pix and len(fit.replace_pix[i]):
             good = np.isfinite(fit.replace_depth[i])
-            flat[fit.replace_pix[i][good]] = fit.replace_depth[i][good]
-            nr = int(good.sum())
+            flat[np.compress(good, fit.replace_pix[i])] = np.compress(good, fit.replace_depth[i])
+            nr = int(np.count_nonzero(good))
         hd = fit.hole_depth[i]
         if hd is not None and len(hd):
             good = np.isfinite(hd)
-            flat[batch.hole_pix[i][good]] = hd[good]
-            nf = int(good.sum())
+            flat[np.compress(good, batch.hole_pix[i])] = np.compress(good, hd)
+            nf = int(np.count_nonzero(good))
         filled.append(nf)
         replaced.append(nr)
     ms = (time.perf_counter() - t0) * 1e3

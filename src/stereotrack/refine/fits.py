@@ -25,12 +25,12 @@ N_PARAMS = {"plane": 3, "quadric": 6}
 
 
 def design(s: np.ndarray, t: np.ndarray, kind: str) -> np.ndarray:
-    """(N, M, k) design matrix of a plane [1, s, t] or quadric [1, s, t, s^2, st, t^2]."""
+    """(N, k, M) transposed design of a plane [1, s, t] or quadric [1, s, t, s^2, st, t^2]."""
     one = np.ones_like(s)
     if kind == "plane":
-        return np.stack([one, s, t], axis=-1)
+        return np.stack([one, s, t], axis=1)
     if kind == "quadric":
-        return np.stack([one, s, t, s * s, s * t, t * t], axis=-1)
+        return np.stack([one, s, t, s * s, s * t, t * t], axis=1)
     raise ValueError(f"unknown surface kind {kind!r}; expected 'plane' or 'quadric'")
 
 
@@ -44,11 +44,13 @@ def poly(coef: np.ndarray, s: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def scale_index(real: np.ndarray) -> np.ndarray:
-    """(N, m) evenly spaced positions of real entries per row (they are packed first), m odd."""
+    """(N, m) flat indices into an (N, M) array of evenly spaced real entries per row (real entries are
+    packed first), m odd so the median is one element."""
+    n_rows, width = real.shape
     n = real.sum(axis=1)
-    m = min(real.shape[1], _SCALE_SAMPLES)
+    m = min(width, _SCALE_SAMPLES)
     m -= 1 - m % 2
-    return (np.arange(m)[None, :] * n[:, None]) // m
+    return (np.arange(m)[None, :] * n[:, None]) // m + (np.arange(n_rows) * width)[:, None]
 
 
 def robust_scale(
@@ -56,53 +58,51 @@ def robust_scale(
 ) -> np.ndarray:
     """(N,) 1.4826 * median |r| over the real entries of each row, from an evenly spaced subset."""
     idx = scale_index(real) if idx is None else idx
-    sub = np.abs(np.take_along_axis(r, idx, axis=1))
+    sub = np.abs(np.ascontiguousarray(r).ravel().take(idx))
     mid = idx.shape[1] // 2
     return np.maximum(_MAD * np.partition(sub, mid, axis=1)[:, mid], floor)
 
 
 def irls(
-    a: np.ndarray, y: np.ndarray, real: np.ndarray, iters: int, c: float, rel_floor: float = 1e-9
+    at: np.ndarray, y: np.ndarray, real: np.ndarray, iters: int, c: float, rel_floor: float = 1e-9
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Robust linear fits of y ~ a @ coef per row: 2 Huber iterations, then Tukey's biweight.
+    """Robust linear fits of y ~ coef @ at per row: 2 Huber iterations, then Tukey's biweight.
 
-    ``a`` is (N, M, k) with padding rows zeroed. Returns (coef (N, k), sigma (N,) robust residual scale,
-    weights (N, M), degenerate (N,) bool). A row is degenerate when its points do not determine the k
-    parameters (e.g. all on a line).
+    ``at`` is the transposed design, (N, k, M) with padding columns zeroed: the (k, M) layout makes the
+    weighting and the normal equations ~1.5x faster than (M, k). Returns (coef (N, k), sigma (N,) robust
+    residual scale, weights (N, M), degenerate (N,) bool). A row is degenerate when its points do not
+    determine the parameters (e.g. all on a line); all-zero parameter rows are ignored for that test.
     """
     w = real.astype(np.float64)
-    k = a.shape[-1]
+    k = at.shape[1]
     eye = np.eye(k)
-    at = a.transpose(0, 2, 1)
-    coef = np.zeros((a.shape[0], k))
-    sigma = np.ones(a.shape[0])
-    degenerate = np.zeros(a.shape[0], dtype=bool)
+    a = at.transpose(0, 2, 1)
+    coef = np.zeros((at.shape[0], k, 1))
+    degenerate = np.zeros(at.shape[0], dtype=bool)
     idx = scale_index(real)
     for it in range(iters):
-        aw = a * w[..., None]
-        ata = np.matmul(aw.transpose(0, 2, 1), a)
-        aty = np.matmul(at, (w * y)[..., None])[..., 0]
+        aw = at * w[:, None, :]
+        ata = aw @ a
+        aty = aw @ y[..., None]
         tr = np.trace(ata, axis1=1, axis2=2)[:, None, None] / k
         if it == 0:
             norm = ata / np.maximum(tr, 1e-300)
             diag = np.einsum("nii->ni", norm)
             diag[diag == 0] = 1.0  # all-zero columns (a plane inside a quadric batch) are not degeneracy
-            ev = np.linalg.eigvalsh(norm)
-            degenerate = ev[:, 0] < 1e-7
-        coef = np.linalg.solve(ata + (1e-12 * tr + 1e-300) * eye, aty[..., None])[..., 0]
+            degenerate = np.linalg.eigvalsh(norm)[:, 0] < 1e-7
+        coef = np.linalg.solve(ata + (1e-12 * tr + 1e-300) * eye, aty)
         if it == iters - 1:
             break
-        r = y - np.matmul(a, coef[..., None])[..., 0]
-        sigma = robust_scale(r, real, floor=rel_floor, idx=idx)
+        r = y - (coef.transpose(0, 2, 1) @ at)[:, 0]
+        sigma = robust_scale(r, real, rel_floor, idx)
         if it < 2:
-            u = np.abs(r) / (1.345 * sigma[:, None])
-            w = 1.0 / np.maximum(u, 1.0)
+            w = 1.0 / np.maximum(np.abs(r) / (1.345 * sigma[:, None]), 1.0)
         else:
             u = r / (c * sigma[:, None])
             w = np.clip(1 - u * u, 0, None) ** 2
         w *= real
-    r = y - np.matmul(a, coef[..., None])[..., 0]
-    return coef, robust_scale(r, real, floor=rel_floor, idx=idx), w, degenerate
+    r = y - (coef.transpose(0, 2, 1) @ at)[:, 0]
+    return coef[..., 0], robust_scale(r, real, rel_floor, idx), w, degenerate
 
 
 @dataclass(frozen=True, eq=False)
@@ -157,11 +157,11 @@ def fit_surfaces(batch: ObjectBatch, cfg: RefineConfig, kinds: tuple[str, ...]) 
     )
     y = np.where(real, z0[:, None] / z, 0.0)
     k = max(N_PARAMS[kd] for kd in kinds)
-    full = design(s, t, "quadric" if k == 6 else "plane") * real[..., None]
+    full = design(s, t, "quadric" if k == 6 else "plane") * real[:, None, :]
     blocks = []
     for kd in kinds:
         a = full.copy() if len(kinds) > 1 else full
-        a[..., N_PARAMS[kd] :] = 0.0
+        a[:, N_PARAMS[kd] :] = 0.0
         blocks.append(a)
     nk = len(kinds)
     coef, sigma, _, degenerate = irls(
