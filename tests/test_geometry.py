@@ -67,6 +67,15 @@ def test_subsampled_statistics_match_full_resolution() -> None:
     np.testing.assert_allclose(fast.normal, full.normal, atol=1e-3)
 
 
+def test_box_of_a_square_is_not_turned_by_pca() -> None:
+    """PCA's in-plane axes are arbitrary for a square; the box must still be the 17 x 17 cm square, not
+    its 24 cm diagonal."""
+    rot = rotation_xy(np.deg2rad(-25), np.deg2rad(-15))
+    depth, mask = planar_patch(CAM, (0.21, 0.02, 0.5), (0.17, 0.17), rot)
+    (obj,) = objects_3d(depth, mask[None], CAM).objects
+    np.testing.assert_allclose(obj.extents_m, [0.17, 0.17, 0.0], atol=2.5e-3)
+
+
 def test_robust_centroid_ignores_background_leaks() -> None:
     pts = _box_points(20_000, np.array([0.1, 0.1, 0.01]), np.eye(3), np.array([0.0, 0.0, 0.5]))
     leaks = pts[:2000] + np.array([0.0, 0.0, 0.3])  # 9% of edge pixels take the table behind: 30 cm further

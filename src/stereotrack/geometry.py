@@ -127,12 +127,15 @@ def robust_centroid(points: np.ndarray, k: float = 4.0, min_scale_m: float = 0.0
     return p[robust_inliers(p, k, min_scale_m)].mean(axis=0)
 
 
-def pca_box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Oriented bounding box by PCA: (centre (3,), rotation (3, 3), extents (3,)).
+def pca_box(points: np.ndarray, sample: int = 1024) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Oriented bounding box: (centre (3,), rotation (3, 3), extents (3,)).
 
-    Rotation columns are the box axes, sorted by decreasing variance, forming a right-handed frame;
-    ``points @ rotation`` gives box coordinates. Extents are the full min-max spans along each axis and
-    the centre is the middle of those spans (not the mean). NaNs for fewer than 3 points.
+    The thinnest axis is PCA's least-variance direction; within the plane of the other two, the box
+    is turned to the minimum-area rectangle (searched coarse-to-fine to 0.5 deg, scored on an even
+    ``sample`` of the points), because PCA's in-plane axes are arbitrary for a square or a disc and
+    give boxes up to 41% too long. Rotation columns are the box axes, longest extent first, forming a
+    right-handed frame; ``points @ rotation`` gives box coordinates. Extents are full min-max spans
+    over all points and the centre is the middle of those spans. NaNs for fewer than 3 points.
     """
     p = _check_points(points)
     if len(p) < 3:
@@ -141,10 +144,26 @@ def pca_box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     q = p - mean
     _, vecs = np.linalg.eigh(q.T @ q)  # ascending eigenvalues
     rot = vecs[:, ::-1].copy()
-    if np.linalg.det(rot) < 0:
-        rot[:, 2] *= -1
+    m = min(sample, len(q))
+    sub = q[(np.arange(m) * len(q)) // m] @ rot[:, :2]
+    best = 0.0
+    for ang in (np.deg2rad(np.arange(0.0, 90.0, 5.0)), None):  # 5 deg steps, then 0.5 deg around the best
+        if ang is None:
+            ang = best + np.deg2rad(np.arange(-4.5, 5.0, 0.5))
+        c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
+        x = c * sub[None, :, 0] + s * sub[None, :, 1]
+        y = c * sub[None, :, 1] - s * sub[None, :, 0]
+        best = float(ang[np.argmin(np.ptp(x, axis=1) * np.ptp(y, axis=1))])
+    cb, sb = np.cos(best), np.sin(best)
+    rot[:, :2] = rot[:, :2] @ np.array([[cb, -sb], [sb, cb]])
     local = q @ rot
     lo, hi = local.min(axis=0), local.max(axis=0)
+    if hi[1] - lo[1] > hi[0] - lo[0]:  # longest first
+        rot[:, [0, 1]] = rot[:, [1, 0]]
+        lo[[0, 1]], hi[[0, 1]] = lo[[1, 0]], hi[[1, 0]]
+    if np.linalg.det(rot) < 0:
+        rot[:, 2] *= -1
+        lo[2], hi[2] = -hi[2], -lo[2]
     return mean + rot @ ((lo + hi) / 2), rot, hi - lo
 
 
@@ -152,7 +171,7 @@ def dominant_normal(
     points: np.ndarray,
     threshold_m: float = 0.003,
     trials: int = 64,
-    sample: int = 2048,
+    sample: int = 1024,
     seed: int = 0,
 ) -> np.ndarray:
     """Unit normal (3,) of the largest planar part of the cloud, oriented towards the camera (n . c < 0).
@@ -203,7 +222,13 @@ def voxel_downsample(points: np.ndarray, voxel_m: float, colors: np.ndarray | No
     if len(p) == 0:
         return (p, colors) if colors is not None else p
     keys = np.floor(p / voxel_m).astype(np.int64)
-    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    keys -= keys.min(axis=0)
+    span = keys.max(axis=0) + 1
+    if np.prod(span.astype(np.float64)) < 2**62:  # one int64 key per voxel: 1-D unique is ~10x faster
+        lin = (keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2]
+        _, inverse, counts = np.unique(lin, return_inverse=True, return_counts=True)
+    else:
+        _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
     inverse = inverse.ravel()
     out = np.stack([np.bincount(inverse, weights=p[:, i]) for i in range(3)], axis=1) / counts[:, None]
     if colors is None:
