@@ -161,7 +161,7 @@ class Pipeline:
 
         cfg = self.config
         if detector is None:
-            opts = {} if cfg.detector_model is None else {"model": cfg.detector_model}
+            opts: dict[str, Any] = {} if cfg.detector_model is None else {"model_id": cfg.detector_model}
             if cfg.detector != "oracle":
                 opts["device"] = cfg.device
             detector = make_detector(cfg.detector, **opts)
@@ -224,6 +224,8 @@ class Pipeline:
         def apply() -> None:
             self.tracker.remove_object(obj_id)
             self.labels.pop(obj_id, None)
+            if self.prompter is not None and hasattr(self.prompter, "remove_object"):
+                self.prompter.remove_object(obj_id)  # or the next detection round would bring it back
 
         self._commands.append(apply)
 
