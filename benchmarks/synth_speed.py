@@ -3,7 +3,7 @@
     python benchmarks/synth_speed.py [--frames 20] [--resolution 640x360] [--renderer auto|tiny|egl]
         [--scenarios apple fruit-1 ...] [--write]
 
-Prints: scenario, renderer, resolution, frames, seconds, s/frame. ``--write`` times render_recording
+Prints: scenario, renderer, resolution, frames, seconds, s/frame, cpu_s. ``--write`` times render_recording
 (PNG writing included) into a temporary folder instead of iterating the source.
 """
 
@@ -14,7 +14,13 @@ import tempfile
 import time
 from pathlib import Path
 
-from stereotrack.sources.synthetic import SynthConfig, SyntheticSource, list_scenarios, render_recording
+from stereotrack.sources.synthetic import (
+    SynthConfig,
+    SyntheticSource,
+    list_scenarios,
+    render_recording,
+    resolve_renderer,
+)
 
 
 def main() -> None:
@@ -26,24 +32,28 @@ def main() -> None:
     ap.add_argument("--write", action="store_true", help="time render_recording (with PNG writing)")
     args = ap.parse_args()
     names = args.scenarios or [n for n, _ in list_scenarios()]
-    print(f"{'scenario':<16} {'renderer':<8} {'resolution':<10} {'frames':>6} {'seconds':>8} {'s/frame':>8}")
+    # cpu_s (this process, all threads) next to wall seconds: on a shared machine wall time includes waiting.
+    print(
+        f"{'scenario':<16} {'renderer':<8} {'resolution':<10} {'frames':>6} {'seconds':>8} {'s/frame':>8} {'cpu_s':>7}"
+    )
     for name in names:
         cfg = SynthConfig.from_options(
             name, frames=args.frames, resolution=args.resolution, renderer=args.renderer
         )
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         if args.write:
+            renderer = resolve_renderer(cfg.renderer)
             with tempfile.TemporaryDirectory() as tmp:
                 render_recording(cfg, Path(tmp) / "rec", progress=False)
-            renderer = "?"
         else:
             with SyntheticSource(cfg) as src:
                 renderer = src.renderer_name
                 for _ in src:
                     pass
-        dt = time.perf_counter() - t0
+        dt, cpu = time.perf_counter() - t0, time.process_time() - c0
         print(
-            f"{name:<16} {renderer:<8} {args.resolution:<10} {args.frames:>6} {dt:>8.2f} {dt / args.frames:>8.3f}"
+            f"{name:<16} {renderer:<8} {args.resolution:<10} {args.frames:>6} {dt:>8.2f} "
+            f"{dt / args.frames:>8.3f} {cpu:>7.2f}"
         )
 
 

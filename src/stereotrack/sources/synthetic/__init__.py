@@ -8,7 +8,7 @@
 
 from stereotrack.sources.synthetic.config import SynthConfig
 from stereotrack.sources.synthetic.realism import Realism
-from stereotrack.sources.synthetic.render import RENDERER_ENV, egl_works, resolve_renderer
+from stereotrack.sources.synthetic.render import RENDERER_ENV, egl_is_hardware, egl_works, resolve_renderer
 from stereotrack.sources.synthetic.scenes import SCENARIOS, Scenario, list_scenarios
 from stereotrack.sources.synthetic.source import SyntheticSource, render_recording
 
@@ -19,6 +19,7 @@ __all__ = [
     "Scenario",
     "SynthConfig",
     "SyntheticSource",
+    "egl_is_hardware",
     "egl_works",
     "list_scenarios",
     "render_recording",

@@ -46,7 +46,7 @@ class SynthConfig:
     shadows: bool = False
     """Cast shadows (TinyRenderer shadow mapping; ~1.7x slower)."""
     renderer: str = "auto"
-    """``auto`` (EGL when it works, else TinyRenderer; $STEREOTRACK_SYNTH_RENDERER), ``tiny`` or ``egl``."""
+    """``auto`` (EGL on a GPU, else TinyRenderer; $STEREOTRACK_SYNTH_RENDERER overrides), ``tiny`` or ``egl``."""
 
     def __post_init__(self) -> None:
         get_scenario(self.scenario)  # raises with the list of known names

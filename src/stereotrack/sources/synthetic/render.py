@@ -88,7 +88,7 @@ def pybullet() -> ModuleType:
 # ---- renderer selection ---------------------------------------------------------------------------------
 _EGL_PROBE = r"""
 import os, sys
-os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
+os.dup2(2, 1)  # the plugin prints GL_RENDERER etc. on stdout: the caller reads them from stderr
 import pkgutil, pybullet as p
 c = p.connect(p.DIRECT)
 egl = pkgutil.get_loader("eglRenderer")
@@ -105,23 +105,36 @@ sys.stderr.write("EGL_OK\n" if seg[16 * 32 + 16] == b and seg[0] == -1 else "EGL
 
 
 @lru_cache(maxsize=1)
-def egl_works(timeout_s: float = 30.0) -> bool:
-    """Whether pybullet's EGL plugin loads and renders a probe scene correctly.
+def _probe_egl(timeout_s: float = 30.0) -> tuple[bool, bool]:
+    """(works, hardware): run the probe in a subprocess with a timeout.
 
-    Probed in a subprocess with a timeout: on machines without a usable GL driver the plugin can hang
-    or crash the process, which must never happen to the caller.
+    On machines without a usable GL driver the plugin can hang or crash the process, which must
+    never happen to the caller.
     """
     try:
         res = subprocess.run(
             [sys.executable, "-c", _EGL_PROBE], capture_output=True, text=True, timeout=timeout_s, check=False
         )
     except (subprocess.TimeoutExpired, OSError):
-        return False
-    return res.returncode == 0 and "EGL_OK" in res.stderr
+        return False, False
+    works = res.returncode == 0 and "EGL_OK" in res.stderr
+    software = any(name in res.stderr.lower() for name in ("llvmpipe", "softpipe", "swrast", "lavapipe"))
+    return works, works and not software
+
+
+def egl_works() -> bool:
+    """Whether pybullet's EGL plugin loads and renders a probe scene correctly (GPU or Mesa software)."""
+    return _probe_egl()[0]
+
+
+def egl_is_hardware() -> bool:
+    """Whether EGL works on a real GPU (not Mesa's llvmpipe, which is slower here than TinyRenderer)."""
+    return _probe_egl()[1]
 
 
 def resolve_renderer(requested: str = "auto") -> str:
-    """``tiny`` or ``egl``: an explicit request wins, then $STEREOTRACK_SYNTH_RENDERER, then auto-detection."""
+    """``tiny`` or ``egl``: an explicit request wins, then $STEREOTRACK_SYNTH_RENDERER, then auto-detection
+    (EGL when it works on a GPU, else TinyRenderer)."""
     choice = requested.lower()
     if choice == "auto":
         choice = os.environ.get(RENDERER_ENV, "auto").strip().lower() or "auto"
@@ -135,7 +148,9 @@ def resolve_renderer(requested: str = "auto") -> str:
             "does not load or render here; use 'tiny' (CPU TinyRenderer)"
         )
     if choice == "auto":
-        choice = "egl" if egl_works() else "tiny"
+        # EGL on Mesa's software rasteriser works but renders this scene ~1.4x slower than TinyRenderer
+        # on 2 cores (measured: 34.8 s vs 24.1 s for fruit-1, 20 frames), so auto takes it on a GPU only.
+        choice = "egl" if egl_is_hardware() else "tiny"
     return choice
 
 
