@@ -42,14 +42,17 @@ def scene(camera: StereoCamera) -> tuple[np.ndarray, np.ndarray]:
     return depth, masks
 
 
-def time_ms(fn, reps: int) -> tuple[float, float]:
+def time_ms(fn, reps: int) -> tuple[float, float, float]:
+    """(median wall, min wall, median CPU) ms. CPU time (all threads of this process) is what a call
+    costs without contention; on a shared machine it is the steadier number."""
     fn()  # warm-up
-    ts = []
+    wall, cpu = [], []
     for _ in range(reps):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        ts.append((time.perf_counter() - t0) * 1e3)
-    return float(np.median(ts)), float(np.min(ts))
+        wall.append((time.perf_counter() - t0) * 1e3)
+        cpu.append((time.process_time() - c0) * 1e3)
+    return float(np.median(wall)), float(np.min(wall)), float(np.median(cpu))
 
 
 def main() -> None:
@@ -62,34 +65,33 @@ def main() -> None:
     sizes = masks.reshape(3, -1).sum(axis=1)
     rows = []
     for method in (*METHODS, "auto (instance map)"):
-        row = {"method": method}
+        row: dict[str, float | str] = {"method": method}
         for n in (1, 2, 3):
             if method.startswith("auto ("):
                 inst = np.zeros(depth.shape, dtype=np.uint16)
                 for i in range(n):
                     inst[masks[i]] = i + 1
-                med, best = time_ms(
-                    lambda inst=inst: refine_depth(depth, inst, cam, method="auto"), args.reps
-                )
+                t = time_ms(lambda inst=inst: refine_depth(depth, inst, cam, method="auto"), args.reps)
             else:
                 m = masks[:n]
-                med, best = time_ms(
-                    lambda m=m, method=method: refine_depth(depth, m, cam, method=method), args.reps
-                )
-            row[f"{n}_obj_ms"], row[f"{n}_obj_min_ms"] = round(med, 2), round(best, 2)
-        row["ms_per_obj_at_3"] = round(row["3_obj_ms"] / 3, 2)
+                t = time_ms(lambda m=m, method=method: refine_depth(depth, m, cam, method=method), args.reps)
+            row[f"{n}_obj_ms"], row[f"{n}_obj_min_ms"], row[f"{n}_obj_cpu_ms"] = (round(x, 2) for x in t)
+        row["ms_per_obj_at_3"] = round(float(row["3_obj_ms"]) / 3, 2)
         rows.append(row)
     if args.json:
         print(json.dumps({"object_px": sizes.tolist(), "hole_ratio": 0.8, "rows": rows}, indent=1))
         return
     print(
-        f"1280x720, objects of {', '.join(str(s) for s in sizes)} px, 80% holes; median (min) of {args.reps} runs"
+        f"1280x720, objects of {', '.join(str(s) for s in sizes)} px, 80% holes; ms per frame over {args.reps} "
+        "runs: wall median / wall min / CPU median"
     )
-    print(f"{'method':22s} {'1 object':>16s} {'2 objects':>16s} {'3 objects':>16s} {'ms/object @3':>13s}")
+    print(f"{'method':20s} {'1 object':>20s} {'2 objects':>20s} {'3 objects':>20s} {'wall ms/obj @3':>15s}")
     for r in rows:
-        cells = [f"{r[f'{n}_obj_ms']:7.2f} ({r[f'{n}_obj_min_ms']:6.2f})" for n in (1, 2, 3)]
+        cells = [
+            f"{r[f'{n}_obj_ms']:.2f}/{r[f'{n}_obj_min_ms']:.2f}/{r[f'{n}_obj_cpu_ms']:.2f}" for n in (1, 2, 3)
+        ]
         print(
-            f"{r['method']:22s} {cells[0]:>16s} {cells[1]:>16s} {cells[2]:>16s} {r['ms_per_obj_at_3']:13.2f}"
+            f"{r['method']:20s} {cells[0]:>20s} {cells[1]:>20s} {cells[2]:>20s} {r['ms_per_obj_at_3']:15.2f}"
         )
 
 

@@ -66,13 +66,19 @@ def mask_indices(masks: np.ndarray, shape: tuple[int, int]) -> tuple[np.ndarray,
     if r0 == r1:
         return np.zeros(0, dtype=np.int64), []
     crop = masks[r0:r1, c0:c1]
-    fg_crop = fg[r0:r1, c0:c1]
-    flat = _pixel_index_grid(h, w)[r0:r1, c0:c1][fg_crop]  # row-major: each object's indices stay sorted
-    labels = crop[fg_crop]
-    order = np.argsort(labels, kind="stable")
-    ids, starts = np.unique(labels[order], return_index=True)
-    groups = np.split(flat[order], starts[1:])
-    return ids.astype(np.int64), [g.astype(np.int64) for g in groups]
+    # every id starts a run of equal values in row-major order, and masks are piecewise constant, so
+    # the ids are the unique values at run starts: a few thousand, not the whole box
+    flat_crop = np.ascontiguousarray(crop).ravel()
+    starts = np.r_[0, np.flatnonzero(flat_crop[1:] != flat_crop[:-1]) + 1]
+    ids = np.unique(flat_crop[starts])
+    ids = ids[ids != 0]
+    grid = _pixel_index_grid(h, w)[r0:r1, c0:c1]
+    groups = []
+    for k in ids:  # per object: one compare over the union box, then its own box
+        m = crop == k
+        a0, a1, b0, b1 = _bbox(m)
+        groups.append(grid[a0:a1, b0:b1][m[a0:a1, b0:b1]])
+    return ids.astype(np.int64), groups
 
 
 def _bbox(m: np.ndarray) -> tuple[int, int, int, int]:

@@ -119,7 +119,8 @@ class RefineResult:
     """Output of :func:`stereotrack.refine.refine_depth`."""
 
     depth: np.ndarray
-    """(H, W) float32 refined depth (a copy: the input is never modified), NaN where still unknown."""
+    """(H, W) float32 refined depth, a copy (the input is never modified); pixels not filled keep their
+    input value (NaN, inf or <= 0 stay as they came)."""
     reports: tuple[ObjectReport, ...]
     """One report per object, in mask order."""
     ms: float = 0.0
