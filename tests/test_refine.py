@@ -254,3 +254,23 @@ def test_options_and_config_are_equivalent(book) -> None:
     assert a.report(0).id == 0
     with pytest.raises(KeyError, match="ids"):
         a.report(7)
+
+
+@pytest.mark.parametrize("share", [0.5, 0.25])
+def test_auto_skips_objects_no_surface_describes(share: float) -> None:
+    """A mask spanning a 10 cm depth step (a cup's rim and its inside) on ``share`` of its width, with
+    stereo noise: no plane or quadric fits, so auto leaves the holes alone (reported) instead of inventing
+    depth. (Limits, measured: a step on <= 10% of the mask is filled from the majority plane, and a
+    noise-free step on 30-35% gets a quadric compromise with a 9 mm residual, under the thresholds.)"""
+    gt, m = planar_patch(CAM, (0.0, 0.0, 0.5), (0.2, 0.2), np.eye(3))
+    cols = np.flatnonzero(m.any(axis=0))
+    step = m & (np.arange(CAM.width)[None, :] >= cols[-1] - share * len(cols))
+    gt = add_stereo_noise(np.where(step, gt + 0.1, gt).astype(np.float32), CAM)
+    raw = np.where(m & (np.random.default_rng(0).random(m.shape) < 0.5), np.nan, gt).astype(np.float32)
+    auto = refine_depth(raw, m[None], CAM)
+    rep = auto.reports[0]
+    assert rep.method == "none" and rep.skipped.startswith("fit residual"), rep
+    np.testing.assert_array_equal(auto.depth, raw)
+    off = refine_depth(raw, m[None], CAM, max_residual_m=None)
+    assert off.reports[0].n_filled > 0
+    assert refine_depth(raw, m[None], CAM, method="plane").reports[0].n_filled > 0

@@ -113,6 +113,9 @@ def refine_depth(
                 residual_m=float(fit.residual_m[i]),
                 ms=ms / n_fitted if fit.skipped[i] is None else 0.0,
                 skipped=fit.skipped[i],
+                inlier_fraction=float(fit.inlier_fraction[i])
+                if fit.inlier_fraction is not None
+                else float("nan"),
             )
         )
     return RefineResult(out, tuple(reports), ms)

@@ -27,9 +27,18 @@ class RefineConfig:
     spread (std of the pixel coordinates) on both image axes: a quadric extrapolates badly into a
     one-sided hole."""
     max_residual_m: float | None = 0.01
-    """``auto`` skips an object whose chosen fit leaves a robust residual above this (metres): the surface
-    model does not describe it and a fill would invent depth. On SGBM depth at 640x360 the dark cup's
-    residuals were 10-26 mm (fills 30-47 mm off), apples' and the bottle's <= 8 mm; None disables."""
+    """``auto`` skips an object when its chosen fit's robust residual exceeds this (metres) *and*
+    ``max_residual_px``: the surface model does not describe it and a fill would invent depth. None
+    disables. (On SGBM depth at 640x360 the dark cup left 12-21 mm, 0.6-4.2 px, with fills 30-47 mm off;
+    apples and the bottle <= 8 mm.)"""
+    max_residual_px: float = 1.0
+    """The same residual in disparity pixels (residual * fx * B / Z^2) must also exceed this for a skip,
+    so that far objects, whose stereo noise alone exceeds ``max_residual_m``, are still filled: a fit
+    averages noise away, only model error makes a fill wrong."""
+    min_inlier_fraction: float = 0.8
+    """``auto`` skips an object when fewer of its valid pixels than this lie within ``tukey_c`` robust
+    sigmas of the fit: the robust fit then describes only part of the object (e.g. one side of a depth
+    step) and the holes may lie on the other part."""
     replace_outliers: bool = False
     """Also replace valid pixels whose residual exceeds ``outlier_sigma`` robust sigmas (plane, quadric,
     auto). Off by default: refinement then never changes a measured pixel."""
@@ -112,6 +121,8 @@ class ObjectReport:
     together in one vectorised pass."""
     skipped: str | None = None
     """Why the object was left unchanged, or None."""
+    inlier_fraction: float = float("nan")
+    """Share of the valid pixels the fit explains (within ``tukey_c`` robust sigmas); plane/quadric/auto."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -232,6 +243,8 @@ class Fit:
     """Valid pixels to overwrite per object (may be empty arrays)."""
     replace_depth: list[np.ndarray] = field(default_factory=list)
     """Their new depths."""
+    inlier_fraction: np.ndarray | None = None
+    """(N,) share of the valid pixels within the robust cut-off of the fit (None: not computed)."""
 
 
 Refiner = Callable[[ObjectBatch, RefineConfig], Fit]

@@ -114,6 +114,7 @@ class SurfaceFit:
     z0: np.ndarray  # (N,) median valid depth: the fit's unit of inverse depth
     sigma: np.ndarray  # (N,) robust scale of the inverse-depth residuals (units of 1/z0)
     residual_m: np.ndarray  # (N,) robust RMS depth residual, metres
+    inlier_fraction: np.ndarray  # (N,) share of fit points within tukey_c robust sigmas
     zrange: np.ndarray  # (N, 2) min, max valid depth
     degenerate: np.ndarray  # (N,) bool
     n_fit: np.ndarray  # (N,) valid points used
@@ -176,8 +177,10 @@ def fit_surfaces(batch: ObjectBatch, cfg: RefineConfig, kinds: tuple[str, ...]) 
             zhat = z0[:, None] / poly(c, s, t)
         residual_m = robust_scale(np.where(real, z - zhat, 0.0), real)
         residual_m[n_fit == 0] = np.nan
+        r = np.tile(y, (nk, 1))[rows] - poly(c, s, t)
+        inl = ((np.abs(r) <= cfg.tukey_c * sigma[rows, None]) & real).sum(axis=1) / np.maximum(n_fit, 1)
         degen = degenerate[rows] | (n_fit < N_PARAMS[kd])
-        out.append(SurfaceFit(kd, c, z0, sigma[rows], residual_m, zr, degen, n_fit))
+        out.append(SurfaceFit(kd, c, z0, sigma[rows], residual_m, inl, zr, degen, n_fit))
     return out
 
 
@@ -233,6 +236,7 @@ def surface_refiner(kind: str) -> Refiner:
             hole_depth=[holes.get(i) for i in range(len(batch))],
             residual_m=np.where(ok, fit.residual_m, np.nan),
             skipped=skipped,
+            inlier_fraction=np.where(ok, fit.inlier_fraction, np.nan),
             replace_pix=rp,
             replace_depth=rz,
         )
