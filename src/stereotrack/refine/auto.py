@@ -26,7 +26,7 @@ def refine_auto(batch: ObjectBatch, cfg: RefineConfig) -> Fit:
     per object, the quadric only when it explains the valid pixels clearly better (robust residual below
     ``quadric_gain`` x the plane's), there are ``min_points_quadric`` valid pixels and they cover the mask
     (``min_coverage``); otherwise the plane. Objects with fewer than ``min_points`` valid pixels, a
-    degenerate layout, a residual above both ``max_residual_m`` and ``max_residual_px``, or an inlier
+    degenerate layout, a residual above ``max_residual_m``, or an inlier
     share below ``min_inlier_fraction`` are skipped (their report keeps residual and inlier share). Only holes are filled unless ``replace_outliers``.
     """
     skipped = too_few(batch, cfg)
@@ -44,19 +44,13 @@ def refine_auto(batch: ObjectBatch, cfg: RefineConfig) -> Fit:
     fitted = np.array([s is None for s in skipped], dtype=bool)
     chosen = np.where(fitted, np.where(use_quad, quad.residual_m, plane.residual_m), np.nan)
     inliers = np.where(fitted, np.where(use_quad, quad.inlier_fraction, plane.inlier_fraction), np.nan)
-    chosen_px = chosen * batch.camera.focal_baseline / plane.z0**2  # the same residual in disparity px
     for i in range(len(batch)):
         if skipped[i] is not None:
             continue
-        if (
-            cfg.max_residual_m is not None
-            and chosen[i] > cfg.max_residual_m
-            and chosen_px[i] > cfg.max_residual_px
-        ):
+        if cfg.max_residual_m is not None and chosen[i] > cfg.max_residual_m:
             skipped[i] = (
-                f"fit residual {chosen[i] * 1e3:.1f} mm ({chosen_px[i]:.2f} px) > max_residual_m="
-                f"{cfg.max_residual_m * 1e3:.1f} mm and max_residual_px={cfg.max_residual_px}: neither a plane "
-                "nor a quadric describes this object"
+                f"fit residual {chosen[i] * 1e3:.1f} mm > max_residual_m={cfg.max_residual_m * 1e3:.1f} mm: "
+                "neither a plane nor a quadric describes this object"
             )
         elif inliers[i] < cfg.min_inlier_fraction:
             skipped[i] = (

@@ -27,14 +27,10 @@ class RefineConfig:
     spread (std of the pixel coordinates) on both image axes: a quadric extrapolates badly into a
     one-sided hole."""
     max_residual_m: float | None = 0.01
-    """``auto`` skips an object when its chosen fit's robust residual exceeds this (metres) *and*
-    ``max_residual_px``: the surface model does not describe it and a fill would invent depth. None
-    disables. (On SGBM depth at 640x360 the dark cup left 12-21 mm, 0.6-4.2 px, with fills 30-47 mm off;
-    apples and the bottle <= 8 mm.)"""
-    max_residual_px: float = 1.0
-    """The same residual in disparity pixels (residual * fx * B / Z^2) must also exceed this for a skip,
-    so that far objects, whose stereo noise alone exceeds ``max_residual_m``, are still filled: a fit
-    averages noise away, only model error makes a fill wrong."""
+    """``auto`` skips an object when its chosen fit's robust residual exceeds this (metres): the surface
+    model does not describe it and a fill would invent depth. None disables. 1 cm is a grasp tolerance;
+    on SGBM depth at 640x360 the dark cup left 9-23 mm (its fills 45-54 mm off), apples and the bottle
+    <= 7 mm. Far objects whose stereo noise alone exceeds 1 cm are skipped too."""
     min_inlier_fraction: float = 0.8
     """``auto`` skips an object when fewer of its valid pixels than this lie within ``tukey_c`` robust
     sigmas of the fit: the robust fit then describes only part of the object (e.g. one side of a depth
