@@ -1,4 +1,4 @@
-"""`stereotrack` command line: synth, run, demo, record, eval seg|depth.
+"""`stereotrack` command line: synth, run, demo, record, eval seg|depth|aruco, bench.
 
 argparse rather than a dataclass-to-CLI generator: the prompt flags (`--box [ID:]x0,y0,x1,y1`,
 repeated `--point`) and nested `eval` subcommands are plain to express here and need no extra
@@ -34,6 +34,32 @@ EPILOG_EVAL = """examples:
   stereotrack eval seg --pred runs/fruit-1 --gt data/fruit-1 --frames every:5 --json
   stereotrack eval depth --pred sgbm --gt data/fruit-1
   stereotrack eval depth --pred runs/bottle --gt data/bottle --json
+  stereotrack eval aruco data/aruco --dict DICT_6X6_250 --marker-size 0.06 --plot aruco.png
+"""
+
+EPILOG_EVAL_SEG = """examples:
+  stereotrack eval seg --pred runs/fruit-1 --gt data/fruit-1
+  stereotrack eval seg --pred runs/fruit-1 --gt data/fruit-1 --frames every:5 --json
+  stereotrack eval seg --pred runs/a runs/b --names 720p,1080p --gt data/apple --frames keyframes
+  stereotrack eval seg --case apple data/apple runs/apple-720 runs/apple-1080@data/apple-1080 \\
+                       --case bottle data/bottle runs/bottle-720 runs/bottle-1080@data/bottle-1080 \\
+                       --names 720p,1080p --md table.md --csv table.csv --plot seg.png
+PRED@GT scores PRED against its own GT recording (runs at another resolution need GT at that size).
+"""
+
+EPILOG_EVAL_ARUCO = """examples:
+  stereotrack synth aruco --out data/aruco --frames 40 --resolution 1280x720
+  stereotrack eval aruco data/aruco --dict DICT_6X6_250 --marker-size 0.06 --plot aruco-6x6.png
+  stereotrack eval aruco data/aruco --dict DICT_7X7_250 --marker-size 0.15 --depth gt --json
+  stereotrack synth charuco --out data/charuco --frames 40 --resolution 1280x720
+  stereotrack eval aruco data/charuco --dict DICT_5X5_250 --charuco 7x5 --square 0.03 --marker-size 0.022
+"""
+
+EPILOG_BENCH = """examples:
+  stereotrack bench                                          # the full matrix, classical tracker, synth:fruit-1
+  stereotrack bench --refine none,auto --resolutions 640x360 --objects 1,2 --frames 10
+  stereotrack bench --source data/rec --md fps.md --csv fps.csv --plot fps.png --json
+  stereotrack bench --tracker sam2 --random-weights --device cuda   # full-size SAM2, no download
 """
 
 
@@ -132,16 +158,150 @@ def cmd_synth(args: argparse.Namespace) -> int:
 
 # ---- eval ----------------------------------------------------------------------------------------
 def _frames_arg(text: str | None) -> Any:
-    if text is None or text.startswith("every:"):
+    if text is None or text.startswith(("every:", "keyframes")):
         return text
     return [int(v) for v in text.replace("list:", "").split(",") if v]
 
 
-def cmd_eval_seg(args: argparse.Namespace) -> int:
-    from stereotrack.eval.seg import evaluate_segmentation, format_seg_table
+def _seg_cases(args: argparse.Namespace) -> tuple[list[Any], list[str]]:
+    """--case NAME GT PRED... (repeatable) or --gt with one or more --pred -> SegCases and run names."""
+    from stereotrack.eval.seg import SegCase
 
-    result = evaluate_segmentation(args.pred, args.gt, frames=_frames_arg(args.frames))
-    print(json.dumps(result, indent=1) if args.json else format_seg_table(result))
+    raw = [(c[0], c[1], c[2:]) for c in args.case or []]
+    for c in args.case or []:
+        if len(c) < 3:
+            raise argparse.ArgumentTypeError(f"--case {' '.join(c)}: expected NAME GT PRED [PRED ...]")
+    if args.pred:
+        if not args.gt:
+            raise argparse.ArgumentTypeError("eval seg: --pred needs --gt (the recording with gt/masks/)")
+        raw.insert(0, (Path(args.gt).name or str(args.gt), args.gt, args.pred))
+    if not raw:
+        raise argparse.ArgumentTypeError(
+            "eval seg: give --pred RUN [RUN ...] --gt REC, or --case NAME GT PRED ..."
+        )
+    width = max(len(p) for _, _, p in raw)
+    names = [n.strip() for n in args.names.split(",")] if args.names else []
+    if names and len(names) != width:
+        raise argparse.ArgumentTypeError(f"--names has {len(names)} names for {width} runs per case")
+    if not names:
+        names = [Path(p.split("@")[0]).name for p in raw[0][2]] if width > 1 else ["run"]
+        if len(set(names)) < len(names):
+            names = [f"run{k + 1}" for k in range(width)]
+    cases = []
+    for case_name, gt, preds in raw:
+        pred_map: dict[str, str] = {}
+        gt_map: dict[str, str] = {}
+        for run, item in zip(names, preds, strict=False):
+            pred, _, own_gt = item.partition("@")
+            pred_map[run] = pred
+            if own_gt:
+                gt_map[run] = own_gt
+        cases.append(SegCase(case_name, gt, pred_map, gt_map))
+    return cases, names
+
+
+def cmd_eval_seg(args: argparse.Namespace) -> int:
+    from stereotrack.eval.report import json_dumps, write_text
+    from stereotrack.eval.seg import (
+        cases_csv,
+        evaluate_cases,
+        evaluate_segmentation,
+        format_cases_markdown,
+        format_seg_table,
+        plot_cases,
+    )
+
+    frames = _frames_arg(args.frames)
+    single = not args.case and args.pred is not None and len(args.pred) == 1 and "@" not in args.pred[0]
+    if single and not (args.csv or args.md or args.plot):
+        # One run against one GT: the original per-object table / JSON (keys per_object, mean, ...).
+        result = evaluate_segmentation(args.pred[0], args.gt, frames=frames)
+        print(json_dumps(result) if args.json else format_seg_table(result))
+        return 0
+    cases, names = _seg_cases(args)
+    table = evaluate_cases(cases, frames=frames, runs=names)
+    if single:  # keep the single-run JSON keys alongside the table
+        table.update(evaluate_segmentation(args.pred[0], args.gt, frames=frames))
+    markdown = format_cases_markdown(table)
+    if args.md:
+        write_text(args.md, markdown)
+    if args.csv:
+        write_text(args.csv, cases_csv(table))
+    if args.plot:
+        plot_cases(table, args.plot)
+    print(json_dumps(table) if args.json else markdown)
+    return 0
+
+
+def _charuco_arg(text: str | None) -> tuple[int, int] | None:
+    if text is None:
+        return None
+    try:
+        cols, rows = (int(v) for v in text.lower().split("x"))
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"--charuco {text!r}: expected COLSxROWS squares, e.g. 7x5") from err
+    return cols, rows
+
+
+def cmd_eval_aruco(args: argparse.Namespace) -> int:
+    from stereotrack.eval.aruco import ArucoConfig, evaluate_aruco, format_aruco_table, plot_aruco
+    from stereotrack.eval.report import json_dumps
+
+    config = ArucoConfig(
+        dictionary=args.dict,
+        marker_size_m=args.marker_size,
+        bin_m=args.bin,
+        max_depth_m=args.max_depth if args.max_depth > 0 else None,
+        min_depth_m=args.min_depth,
+        marker_ids=tuple(int(v) for v in args.ids.split(",")) if args.ids else None,
+        charuco=_charuco_arg(args.charuco),
+        square_m=args.square,
+        min_samples=args.min_samples,
+    )
+    result = evaluate_aruco(
+        args.recording, config, depth=args.depth, frames=_frames_arg(args.frames), samples=args.samples
+    )
+    if args.plot:
+        plot_aruco(result, args.plot)
+        result["plot"] = str(args.plot)
+    print(json_dumps(result) if args.json else format_aruco_table(result))
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from stereotrack.eval.bench import (
+        BenchConfig,
+        bench_csv,
+        format_bench_markdown,
+        parse_resolutions,
+        plot_bench,
+        run_bench,
+    )
+    from stereotrack.eval.report import json_dumps, write_text
+
+    config = BenchConfig(
+        source=args.source,
+        refine=tuple(v.strip() for v in args.refine.split(",") if v.strip()),
+        resolutions=parse_resolutions(args.resolutions),
+        objects=tuple(int(v) for v in args.objects.split(",") if v.strip()),
+        frames=args.frames,
+        warmup=args.warmup,
+        tracker=args.tracker,
+        model=args.model,
+        random_weights=args.random_weights,
+        sam2_image_size=args.image_size,
+        device=args.device,
+        depth=args.depth,
+    )
+    result = run_bench(config, progress=not args.quiet)
+    markdown = format_bench_markdown(result)
+    if args.md:
+        write_text(args.md, markdown)
+    if args.csv:
+        write_text(args.csv, bench_csv(result))
+    if args.plot:
+        plot_bench(result, args.plot)
+    print(json_dumps(result) if args.json else markdown)
     return 0
 
 
@@ -366,11 +526,30 @@ def build_parser() -> argparse.ArgumentParser:
     )
     esub = p.add_subparsers(dest="eval_command", required=True, metavar="WHAT")
     e = esub.add_parser(
-        "seg", help="IoU, boundary IoU and J&F per object", epilog=EPILOG_EVAL, formatter_class=fmt
+        "seg",
+        help="IoU, boundary IoU and J&F per object; several runs x test cases as a table",
+        epilog=EPILOG_EVAL_SEG,
+        formatter_class=fmt,
     )
-    e.add_argument("--pred", required=True, help="run folder (masks/) or any folder with masks/ or gt/masks/")
-    e.add_argument("--gt", required=True, help="recording with gt/masks/")
-    e.add_argument("--frames", help="every:N, or a list 0,5,10 (default: every common frame)")
+    e.add_argument(
+        "--pred", nargs="+", metavar="RUN", help="run folder(s) (masks/); several = runs side by side"
+    )
+    e.add_argument("--gt", help="recording with gt/masks/ (the test case of --pred)")
+    e.add_argument(
+        "--case",
+        action="append",
+        nargs="+",
+        metavar="NAME GT PRED",
+        help="a test case: NAME, its GT recording, one run folder per run (PRED@GT: own GT); repeatable",
+    )
+    e.add_argument("--names", help="comma-separated run names (table columns), e.g. 720p,1080p")
+    e.add_argument(
+        "--frames",
+        help='every:N, a list 0,5,10, or keyframes[:FLAG] (frames.jsonl lines with "keyframe": true)',
+    )
+    e.add_argument("--md", help="write the per-case table as markdown to this file")
+    e.add_argument("--csv", help="write the per-case table as CSV to this file")
+    e.add_argument("--plot", help="write IoU/BIoU bars per case to this PNG")
     e.add_argument("--json", action="store_true", help="machine-readable output (see README)")
     e.set_defaults(fn=cmd_eval_seg)
     e = esub.add_parser("depth", help="depth errors vs ground truth", epilog=EPILOG_EVAL, formatter_class=fmt)
@@ -382,6 +561,65 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--frames", help="every:N, or a list 0,5,10")
     e.add_argument("--json", action="store_true")
     e.set_defaults(fn=cmd_eval_depth)
+
+    e = esub.add_parser(
+        "aruco",
+        help="depth error against ArUco markers / ChArUco boards, binned by distance, with fitted curves",
+        epilog=EPILOG_EVAL_ARUCO,
+        formatter_class=fmt,
+    )
+    e.add_argument("recording", help="recording folder (left/, right/, camera.yaml; depth/ optional)")
+    e.add_argument("--dict", default="DICT_6X6_250", help="ArUco dictionary (default DICT_6X6_250)")
+    e.add_argument("--marker-size", type=float, default=0.06, help="marker side, m (default 0.06)")
+    e.add_argument("--bin", type=float, default=0.02, help="depth bin width, m (default 0.02)")
+    e.add_argument(
+        "--max-depth", type=float, default=0.855, help="drop points beyond, m (default 0.855; 0 = none)"
+    )
+    e.add_argument("--min-depth", type=float, default=0.0, help="drop points nearer, m")
+    e.add_argument(
+        "--depth",
+        default="auto",
+        choices=["auto", "sgbm", "camera", "gt"],
+        help="depth under test: auto = the recording's depth/ when present, else SGBM",
+    )
+    e.add_argument("--ids", help="only these marker ids, e.g. 0,1,2")
+    e.add_argument("--charuco", metavar="COLSxROWS", help="a ChArUco board of COLSxROWS squares")
+    e.add_argument("--square", type=float, help="ChArUco square side, m")
+    e.add_argument(
+        "--min-samples", type=int, default=10, help="bins with fewer points are not fitted (default 10)"
+    )
+    e.add_argument("--frames", help="every:N, a list, or keyframes")
+    e.add_argument("--plot", help="PNG of RMSE per bin with both fits")
+    e.add_argument("--samples", action="store_true", help="include every point in the JSON")
+    e.add_argument("--json", action="store_true", help="machine-readable output (see README)")
+    e.set_defaults(fn=cmd_eval_aruco)
+
+    p = sub.add_parser(
+        "bench",
+        help="FPS matrix of the full pipeline: refinement x resolution x tracked objects",
+        epilog=EPILOG_BENCH,
+        formatter_class=fmt,
+    )
+    p.add_argument("--source", default="synth:fruit-1", help="recording with gt/masks/ or synth:SCENARIO")
+    p.add_argument("--refine", default="none,thesis,plane,auto", help="comma-separated refinement methods")
+    p.add_argument("--resolutions", default="1280x720,1920x1080", help="comma-separated WxH")
+    p.add_argument("--objects", default="1,2,3", help="comma-separated numbers of tracked objects")
+    p.add_argument("--frames", type=int, default=5, help="timed frames per cell (default 5)")
+    p.add_argument("--warmup", type=int, default=1, help="untimed frames per cell first (default 1)")
+    p.add_argument("--tracker", default="classical", choices=["classical", "sam2"])
+    p.add_argument("--model", default="facebook/sam2.1-hiera-tiny", help="SAM2 checkpoint id or folder")
+    p.add_argument(
+        "--random-weights", action="store_true", help="SAM2: full-size model, random weights (no download)"
+    )
+    p.add_argument("--image-size", type=int, help="SAM2 input size (default: the model's, 1024)")
+    p.add_argument("--device", default="cpu", help="cpu or cuda (SAM2)")
+    p.add_argument("--depth", default="sgbm", choices=["sgbm", "camera", "gt"])
+    p.add_argument("--md", help="write the markdown tables to this file")
+    p.add_argument("--csv", help="write one CSV row per cell to this file")
+    p.add_argument("--plot", help="write FPS bars to this PNG")
+    p.add_argument("--json", action="store_true", help="machine-readable output (see README)")
+    p.add_argument("--quiet", action="store_true", help="no per-cell progress on stderr")
+    p.set_defaults(fn=cmd_bench)
     return parser
 
 
