@@ -47,3 +47,13 @@ def test_ply_sink_writes_each_object(tmp_path) -> None:
     assert (np.asarray(cloud.colors)[:, :3] == (200, 30, 20)).all()
     thin = object_clouds(depth, masks, CAM, voxel_m=0.01)
     assert 0 < len(thin[0][0]) < 0.2 * mask.sum() and len(thin[1][0]) == 0
+
+
+def test_missing_trimesh_names_the_extra(tmp_path, monkeypatch) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "trimesh", None)  # import trimesh now raises ImportError
+    with pytest.raises(ImportError, match=r"pip install stereotrack\[mesh\]"):
+        write_ply(tmp_path / "x.ply", np.zeros((3, 3)))
+    with pytest.raises(ImportError, match=r"stereotrack\[mesh\]"):
+        PlySink(tmp_path)

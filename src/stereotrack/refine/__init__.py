@@ -5,11 +5,15 @@
     res.depth                                            # refined copy, float32, NaN still unknown
     for r in res.reports: print(r.id, r.method, r.hole_ratio_before, r.hole_ratio_after, r.residual_m)
 
-Methods (``REFINERS``): ``auto`` (default: robust plane or quadric per object), ``plane`` (robust plane in
-inverse depth), ``quadric`` (robust quadric in inverse depth, for curved objects) and ``thesis`` (the
-thesis' RANSAC/WLS rule by hole ratio, for comparison). Only hole pixels inside masks change (unless
+Methods (``REFINERS``): ``auto`` (default: robust plane or quadric per object, skipping objects with too
+few valid pixels or that no such surface describes), ``plane`` (robust plane in inverse depth),
+``quadric`` (robust quadric in inverse depth, for curved objects) and ``thesis`` (the thesis' RANSAC/WLS
+rule by hole ratio, for comparison). Only hole pixels inside masks change (unless
 ``replace_outliers=True``, or ``thesis``, which writes its plane over the whole mask as the thesis did);
-pixels outside every mask are never touched.
+pixels outside every mask are never touched. All objects of a frame are fitted in one batched pass.
+Options are the fields of :class:`RefineConfig`; new methods register with ``@register("name")``.
+
+The 3-D summaries of the refined objects come from :func:`stereotrack.geometry.objects_3d`.
 """
 
 from __future__ import annotations
