@@ -179,3 +179,68 @@ def test_spec_dispatch_and_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
         open_source(str(tmp_path / "take.svo2"))
     with pytest.raises(ValueError, match="no calibration"):
         open_source("uvc:0")
+
+
+def _split_video(sbs: Path, out: Path) -> tuple[Path, Path]:
+    cap = cv2.VideoCapture(str(sbs))
+    paths = (out / ("left" + CODEC[1]), out / ("right" + CODEC[1]))
+    writers = None
+    while True:
+        ok, img = cap.read()
+        if not ok:
+            break
+        half = img.shape[1] // 2
+        if writers is None:
+            fourcc = cv2.VideoWriter_fourcc(*CODEC[0])
+            writers = [cv2.VideoWriter(str(p), fourcc, 30.0, (half, img.shape[0])) for p in paths]
+        writers[0].write(np.ascontiguousarray(img[:, :half]))
+        writers[1].write(np.ascontiguousarray(img[:, half:]))
+    for w in writers or []:
+        w.release()
+    return paths
+
+
+def test_two_files_give_the_same_frames_as_side_by_side(
+    video_and_calibs: dict[str, Path], tmp_path: Path
+) -> None:
+    left, right = _split_video(video_and_calibs["video"], tmp_path)
+    pair = open_source(f"{left},{right}", calib=str(video_and_calibs["yaml"]))
+    sbs = open_source(str(video_and_calibs["video"]), calib=str(video_and_calibs["yaml"]))
+    for a, b in zip(pair, sbs, strict=True):
+        np.testing.assert_array_equal(a.left, b.left)
+        np.testing.assert_array_equal(a.right, b.right)
+    assert pair.config.layout == "pair"
+    pair.close()
+    sbs.close()
+
+
+def test_device_path_runs_live_and_stops_cleanly_when_the_stream_dies(
+    video_and_calibs: dict[str, Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The UVC code path, fed by a file posing as a device: at its end the 'device' is gone for good."""
+    import stereotrack.sources.stereo_video as sv
+    from stereotrack.sources.live import LiveConfig
+
+    video = str(video_and_calibs["video"])
+    monkeypatch.setattr(sv, "is_device", lambda spec: str(spec) == video)
+    opens = []
+    real_open = sv._open_capture
+
+    def open_once(spec: object, cfg: object, pair: bool) -> cv2.VideoCapture:
+        opens.append(spec)
+        if len(opens) > 1:
+            raise OSError(f"cannot open video device {spec!r}")  # unplugged: it does not come back
+        return real_open(spec, cfg, pair)
+
+    monkeypatch.setattr(sv, "_open_capture", open_once)
+    cfg = sv.StereoVideoConfig(live=LiveConfig(reconnect_attempts=1, backoff_s=0.01))
+    src = StereoVideoSource(video, calib=video_and_calibs["yaml"], config=cfg)
+    assert src.is_live
+    frames = list(src)  # newest-frame semantics: some frames may be dropped, never an exception
+    src.close()
+    stats = src.stats
+    assert len(frames) >= 1 and stats.delivered == len(frames)
+    assert (
+        stats.disconnects >= 1 and stats.stop_reason and "reconnection attempts failed" in stats.stop_reason
+    )
+    assert frames[0].camera.size == (640, 360) and len(opens) == 2

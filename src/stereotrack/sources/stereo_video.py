@@ -24,7 +24,7 @@ import yaml
 from stereotrack.camera import StereoCamera
 from stereotrack.frame import StereoFrame
 from stereotrack.sources.calibration import Rectifier, load_calibration
-from stereotrack.sources.live import CorruptFrame, LiveConfig, LiveSource
+from stereotrack.sources.live import CorruptFrame, LiveConfig, LiveSource, LiveStats
 
 log = logging.getLogger(__name__)
 
@@ -261,7 +261,7 @@ class StereoVideoSource:
         self._expected = 0 if self.is_live else int(self._reader.caps[0].get(cv2.CAP_PROP_FRAME_COUNT))
 
     @property
-    def stats(self) -> object:
+    def stats(self) -> LiveStats | dict[str, object]:
         """LiveStats for a device; for a file a short dict of counters."""
         if self._live is not None:
             return self._live.stats

@@ -20,7 +20,7 @@ import numpy as np
 
 from stereotrack.camera import StereoCamera
 from stereotrack.frame import StereoFrame
-from stereotrack.sources.live import CorruptFrame, LiveConfig, LiveSource, NoFrameYet
+from stereotrack.sources.live import CorruptFrame, LiveConfig, LiveSource, LiveStats, NoFrameYet
 
 log = logging.getLogger(__name__)
 
@@ -263,7 +263,7 @@ class ZedSource:
         self.camera: StereoCamera = self._cam.camera
 
     @property
-    def stats(self) -> object:
+    def stats(self) -> LiveStats | dict[str, object]:
         if self._live is not None:
             return self._live.stats
         return {"frames": self.frames_read, "corrupt": self.corrupt, "stop_reason": self.stop_reason}
