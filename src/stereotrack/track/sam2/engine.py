@@ -629,8 +629,9 @@ class Sam2Tracker:
         if model.occlusion_spatial_embedding_parameter is not None:
             absent = (score <= 0).to(feats.dtype)[:, None, None, None]
             feats = feats + absent * model.occlusion_spatial_embedding_parameter[..., None, None]
-        # SAM2 stores memories in bfloat16 (halves the bank; the oracle rounds the same way)
-        feats = feats.to(torch.bfloat16).flatten(2).permute(0, 2, 1)  # (B, HW, mem_dim)
+        # SAM2 stores memories in bfloat16 (halves the bank; transformers' session rounds the same way)
+        store = torch.bfloat16 if self.memory_config.storage_dtype == "bfloat16" else self.dtype
+        feats = feats.to(store).flatten(2).permute(0, 2, 1)  # (B, HW, mem_dim)
         if self._mem_pos is None:
             self._mem_pos = pos_enc[0].to(masks.dtype).flatten(1).permute(1, 0).contiguous()  # (HW, mem_dim)
         for i, o in enumerate(to_write):

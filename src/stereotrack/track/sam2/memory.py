@@ -52,6 +52,11 @@ class MemoryConfig:
     min_iou: float = 0.5
     """A tracked frame is written only if the decoder's predicted IoU of its mask is at least this."""
 
+    storage_dtype: Literal["bfloat16", "model"] = "bfloat16"
+    """Dtype of stored spatial memories: ``"bfloat16"`` as SAM2 (halves the bank), or ``"model"`` (the model
+    dtype). bf16 rounding is discontinuous, so float64 comparisons against another implementation are only
+    exact with ``"model"`` (1e-15 batching noise occasionally flips a bf16 rounding)."""
+
     transformers_compat: bool = True
     """Only with ``policy="sam2"``: copy transformers' session quirk of binarising the memory masks of *all*
     objects when any object was prompted on the frame (arguably wrong: per object is correct, and is what
@@ -60,6 +65,10 @@ class MemoryConfig:
     def __post_init__(self) -> None:
         if self.policy not in ("gated", "sam2"):
             raise ValueError(f"MemoryConfig.policy must be 'gated' or 'sam2', got {self.policy!r}")
+        if self.storage_dtype not in ("bfloat16", "model"):
+            raise ValueError(
+                f"MemoryConfig.storage_dtype must be 'bfloat16' or 'model', got {self.storage_dtype!r}"
+            )
         if self.max_prompt_frames < 1:
             raise ValueError(f"MemoryConfig.max_prompt_frames must be >= 1, got {self.max_prompt_frames}")
         if self.num_recent < 0:
@@ -116,7 +125,7 @@ class MemoryEntry:
 
     frame_idx: int
     features: torch.Tensor | None
-    """(HW, mem_dim) spatial memory in bfloat16 (as SAM2 stores it); None once only the pointer is still used."""
+    """(HW, mem_dim) spatial memory (bfloat16 by default, as SAM2); None once only the pointer is still used."""
     pointer: torch.Tensor
     """(hidden,) object pointer in the model dtype."""
     object_score: float
