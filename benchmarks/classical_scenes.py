@@ -6,7 +6,8 @@ on the rendered stereo pair, realism (noise, blur, JPEG) at the synthetic source
 
 Scoring follows ``stereotrack.eval.seg``: an object is scored on every frame from its prompt on where
 the GT or the prediction holds it (both empty = skipped, one empty = 0), averaged per object, then
-over objects. ``ms/frame`` is the tracker's ``step`` alone (SGBM is listed apart).
+over objects. ``ms/frame`` is the tracker's ``step`` alone, wall clock (SGBM is listed apart); ``CPU
+ms`` is the process CPU time of ``step`` (all threads), steadier than wall time on a shared machine.
 
     python benchmarks/classical_scenes.py                       # all scenarios, 30 frames, 640x360
     python benchmarks/classical_scenes.py apple fruit-1 --frames 10 --cache /tmp/st_cache
@@ -106,6 +107,7 @@ class Result:
     biou: float
     per_object: dict[int, float]
     ms: float
+    cpu_ms: float
     sgbm_ms: float
     present_frames: dict[int, list[bool]]
 
@@ -118,16 +120,17 @@ def run_sequence(
     start: dict[int, int] = {}
     scores: dict[int, list[tuple[float, float]]] = {i: [] for i in ids}
     present: dict[int, list[bool]] = {i: [] for i in ids}
-    t_step = 0.0
+    t_step = c_step = 0.0
     n = len(seq.left)
     for k in range(n):
         for i in ids:
             if i not in start and np.count_nonzero(seq.gt[k] == i) >= MIN_PROMPT_AREA:
                 tracker.add_object(i, box=gt_box(seq.gt[k] == i, box_pad))
                 start[i] = k
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = tracker.step(seq.left[k], seq.depth[k] if use_depth else None)
         t_step += time.perf_counter() - t0
+        c_step += time.process_time() - c0
         rows = {int(j): r for r, j in enumerate(out.ids)}
         for i in start:
             g = seq.gt[k] == i
@@ -146,25 +149,26 @@ def run_sequence(
         float(np.mean(per_obj_b)) if per_obj_b else float("nan"),
         per_obj,
         1000 * t_step / n,
+        1000 * c_step / n,
         seq.sgbm_ms,
         present,
     )
 
 
 def format_table(results: list[Result]) -> str:
-    head = f"{'scenario':<16} {'frames':>6} {'objects':>7} {'mean IoU':>8} {'BIoU':>6} {'worst obj':>9} {'ms/frame':>8} {'SGBM ms':>7}"
+    head = f"{'scenario':<16} {'frames':>6} {'objects':>7} {'mean IoU':>8} {'BIoU':>6} {'worst obj':>9} {'ms/frame':>8} {'CPU ms':>6} {'SGBM ms':>7}"
     lines = [head, "-" * len(head)]
     for r in results:
         worst = min(r.per_object.values()) if r.per_object else float("nan")
         lines.append(
-            f"{r.name:<16} {r.frames:>6} {r.objects:>7} {r.iou:>8.3f} {r.biou:>6.3f} {worst:>9.3f} {r.ms:>8.1f} {r.sgbm_ms:>7.1f}"
+            f"{r.name:<16} {r.frames:>6} {r.objects:>7} {r.iou:>8.3f} {r.biou:>6.3f} {worst:>9.3f} {r.ms:>8.1f} {r.cpu_ms:>6.1f} {r.sgbm_ms:>7.1f}"
         )
     valid = [r for r in results if np.isfinite(r.iou)]
     if valid:
         lines.append("-" * len(head))
         lines.append(
             f"{'mean':<16} {'':>6} {sum(r.objects for r in valid):>7} {np.mean([r.iou for r in valid]):>8.3f} "
-            f"{np.mean([r.biou for r in valid]):>6.3f} {'':>9} {np.mean([r.ms for r in valid]):>8.1f}"
+            f"{np.mean([r.biou for r in valid]):>6.3f} {'':>9} {np.mean([r.ms for r in valid]):>8.1f} {np.mean([r.cpu_ms for r in valid]):>6.1f}"
         )
     return "\n".join(lines)
 
@@ -204,6 +208,7 @@ def main(argv: list[str] | None = None) -> int:
                         "biou": r.biou,
                         "per_object_iou": r.per_object,
                         "ms_per_frame": r.ms,
+                        "cpu_ms_per_frame": r.cpu_ms,
                         "sgbm_ms": r.sgbm_ms,
                     }
                     for r in results

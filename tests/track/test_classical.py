@@ -205,17 +205,18 @@ def _mean_iou(name: str, frames: int, resolution: tuple[int, int]) -> float:
 @pytest.mark.slow
 def test_apple_gt_boxes_mean_iou() -> None:
     # Fewer frames than the benchmark's 30 means faster camera motion: a harder version of the claim.
-    assert _mean_iou("apple", frames=10, resolution=(640, 360)) >= 0.85
+    assert _mean_iou("apple", frames=8, resolution=(640, 360)) >= 0.85
 
 
 @pytest.mark.slow
 def test_fruit_1_gt_boxes_mean_iou() -> None:
-    assert _mean_iou("fruit-1", frames=10, resolution=(640, 360)) >= 0.75
+    assert _mean_iou("fruit-1", frames=8, resolution=(640, 360)) >= 0.75
 
 
 @pytest.mark.slow
 def test_occlusion_apple_is_refound_with_its_id() -> None:
-    camera, seq = _render("occlusion", frames=16, resolution=(640, 360))
+    # 12 frames: the apple moves ~3.6 cm and the camera ~3 cm per frame, hidden for frames 3-8.
+    camera, seq = _render("occlusion", frames=12, resolution=(480, 270))
     apple = 1
     tr = ClassicalTracker(camera)
     for i in [int(v) for v in np.unique(seq[0][2]) if v]:

@@ -15,6 +15,9 @@ class ClassicalTrackerConfig:
     """Long side (px) of the internal working resolution; larger frames are downscaled, masks upsampled."""
     flow_preset: str = "medium"
     """DIS optical-flow preset: 'ultrafast', 'fast' or 'medium' (accuracy vs. speed)."""
+    flow_scale: float = 0.5
+    """Optical flow is computed at this fraction of the working size and upsampled (GrabCut fixes the
+    last pixel of error; medium preset at 0.5 costs ~11 ms CPU vs ~42 ms at full size for 640x360)."""
     hist_bins: int = 16
     """Colour histogram bins per RGB channel (bins^3 joint bins) for appearance memory and re-ID."""
     init_iterations: int = 5
@@ -31,6 +34,9 @@ class ClassicalTrackerConfig:
     """Context added around a box prompt (fraction of its size) so GrabCut sees background on every side."""
     box_depth_refine: bool = True
     """After the box GrabCut, run a second pass with depth as a soft cue (needs depth in ``step``)."""
+    box_plane_demote: bool = True
+    """In that pass, pixels on the support plane start as probable background (the colour model can
+    still claim them, which keeps translucent objects whole)."""
     depth_gate_m: float = 0.06
     """Slack (m) beyond the object's own 3-D radius within which pixels may belong to it (soft cue)."""
     plane_inlier_m: float = 0.008
@@ -63,6 +69,8 @@ class ClassicalTrackerConfig:
     def __post_init__(self) -> None:
         if self.flow_preset not in _FLOW_PRESETS:
             raise ValueError(f"flow_preset {self.flow_preset!r} unknown; choose one of {_FLOW_PRESETS}")
+        if not 0.1 <= self.flow_scale <= 1.0:
+            raise ValueError(f"flow_scale must be in [0.1, 1], got {self.flow_scale}")
         if self.work_long_side < 64:
             raise ValueError(f"work_long_side must be >= 64 px, got {self.work_long_side}")
         if not 2 <= self.hist_bins <= 64:

@@ -39,11 +39,13 @@ def fit_plane(
     hypotheses: int = 128,
     samples: int = 3000,
     min_inlier_fraction: float = 0.2,
+    previous: Plane | None = None,
 ) -> Plane | None:
     """RANSAC plane through (N, 3) points (NaN rows ignored); None if no plane holds enough points.
 
     All hypotheses are scored at once on a random subsample, then the winner is refit by least
-    squares on its inliers. The inlier distance grows with depth squared (stereo depth error does),
+    squares on its inliers. ``previous`` (last frame's plane) joins the hypotheses: the table moves
+    little between frames, so far fewer random hypotheses are needed once it has been found. The inlier distance grows with depth squared (stereo depth error does),
     scaled so it equals ``inlier_m`` at 1 m.
     """
     pts = points[np.isfinite(points).all(axis=1)]
@@ -60,6 +62,9 @@ def fit_plane(
         return None
     n = n[ok] / norm[ok, None]
     d = -(n * tri[ok, 0]).sum(axis=1)
+    if previous is not None:
+        n = np.vstack([n, previous.normal[None, :]])
+        d = np.append(d, previous.d)
     dist = np.abs(pts @ n.T + d[None, :])  # (N, hyp)
     counts = (dist < tol[:, None]).sum(axis=0)
     best = int(np.argmax(counts))

@@ -43,6 +43,7 @@ from stereotrack.track.classical.segment import (
     bbox,
     dilate,
     erode,
+    expand_box,
     grow_from_points,
     keep_components,
     refine_mask,
@@ -77,6 +78,12 @@ class _Memory:
     position: np.ndarray | None
     radius_m: float
 
+    def expected_area(self, z: float | None) -> float:
+        """Remembered pixel area rescaled to depth ``z`` (area ~ 1/z^2), as remembered without depth."""
+        if z is None or not np.isfinite(z) or self.position is None or z <= 0:
+            return self.area
+        return self.area * float(self.position[2] / z) ** 2
+
 
 @dataclass
 class _Track:
@@ -88,6 +95,9 @@ class _Track:
     score: float = 1.0
     quality: float = float("nan")
     position: np.ndarray | None = None
+    anchors: dict[int, np.ndarray] = field(default_factory=dict)
+    """3-D positions of the other visible objects when this one was lost: their shift since then
+    estimates the camera's own motion, which moves a hidden object in the camera frame too."""
 
 
 @dataclass
@@ -260,19 +270,13 @@ class ClassicalTracker:
         flow = None
         tracked = [t for i, t in self._tracks.items() if not t.lost and i not in self._pending]
         if tracked and self._prev_gray is not None:
-            flow = self._dis.calc(frame.gray, self._prev_gray, None)
+            flow = self._flow(frame.gray, self._prev_gray)
         grid = None
         if flow is not None:
             gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
             grid = (gx + flow[..., 0], gy + flow[..., 1])
 
-        # 1. Prompts (new objects and corrections) segment this frame from scratch.
-        prompted: dict[int, np.ndarray] = {}
-        for obj_id, p in self._pending.items():
-            prompted[obj_id] = self._segment_prompt(p, frame, s, W, H)
-        self._pending.clear()
-
-        # 2. Propagate tracked objects: warp, then GrabCut in a band with the others as sure background.
+        # 1. Warp tracked objects' previous masks into this frame.
         warped: dict[int, np.ndarray] = {}
         for t in tracked:
             if grid is None:
@@ -280,10 +284,32 @@ class ClassicalTracker:
             else:
                 m = cv2.remap(t.mask.astype(np.float32), grid[0], grid[1], cv2.INTER_LINEAR, borderValue=0)
                 warped[t.id] = m > 0.5
+        cores = {i: erode(m, self._core_px(m)) for i, m in warped.items()}
+
+        # 2. Prompts (new objects and corrections) segment this frame from scratch: colour first, then
+        # a depth-aware pass for boxes in which every other object is sure background.
+        prompted: dict[int, np.ndarray] = {}
+        boxes: dict[int, tuple[int, int, int, int]] = {}
+        for obj_id, p in self._pending.items():
+            prompted[obj_id], box = self._segment_prompt(p, frame, s, W, H)
+            if box is not None:
+                boxes[obj_id] = box
+        self._pending.clear()
+        if boxes and frame.points is not None and cfg.box_depth_refine:
+            first = dict(prompted)
+            for obj_id, box in boxes.items():
+                others = np.zeros((h, w), bool)
+                for j, m in first.items():
+                    if j != obj_id:
+                        others |= erode(m, 1)
+                for c in cores.values():
+                    others |= c
+                prompted[obj_id] = self._depth_refine_box(first[obj_id] & ~others, box, frame, others)
+
+        # 3. Propagate tracked objects: GrabCut in a band around the warped mask, others sure background.
         prompt_union = np.zeros((h, w), bool)
         for m in prompted.values():
             prompt_union |= m
-        cores = {i: erode(m, self._core_px(m)) for i, m in warped.items()}
         proposals: dict[int, np.ndarray] = {}
         for t in tracked:
             prior = warped[t.id] & ~prompt_union
@@ -301,13 +327,13 @@ class ClassicalTracker:
                 band_px=self._band_px(prior),
                 iterations=cfg.track_iterations,
                 sure_bg=others,
-                far=self._far(frame, t.position, t.memory.radius_m),
+                far=self._far(frame, t.position, t.memory.radius_m, prior, 3 * self._band_px(prior) + 2),
             )
 
-        # 3. Resolve overlaps: prompts win, then the previous owner, then the nearer object.
+        # 4. Resolve overlaps: prompts win, then the previous owner, then the nearer object.
         self._resolve_overlaps(proposals, warped, frame)
 
-        # 4. Loss test and memory update; prompted objects get a fresh memory.
+        # 5. Loss test and memory update; prompted objects get a fresh memory.
         frame.claimed = prompt_union.copy()
         for obj_id, m in prompted.items():
             self._start_track(obj_id, m, frame)
@@ -316,7 +342,7 @@ class ClassicalTracker:
             if not t.lost:
                 frame.claimed |= t.mask
 
-        # 5. Re-identify lost objects among the pixels nobody holds.
+        # 6. Re-identify lost objects among the pixels nobody holds.
         for t in self._tracks.values():
             if t.lost and t.id not in prompted:
                 self._reidentify(t, frame)
@@ -324,6 +350,23 @@ class ClassicalTracker:
         self._prev_gray = frame.gray
         self.last_plane = frame.plane
         return self._output(W, H, s)
+
+    def _flow(self, cur: np.ndarray, prev: np.ndarray) -> np.ndarray:
+        """Dense flow cur -> prev at ``flow_scale`` of the working size, returned at working size."""
+        f = self.config.flow_scale
+        if f >= 1.0:
+            return self._dis.calc(cur, prev, None)
+        h, w = cur.shape
+        size = (max(round(w * f), 8), max(round(h * f), 8))
+        small = self._dis.calc(
+            cv2.resize(cur, size, interpolation=cv2.INTER_AREA),
+            cv2.resize(prev, size, interpolation=cv2.INTER_AREA),
+            None,
+        )
+        flow = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
+        flow[..., 0] *= w / size[0]
+        flow[..., 1] *= h / size[1]
+        return flow
 
     # ---- per-frame preparation ------------------------------------------------------------------
     def _resize_state(self, w: int, h: int) -> None:
@@ -355,7 +398,12 @@ class ClassicalTracker:
             frame.points = point_map(z, fx, fy, cx, cy)
             step = 4  # a grid subsample is plenty for a plane and keeps RANSAC at ~1-2 ms
             frame.plane = fit_plane(
-                frame.points[::step, ::step].reshape(-1, 3), self._rng, inlier_m=cfg.plane_inlier_m
+                frame.points[::step, ::step].reshape(-1, 3),
+                self._rng,
+                inlier_m=cfg.plane_inlier_m,
+                hypotheses=128 if self.last_plane is None else 32,
+                samples=2000,
+                previous=self.last_plane,
             )
             if frame.plane is not None:
                 frame.height = frame.plane.height(frame.points)
@@ -367,22 +415,41 @@ class ClassicalTracker:
     def _band_px(self, m: np.ndarray) -> int:
         return max(self.config.band_min_px, int(self.config.band_frac * np.sqrt(np.count_nonzero(m))))
 
-    def _far(self, frame: _Frame, position: np.ndarray | None, radius_m: float) -> np.ndarray | None:
-        """Pixels whose valid depth puts them outside the object's 3-D neighbourhood (soft cue)."""
+    def _far(
+        self,
+        frame: _Frame,
+        position: np.ndarray | None,
+        radius_m: float,
+        around: np.ndarray | None = None,
+        pad: int = 0,
+    ) -> np.ndarray | None:
+        """Pixels whose valid depth puts them outside the object's 3-D neighbourhood (soft cue).
+
+        Evaluated only within ``pad`` px of the box of ``around`` (where GrabCut will look), else
+        everywhere; pixels without depth are never far.
+        """
         if frame.points is None or position is None:
             return None
-        d = np.linalg.norm(frame.points - position, axis=-1)
+        h, w = frame.gray.shape
+        box = None if around is None else bbox(around)
+        x0, y0, x1, y1 = (0, 0, w, h) if box is None else expand_box(box, pad, w, h)
+        d = np.linalg.norm(frame.points[y0:y1, x0:x1] - position, axis=-1)
+        far = np.zeros((h, w), bool)
         with np.errstate(invalid="ignore"):
-            return d > 1.5 * radius_m + self.config.depth_gate_m  # NaN (no depth) is never far
+            far[y0:y1, x0:x1] = d > 1.5 * radius_m + self.config.depth_gate_m
+        return far
 
     # ---- prompts -> masks -----------------------------------------------------------------------
-    def _segment_prompt(self, p: _Prompt, frame: _Frame, s: float, W: int, H: int) -> np.ndarray:
+    def _segment_prompt(
+        self, p: _Prompt, frame: _Frame, s: float, W: int, H: int
+    ) -> tuple[np.ndarray, tuple[int, int, int, int] | None]:
+        """Working-resolution mask of a prompt, and the box (working px) when it was a box."""
         cfg = self.config
         h, w = frame.gray.shape
         if p.mask is not None:
             if (w, h) == (W, H):
-                return p.mask.copy()
-            return cv2.resize(p.mask.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
+                return p.mask.copy(), None
+            return cv2.resize(p.mask.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0, None
         if p.box is not None:
             # Box corners to working pixels (pixel-centre convention), clipped to the image.
             x0, y0, x1, y1 = ((p.box + 0.5) * s - 0.5).tolist()
@@ -397,7 +464,7 @@ class ClassicalTracker:
             if not m.any():  # GrabCut found nothing: the box itself is the honest fallback
                 m = np.zeros((h, w), bool)
                 m[b[1] : b[3], b[0] : b[2]] = True
-            return self._depth_refine_box(m, b, frame)
+            return m, b
         assert p.points is not None and p.labels is not None
         pts = (p.points + 0.5) * s - 0.5
         pts = np.clip(np.round(pts), 0, [w - 1, h - 1])
@@ -414,7 +481,7 @@ class ClassicalTracker:
             cv2.circle(bg, (int(x), int(y)), 3, 1, -1)
         # The grown region usually under-covers a textured object: let GrabCut grow it in rounds
         # (each round's band scales with the mask) until the mask stops growing.
-        far = self._far(frame, *_robust_position(frame.points, region))
+        far = self._far(frame, *_robust_position(frame.points, region))  # growth may go anywhere
         m = region
         for _ in range(4):
             grown = refine_mask(
@@ -433,45 +500,50 @@ class ClassicalTracker:
             m = grown
             if done:
                 break
-        return m if m.any() else region
+        return (m if m.any() else region), None
 
-    def _depth_refine_box(self, m: np.ndarray, b: tuple[int, int, int, int], frame: _Frame) -> np.ndarray:
+    def _depth_refine_box(
+        self, m: np.ndarray, b: tuple[int, int, int, int], frame: _Frame, others: np.ndarray
+    ) -> np.ndarray:
         """Second GrabCut pass inside the box with depth as a soft cue.
 
-        Pixels near the object in 3-D and above the table become probable foreground (recovers dark
-        parts GrabCut missed); pixels far from it become probable background. Nothing is forced:
+        Pixels near the object in 3-D and above the table become probable foreground (recovers parts
+        the colour pass missed); pixels on the table or far from it become probable background (drops
+        table the box enclosed, e.g. inside a banana's curve). Nothing but other objects is forced:
         stereo sees the table through translucent objects, so the colour model has the last word.
         """
-        if frame.points is None or not self.config.box_depth_refine:
-            return m
-        pos, radius = _robust_position(frame.points, erode(m, self._core_px(m)))
+        assert frame.points is not None
+        core = erode(m, self._core_px(m))
+        pos, radius = _robust_position(frame.points, core)
         if pos is None:
             return m
         x0, y0, x1, y1 = b
         h, w = m.shape
-        inbox = np.zeros((h, w), bool)
-        inbox[y0:y1, x0:x1] = True
-        d = np.linalg.norm(frame.points - pos, axis=-1)
+        cx0, cy0, cx1, cy1 = expand_box(b, 6, w, h)
+        crop = (slice(cy0, cy1), slice(cx0, cx1))
+        inbox = np.zeros((cy1 - cy0, cx1 - cx0), bool)
+        inbox[y0 - cy0 : y1 - cy0, x0 - cx0 : x1 - cx0] = True
+        d = np.linalg.norm(frame.points[crop] - pos, axis=-1)
+        gate = 1.5 * radius + self.config.depth_gate_m
         with np.errstate(invalid="ignore"):
-            near = d <= 1.5 * radius + self.config.depth_gate_m
-            far = d > 1.5 * radius + self.config.depth_gate_m
-            if frame.height is not None:
-                near &= frame.height > self.config.plane_min_height_m
-        labels = np.full((h, w), BGD, np.uint8)
+            near, far = d <= gate, d > gate
+            if frame.height is not None and self.config.box_plane_demote:
+                hgt = frame.height[crop]
+                near &= hgt > self.config.plane_min_height_m
+                far |= hgt < 0.5 * self.config.plane_min_height_m
+        mc = m[crop]
+        labels = np.full(mc.shape, BGD, np.uint8)
         labels[inbox] = PR_BGD
         labels[inbox & near] = PR_FGD
-        labels[m] = PR_FGD
-        labels[m & far] = PR_BGD
-        labels[erode(m, self._core_px(m))] = FGD
-        crop_box = bbox(dilate(inbox, 6))
-        assert crop_box is not None
-        cx0, cy0, cx1, cy1 = crop_box
-        crop = (slice(cy0, cy1), slice(cx0, cx1))
-        fg = run_grabcut(frame.image[crop], labels[crop], self.config.track_iterations)
+        labels[mc] = PR_FGD
+        labels[mc & far] = PR_BGD
+        labels[core[crop] & ~far] = FGD  # the colour pass can enclose table: depth may demote its core
+        labels[others[crop]] = BGD
+        fg = run_grabcut(frame.image[crop], labels, self.config.track_iterations)
         if fg is None:
             return m
         out = np.zeros_like(m)
-        out[crop] = keep_components(fg, labels[crop] == FGD, min_frac=0.05)
+        out[crop] = keep_components(fg, labels == FGD, min_frac=0.05)
         return out if out.any() else m
 
     # ---- overlaps, loss test, memory ------------------------------------------------------------
@@ -482,20 +554,33 @@ class ClassicalTracker:
         ids = [i for i, m in proposals.items() if m.any()]
         if len(ids) < 2:
             return
-        stack = np.stack([proposals[i] for i in ids])
-        overlap = stack.sum(axis=0) > 1
-        if not overlap.any():
+        # Work on the box where objects overlap at all: cheap, and the result is the same.
+        both = np.zeros_like(proposals[ids[0]])
+        seen = np.zeros_like(both)
+        for i in ids:
+            both |= seen & proposals[i]
+            seen |= proposals[i]
+        box = bbox(both)
+        if box is None:
             return
-        prio = stack.astype(np.float32) * (1.0 + 2.0 * np.stack([warped[i] for i in ids]))
+        x0, y0, x1, y1 = box
+        crop = (slice(y0, y1), slice(x0, x1))
+        stack = np.stack([proposals[i][crop] for i in ids])
+        overlap = both[crop]
+        prio = stack.astype(np.float32) * (1.0 + 2.0 * np.stack([warped[i][crop] for i in ids]))
         if frame.points is not None:  # nearer object wins ties: it is the one in front
-            z = [np.nanmedian(frame.points[..., 2][proposals[i]]) for i in ids]
-            order = np.argsort(np.nan_to_num(np.asarray(z), nan=np.inf))
+            zmap = frame.points[..., 2]
+            z = [
+                np.nanmedian(zmap[proposals[i]]) if np.isfinite(zmap[proposals[i]]).any() else np.inf
+                for i in ids
+            ]
+            order = np.argsort(np.asarray(z))
             rank = np.empty(len(ids))
             rank[order] = np.arange(len(ids))
             prio += (stack * (0.5 - 0.5 * rank / len(ids))[:, None, None]).astype(np.float32)
         winner = np.argmax(prio, axis=0)
         for k, i in enumerate(ids):
-            proposals[i] = proposals[i] & (~overlap | (winner == k))
+            proposals[i][crop] &= ~overlap | (winner == k)
 
     def _new_memory(self, m: np.ndarray, frame: _Frame) -> _Memory:
         cfg = self.config
@@ -523,19 +608,26 @@ class ClassicalTracker:
         cfg = self.config
         mem = t.memory
         area = float(np.count_nonzero(m))
-        lost = area < max(cfg.lost_area_ratio * mem.area, _MIN_AREA_PX)
-        sim, pos = 0.0, None
+        pos, radius = _robust_position(frame.points, m) if area >= _MIN_AREA_PX else (None, 0.0)
+        ref = pos if pos is not None else t.position
+        expected = mem.expected_area(None if ref is None else float(ref[2]))
+        lost = area < max(cfg.lost_area_ratio * expected, _MIN_AREA_PX)
+        sim = 0.0
         if not lost:
             hist = colour_histogram(frame.index, m, cfg.hist_bins)
             sim = similarity(hist, mem.hist)
-            pos, radius = _robust_position(frame.points, m)
             lost = sim < cfg.lost_min_similarity
             if pos is not None and t.position is not None:
                 lost |= float(np.linalg.norm(pos - t.position)) > cfg.max_jump_m
         if lost:
             self._mark_lost(t, frame.gray.shape)
+            t.anchors = {
+                u.id: u.position.copy()
+                for u in self._tracks.values()
+                if u.id != t.id and not u.lost and u.position is not None
+            }
             return
-        ratio = min(area / mem.area, mem.area / area)
+        ratio = min(area / expected, expected / area)
         t.mask, t.lost, t.frames_lost = m, False, 0
         t.score = float(np.clip(sim * np.sqrt(ratio), 0.0, 1.0))
         t.quality = _iou(m, warped)
@@ -548,8 +640,8 @@ class ClassicalTracker:
             mem.bg_hist = (1 - a) * mem.bg_hist + a * colour_histogram(
                 frame.index, ~dilate(m, 3), cfg.hist_bins
             )
-            mem.area = (1 - a) * mem.area + a * area
-            if pos is not None:
+            mem.area = (1 - a) * (expected if pos is not None else mem.area) + a * area
+            if pos is not None:  # position and area stay paired: expected_area rescales by depth
                 mem.position = pos
                 mem.radius_m = (1 - a) * mem.radius_m + a * radius if mem.radius_m > 0 else radius
 
@@ -567,22 +659,26 @@ class ClassicalTracker:
         with np.errstate(invalid="ignore"):
             if frame.height is not None:
                 cand &= ~(frame.height < cfg.plane_min_height_m)  # on/below the table (NaN kept)
-            ref = mem.position if mem.position is not None else t.position
+            ref = self._predicted_position(t)
             if frame.points is not None and ref is not None:
                 gate = cfg.reid_gate_m + cfg.reid_gate_growth_m * t.frames_lost
                 cand &= ~(np.linalg.norm(frame.points - ref, axis=-1) > gate)
         cand = cv2.morphologyEx(cand.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
         _, lab, stats, _ = cv2.connectedComponentsWithStats(cand, connectivity=8)
         areas = stats[1:, cv2.CC_STAT_AREA]
-        ok = np.flatnonzero(
-            (areas >= cfg.reid_min_area_frac * mem.area) & (areas <= cfg.reid_max_area_frac * mem.area)
-        )
-        best, best_sim = None, cfg.reid_min_similarity
+        # Loose size pre-filter (the object's depth may have changed 2x); exact check per component.
+        lo, hi = cfg.reid_min_area_frac * mem.area / 4, cfg.reid_max_area_frac * mem.area * 4
+        ok = np.flatnonzero((areas >= lo) & (areas <= hi))
+        best, best_sim, best_expected = None, cfg.reid_min_similarity, mem.area
         for k in ok[np.argsort(-areas[ok])][:8] + 1:  # a handful of components, not pixels
             comp = lab == k
+            cpos, _ = _robust_position(frame.points, comp)
+            expected = mem.expected_area(None if cpos is None else float(cpos[2]))
+            if not cfg.reid_min_area_frac * expected <= areas[k - 1] <= cfg.reid_max_area_frac * expected:
+                continue
             sim = similarity(colour_histogram(frame.index, comp, cfg.hist_bins), mem.hist)
             if sim > best_sim:
-                best, best_sim = comp, sim
+                best, best_sim, best_expected = comp, sim, expected
         if best is None:
             return
         m = refine_mask(
@@ -594,18 +690,31 @@ class ClassicalTracker:
             sure_bg=frame.claimed,
         )
         area = float(np.count_nonzero(m))
-        if area < cfg.reid_min_area_frac * mem.area:
+        if area < cfg.reid_min_area_frac * best_expected:
             return
         sim = similarity(colour_histogram(frame.index, m, cfg.hist_bins), mem.hist)
         if sim < cfg.reid_min_similarity:
             return
-        ratio = min(area / mem.area, mem.area / area)
-        t.mask, t.lost, t.frames_lost = m, False, 0
+        ratio = min(area / best_expected, best_expected / area)
+        t.mask, t.lost, t.frames_lost, t.anchors = m, False, 0, {}
         t.score = float(np.clip(sim * np.sqrt(ratio), 0.0, 1.0))
         t.quality = _iou(m, best)
         pos, _ = _robust_position(frame.points, m)
         t.position = pos if pos is not None else t.position
         frame.claimed |= m
+
+    def _predicted_position(self, t: _Track) -> np.ndarray | None:
+        """Where a lost object should be now in the camera frame: its last position moved by the
+        median shift of the objects that were visible with it (static scene, moving camera)."""
+        ref = t.memory.position if t.memory.position is not None else t.position
+        if ref is None:
+            return None
+        shifts = [
+            u.position - t.anchors[u.id]
+            for u in self._tracks.values()
+            if u.id in t.anchors and not u.lost and u.position is not None
+        ]
+        return ref + np.median(np.stack(shifts), axis=0) if shifts else ref
 
     # ---- output -----------------------------------------------------------------------------------
     def _output(self, W: int, H: int, s: float) -> TrackOutput:
