@@ -23,7 +23,7 @@ from stereotrack.sources.record import record
 from stereotrack.sources.recording import RecordingSource
 from stereotrack.sources.stereo_video import StereoVideoSource
 
-N_FRAMES = 4
+N_FRAMES = 3
 CODEC = ("FFV1", ".mkv")  # lossless in OpenCV's FFmpeg here; MJPG/mp4v blur the texture SGBM matches
 
 
