@@ -37,6 +37,9 @@ class ClassicalTrackerConfig:
     box_plane_demote: bool = True
     """In that pass, pixels on the support plane start as probable background (the colour model can
     still claim them, which keeps translucent objects whole)."""
+    depth_grow: bool = True
+    """While tracking, pixels of the band clearly above the table and near the object in 3-D start as
+    probable foreground (recovers parts the colour model lost, e.g. a banana's highlight)."""
     depth_gate_m: float = 0.06
     """Slack (m) beyond the object's own 3-D radius within which pixels may belong to it (soft cue)."""
     plane_inlier_m: float = 0.008

@@ -82,6 +82,7 @@ def prior_labels(
     band_px: int,
     sure_bg: np.ndarray | None = None,
     far: np.ndarray | None = None,
+    near: np.ndarray | None = None,
 ) -> np.ndarray:
     """GrabCut labels from a prior mask: eroded core sure FG, the rest of the prior probable FG, a band
     around it probable BG, everything beyond sure BG. ``sure_bg`` (other objects) overrides all;
@@ -90,6 +91,8 @@ def prior_labels(
     labels = np.full(prior.shape, BGD, np.uint8)
     labels[dilate(prior, band_px)] = PR_BGD
     labels[prior] = PR_FGD
+    if near is not None:  # above the table and close to the object: probably a part the warp missed
+        labels[near & (labels == PR_BGD)] = PR_FGD
     if far is not None:
         labels[far & (labels == PR_BGD)] = BGD
         labels[far & (labels == PR_FGD)] = PR_BGD
@@ -109,6 +112,7 @@ def refine_mask(
     sure_bg: np.ndarray | None = None,
     far: np.ndarray | None = None,
     sure_fg: np.ndarray | None = None,
+    near: np.ndarray | None = None,
 ) -> np.ndarray:
     """Re-segment an object around a prior mask with GrabCut on a crop; returns a full-size bool mask."""
     h, w = prior.shape
@@ -123,6 +127,7 @@ def refine_mask(
         band_px,
         None if sure_bg is None else sure_bg[crop],
         None if far is None else far[crop],
+        None if near is None else near[crop],
     )
     if sure_fg is not None:
         labels[sure_fg[crop]] = FGD

@@ -328,6 +328,7 @@ class ClassicalTracker:
                 iterations=cfg.track_iterations,
                 sure_bg=others,
                 far=self._far(frame, t.position, t.memory.radius_m, prior, 3 * self._band_px(prior) + 2),
+                near=self._near(frame, t.position, t.memory.radius_m, prior, 3 * self._band_px(prior) + 2),
             )
 
         # 4. Resolve overlaps: prompts win, then the previous owner, then the nearer object.
@@ -438,6 +439,30 @@ class ClassicalTracker:
         with np.errstate(invalid="ignore"):
             far[y0:y1, x0:x1] = d > 1.5 * radius_m + self.config.depth_gate_m
         return far
+
+    def _near(
+        self,
+        frame: _Frame,
+        position: np.ndarray | None,
+        radius_m: float,
+        around: np.ndarray,
+        pad: int,
+    ) -> np.ndarray | None:
+        """Pixels clearly above the support plane and within the object's 3-D neighbourhood."""
+        if not self.config.depth_grow or frame.height is None or position is None:
+            return None
+        h, w = frame.gray.shape
+        box = bbox(around)
+        if box is None:
+            return None
+        x0, y0, x1, y1 = expand_box(box, pad, w, h)
+        d = np.linalg.norm(frame.points[y0:y1, x0:x1] - position, axis=-1)
+        near = np.zeros((h, w), bool)
+        with np.errstate(invalid="ignore"):
+            near[y0:y1, x0:x1] = (d <= radius_m + 0.5 * self.config.depth_gate_m) & (
+                frame.height[y0:y1, x0:x1] > 2 * self.config.plane_min_height_m
+            )
+        return near
 
     # ---- prompts -> masks -----------------------------------------------------------------------
     def _segment_prompt(
