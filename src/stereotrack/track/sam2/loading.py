@@ -101,28 +101,28 @@ def load_config(id_or_path: str | os.PathLike[str], local_files_only: bool | Non
 
 def resize_config(config: PreTrainedConfig, image_size: int) -> PreTrainedConfig:
     """A copy of ``config`` for a different square input size (all weights are size independent)."""
-    if image_size % 64 != 0:
-        raise ValueError(
-            f"image_size must be a multiple of 64 (feature stride 16, mask stride 4), got {image_size}"
-        )
     cfg = copy.deepcopy(config)
+    if cfg.model_type == "sam3_tracker_video":
+        patch = cfg.vision_config.backbone_config.patch_size
+        if image_size % patch != 0:
+            raise ValueError(
+                f"image_size must be a multiple of {patch} (the ViT patch) for SAM3, got {image_size}"
+            )
+        cfg.image_size = image_size  # its setter derives the feature and rope sizes
+        return cfg
+    if image_size % 32 != 0:
+        raise ValueError(
+            f"image_size must be a multiple of 32 (Hiera's coarsest stride) for SAM2, got {image_size}"
+        )
     old = cfg.image_size if isinstance(cfg.image_size, int) else cfg.image_size[0]
     if old == image_size:
         return cfg
-    scale = image_size / old
     vision = cfg.vision_config
-    vision.backbone_feature_sizes = [
-        [round(h * scale), round(w * scale)] for h, w in vision.backbone_feature_sizes
-    ]
-    backbone = getattr(vision, "backbone_config", None)
-    if backbone is not None and hasattr(backbone, "image_size"):
-        backbone.image_size = (
-            [image_size, image_size] if not isinstance(backbone.image_size, int) else image_size
-        )
-    if hasattr(vision, "image_size"):
-        vision.image_size = image_size
+    vision.backbone_feature_sizes = [[image_size // s, image_size // s] for s in (4, 8, 16)]
+    backbone = vision.backbone_config
+    backbone.image_size = [image_size, image_size]
     cfg.prompt_encoder_config.image_size = image_size
-    cfg.memory_attention_rope_feat_sizes = list(vision.backbone_feature_sizes[-1])
+    cfg.memory_attention_rope_feat_sizes = [image_size // 16, image_size // 16]
     cfg.image_size = image_size
     return cfg
 

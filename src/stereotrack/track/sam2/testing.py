@@ -87,3 +87,46 @@ def randomize_weights(model: nn.Module, seed: int = 0, gain: float = 1.25, score
     head = getattr(getattr(model, "mask_decoder", None), "pred_obj_score_head", None)
     if head is not None:
         head.proj_out.bias.add_(score_bias)
+
+
+def tiny_sam3_tracker_video_config(image_size: int = 112, hidden: int = 128):  # -> Sam3TrackerVideoConfig
+    """A tiny SAM3-tracker video config (ViT backbone, patch 14): same memory path as SAM2."""
+    from transformers import Sam3TrackerVideoConfig
+
+    tokens = image_size // 14
+    vision = {
+        "model_type": "sam3_vision_model",
+        "backbone_config": {
+            "model_type": "sam3_vit_model",
+            "hidden_size": 32,
+            "intermediate_size": 64,
+            "num_hidden_layers": 2,
+            "num_attention_heads": 2,
+            "image_size": image_size,
+            "patch_size": 14,
+            "window_size": 4,
+            "global_attn_indexes": [1],
+            "pretrain_image_size": image_size,
+        },
+        "fpn_hidden_size": hidden,
+        "backbone_feature_sizes": [[4 * tokens] * 2, [2 * tokens] * 2, [tokens] * 2],
+    }
+    return Sam3TrackerVideoConfig(
+        vision_config=vision,
+        prompt_encoder_config={"hidden_size": hidden, "image_size": image_size, "patch_size": 14},
+        mask_decoder_config={
+            "hidden_size": hidden,
+            "mlp_dim": 256,
+            "num_attention_heads": 4,
+            "iou_head_hidden_dim": hidden,
+        },
+        image_size=image_size,
+        memory_attention_hidden_size=hidden,
+        memory_attention_num_layers=1,
+        memory_attention_feed_forward_hidden_size=256,
+        memory_attention_rope_feat_sizes=[tokens, tokens],
+        memory_encoder_hidden_size=hidden,
+        mask_downsampler_embed_dim=hidden,
+        memory_fuser_embed_dim=hidden,
+        memory_fuser_intermediate_dim=256,
+    )
