@@ -60,6 +60,9 @@ class Tracker(Protocol):
     Prompt coordinates are pixels of the full-resolution input frame: ``box`` is [x0, y0, x1, y1];
     ``points`` (K, 2) as (x, y) with ``labels`` (K,) 1 = foreground, 0 = background; ``mask`` (H, W) bool.
     Prompting an existing id is a correction (re-anchoring) of that object.
+
+    A tracker that wants the frame's metric depth in ``step`` sets a class attribute
+    ``uses_depth = True``; the pipeline then runs depth before tracking instead of beside it.
     """
 
     def add_object(

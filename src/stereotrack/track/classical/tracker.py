@@ -141,6 +141,9 @@ class ClassicalTracker:
     Depth is optional in ``step``; without it the tracker runs on colour and flow alone.
     """
 
+    uses_depth = True
+    """The pipeline computes this frame's depth before ``step`` (instead of beside it) and passes it in."""
+
     def __init__(self, camera: StereoCamera | None = None, config: ClassicalTrackerConfig | None = None):
         self.camera = camera
         self.config = config or ClassicalTrackerConfig()
