@@ -16,9 +16,8 @@ import pytest
 torch = pytest.importorskip("torch")
 pytest.importorskip("transformers")
 
-from _detect_models import BERT_IDS, bert_vocab, save_grounding_dino, save_owlv2  # noqa: E402
-
 from stereotrack.detect import DetectorWeightsNotFoundError, box_iou, make_detector  # noqa: E402
+from stereotrack.detect.testing import BERT_IDS, bert_vocab, save_grounding_dino, save_owlv2  # noqa: E402
 
 torch.set_num_threads(2)
 IMG = np.random.default_rng(0).integers(0, 256, (90, 160, 3), dtype=np.uint8)  # non-square on purpose
@@ -218,3 +217,27 @@ def test_unknown_detector_lists_choices() -> None:
 def test_importing_detect_does_not_import_torch() -> None:
     code = "import sys, stereotrack.detect; assert 'torch' not in sys.modules and 'transformers' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_from_parts_and_input_size_option() -> None:
+    from stereotrack.detect.grounding_dino import GroundingDinoDetector
+    from stereotrack.detect.owlv2 import Owlv2Detector
+    from stereotrack.detect.testing import grounding_dino_parts, owlv2_parts
+
+    parts = grounding_dino_parts()
+    shapes: list[tuple[int, ...]] = []
+    parts[0].register_forward_pre_hook(
+        lambda _m, _a, kw: shapes.append(tuple(kw["pixel_values"].shape)), with_kwargs=True
+    )
+    GroundingDinoDetector.from_parts(*parts, box_threshold=0.0).detect(IMG, "apple.")
+    GroundingDinoDetector.from_parts(*parts, shortest_edge=96, longest_edge=150).detect(IMG, "apple.")
+    # 160x90 image: the checkpoint's 64 px short side gives 64x113; the override 96 px short side would
+    # give 96x171, capped by the 150 px long side at 84x150.
+    assert [s[-2:] for s in shapes] == [(64, 113), (84, 150)]
+    dets = Owlv2Detector.from_parts(*owlv2_parts(), score_threshold=0.0).detect(IMG, "cup.")
+    assert len(dets) > 0 and set(dets.phrases) == {"cup"}
+
+
+def test_unknown_option_names_valid_ones() -> None:
+    with pytest.raises(TypeError, match=r"unknown option\(s\) \['model'\]; valid options: model_id"):
+        make_detector("grounding-dino", model="x")

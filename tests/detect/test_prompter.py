@@ -220,3 +220,13 @@ def test_config_validation() -> None:
         PrompterConfig(max_objects=0)
     with pytest.raises(ValueError, match="empty"):
         Prompter(ScriptedDetector({}), "  ")
+
+
+def test_startup_ends_when_the_text_is_found_even_if_already_tracked() -> None:
+    det = ScriptedDetector({0: [("apple", A1, 0.2)], 1: [("apple", A1, 0.9)]})
+    p = Prompter(det, "apple.", PrompterConfig(redetect_every=10, lost_after=0, new_object_score=0.5))
+    user = {5: A1}  # the user already prompted this apple
+    assert p.prompts(frame(0), state(0, user)) == [] and not p.started  # only a weak detection
+    assert p.prompts(frame(1), state(0, user)) == [] and p.started  # found, and it is tracked already
+    p.prompts(frame(2), state(1, user))
+    assert det.calls == [0, 1]  # no more per-frame detection

@@ -7,11 +7,12 @@ can label objects by phrase whatever the backend.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 
@@ -268,3 +269,15 @@ def check_rgb(rgb: np.ndarray, who: str) -> np.ndarray:
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
         raise ValueError(f"{who}: expected an (H, W, 3) uint8 RGB image, got {rgb.shape} {rgb.dtype}")
     return rgb
+
+
+C = TypeVar("C")
+
+
+def apply_options(config: C, options: dict[str, object], who: str) -> C:
+    """``dataclasses.replace`` with an error that names the detector and its valid options."""
+    names = [f.name for f in dataclasses.fields(config)]  # type: ignore[arg-type]
+    unknown = sorted(set(options) - set(names))
+    if unknown:
+        raise TypeError(f"{who} detector: unknown option(s) {unknown}; valid options: {', '.join(names)}")
+    return dataclasses.replace(config, **options)  # type: ignore[type-var]

@@ -5,7 +5,6 @@ torch and transformers are imported when a detector is built, not when this modu
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -15,6 +14,7 @@ import numpy as np
 from stereotrack.detect._loading import load_pretrained, require_models_extra
 from stereotrack.detect.base import (
     Detections,
+    apply_options,
     check_rgb,
     format_text_prompt,
     nms_per_phrase,
@@ -63,39 +63,55 @@ class GroundingDinoDetector:
     """
 
     def __init__(self, config: GroundingDinoDetectorConfig | None = None, **options: Any) -> None:
-        self.config = dataclasses.replace(config or GroundingDinoDetectorConfig(), **options)
+        self.config = apply_options(config or GroundingDinoDetectorConfig(), options, "grounding-dino")
         cfg = self.config
         what = f"GroundingDINO detector ({cfg.model_id})"
         require_models_extra(what)
-        import torch
         from transformers import (
             AutoTokenizer,
             GroundingDinoForObjectDetection,
             GroundingDinoImageProcessorPil,
         )
 
-        size: dict[str, int] = {}
-        if cfg.shortest_edge is not None or cfg.longest_edge is not None:
-            size = {
-                "shortest_edge": cfg.shortest_edge or 800,
-                "longest_edge": cfg.longest_edge or max(1333, cfg.shortest_edge or 0),
-            }
         common = {"what": what, "local_files_only": cfg.local_files_only}
-        self.image_processor = load_pretrained(
-            GroundingDinoImageProcessorPil.from_pretrained,
-            cfg.model_id,
-            part="image processor",
-            **common,
-            **({"size": size} if size else {}),
+        self._init_parts(
+            load_pretrained(
+                GroundingDinoForObjectDetection.from_pretrained, cfg.model_id, part="model", **common
+            ),
+            load_pretrained(AutoTokenizer.from_pretrained, cfg.model_id, part="tokenizer", **common),
+            load_pretrained(
+                GroundingDinoImageProcessorPil.from_pretrained, cfg.model_id, part="image processor", **common
+            ),
         )
-        self.tokenizer = load_pretrained(
-            AutoTokenizer.from_pretrained, cfg.model_id, part="tokenizer", **common
-        )
-        self.model = load_pretrained(
-            GroundingDinoForObjectDetection.from_pretrained, cfg.model_id, part="model", **common
-        )
-        self.model.to(cfg.device).eval()
+
+    @classmethod
+    def from_parts(
+        cls,
+        model: Any,
+        tokenizer: Any,
+        image_processor: Any,
+        config: GroundingDinoDetectorConfig | None = None,
+        **options: Any,
+    ) -> GroundingDinoDetector:
+        """Wrap an already-built model, tokenizer and image processor (no loading); options as for __init__."""
+        self = cls.__new__(cls)
+        self.config = apply_options(config or GroundingDinoDetectorConfig(), options, "grounding-dino")
+        self._init_parts(model, tokenizer, image_processor)
+        return self
+
+    def _init_parts(self, model: Any, tokenizer: Any, image_processor: Any) -> None:
+        import torch
+
+        cfg = self.config
+        self.model = model.to(cfg.device).eval()
+        self.tokenizer = tokenizer
+        self.image_processor = image_processor
         self._torch = torch
+        # Resize override applied per call, so it works for loaded and injected processors alike.
+        self._size: dict[str, int] | None = None
+        if cfg.shortest_edge is not None or cfg.longest_edge is not None:
+            short = cfg.shortest_edge or 800
+            self._size = {"shortest_edge": short, "longest_edge": cfg.longest_edge or max(1333, short)}
         self._check_tokenizer()
 
     def _check_tokenizer(self) -> None:
@@ -155,7 +171,9 @@ class GroundingDinoDetector:
         phrases = parse_text_prompt(text)
         caption = format_text_prompt(phrases)
         text_inputs, owner = self._phrase_tokens(caption, phrases)
-        pixels = self.image_processor(images=rgb, return_tensors="pt")
+        pixels = self.image_processor(
+            images=rgb, return_tensors="pt", **({"size": self._size} if self._size else {})
+        )
         inputs = {k: v.to(cfg.device) for k, v in {**pixels, **text_inputs}.items()}
         with torch.inference_mode():
             out = self.model(**inputs)

@@ -6,7 +6,6 @@ without weights. It reads ``frame.gt`` (masks and labels), never the pixels.
 
 from __future__ import annotations
 
-import dataclasses
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -14,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stereotrack.detect.base import Detections, mask_box, parse_text_prompt, register_detector
+from stereotrack.detect.base import Detections, apply_options, mask_box, parse_text_prompt, register_detector
 
 if TYPE_CHECKING:
     from stereotrack.frame import StereoFrame
@@ -54,7 +53,7 @@ class OracleDetector:
     """
 
     def __init__(self, config: OracleConfig | None = None, **options: Any) -> None:
-        self.config = dataclasses.replace(config or OracleConfig(), **options)
+        self.config = apply_options(config or OracleConfig(), options, "oracle")
 
     def detect(
         self, rgb: np.ndarray, text: str | Sequence[str], frame: StereoFrame | None = None

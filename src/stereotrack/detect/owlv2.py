@@ -6,7 +6,6 @@ imported when a detector is built, not when this module is imported.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -16,6 +15,7 @@ import numpy as np
 from stereotrack.detect._loading import load_pretrained, require_models_extra
 from stereotrack.detect.base import (
     Detections,
+    apply_options,
     check_rgb,
     nms_per_phrase,
     parse_text_prompt,
@@ -51,7 +51,7 @@ class Owlv2Detector:
     """Open-vocabulary boxes with OWLv2. ``make_detector("owlv2", score_threshold=0.2)`` overrides config fields."""
 
     def __init__(self, config: Owlv2DetectorConfig | None = None, **options: Any) -> None:
-        self.config = dataclasses.replace(config or Owlv2DetectorConfig(), **options)
+        self.config = apply_options(config or Owlv2DetectorConfig(), options, "owlv2")
         cfg = self.config
         if "{}" not in cfg.query_template:
             raise ValueError(
@@ -63,20 +63,43 @@ class Owlv2Detector:
             import scipy  # noqa: F401  (Owlv2ImageProcessorPil resizes with scipy)
         except ImportError as e:
             raise ImportError(f"{what} needs scipy for its image processor; `pip install scipy`") from e
-        import torch
         from transformers import AutoTokenizer, Owlv2ForObjectDetection, Owlv2ImageProcessorPil
 
         common = {"what": what, "local_files_only": cfg.local_files_only}
-        self.image_processor = load_pretrained(
-            Owlv2ImageProcessorPil.from_pretrained, cfg.model_id, part="image processor", **common
+        self._init_parts(
+            load_pretrained(Owlv2ForObjectDetection.from_pretrained, cfg.model_id, part="model", **common),
+            load_pretrained(AutoTokenizer.from_pretrained, cfg.model_id, part="tokenizer", **common),
+            load_pretrained(
+                Owlv2ImageProcessorPil.from_pretrained, cfg.model_id, part="image processor", **common
+            ),
         )
-        self.tokenizer = load_pretrained(
-            AutoTokenizer.from_pretrained, cfg.model_id, part="tokenizer", **common
-        )
-        self.model = load_pretrained(
-            Owlv2ForObjectDetection.from_pretrained, cfg.model_id, part="model", **common
-        )
-        self.model.to(cfg.device).eval()
+
+    @classmethod
+    def from_parts(
+        cls,
+        model: Any,
+        tokenizer: Any,
+        image_processor: Any,
+        config: Owlv2DetectorConfig | None = None,
+        **options: Any,
+    ) -> Owlv2Detector:
+        """Wrap an already-built model, tokenizer and image processor (no loading); options as for __init__."""
+        self = cls.__new__(cls)
+        self.config = apply_options(config or Owlv2DetectorConfig(), options, "owlv2")
+        self._init_parts(model, tokenizer, image_processor)
+        return self
+
+    def _init_parts(self, model: Any, tokenizer: Any, image_processor: Any) -> None:
+        import torch
+
+        cfg = self.config
+        if "{}" not in cfg.query_template:
+            raise ValueError(
+                f"owlv2 detector: query_template {cfg.query_template!r} needs a '{{}}' for the phrase"
+            )
+        self.model = model.to(cfg.device).eval()
+        self.tokenizer = tokenizer
+        self.image_processor = image_processor
         self._torch = torch
         self._max_text = int(self.model.config.text_config.max_position_embeddings)
 
@@ -113,7 +136,8 @@ class Owlv2Detector:
         """Query logits (Q, P) + boxes relative to the padded square -> pixel Detections labelled by phrase."""
         cfg = self.config
         best = logits.argmax(axis=1)
-        scores = 1.0 / (1.0 + np.exp(-logits[np.arange(len(best)), best]))
+        # Stable sigmoid: exp(-logaddexp(0, -x)) never overflows for very negative logits.
+        scores = np.exp(-np.logaddexp(0.0, -logits[np.arange(len(best)), best]))
         keep = scores > cfg.score_threshold
         cx, cy, w, h = boxes_cxcywh[keep].T
         # The processor pads the image to a square (bottom/right) before resizing, so boxes are relative

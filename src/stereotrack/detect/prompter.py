@@ -126,7 +126,7 @@ class Prompter:
 
     @property
     def started(self) -> bool:
-        """True once start-up found something and prompted it."""
+        """True once start-up found the text (a detection scoring at least ``new_object_score``)."""
         return self._started
 
     @property
@@ -175,7 +175,9 @@ class Prompter:
         ms = (time.perf_counter() - t0) * 1e3
         self._last_detect_call = self._calls
         out, skipped = self._assign(dets, present, frame.camera.width, frame.camera.height)
-        if any(p.kind == "new" for p in out):
+        # Start-up ends once the text is found: new objects, or detections that were already tracked
+        # (e.g. by user prompts) or capped; low-score-only rounds keep start-up going.
+        if any(p.kind == "new" for p in out) or bool((dets.scores >= self.config.new_object_score).any()):
             self._started = True
         self._last_round = DetectionRound(frame.index, reason, dets, tuple(out), ms, skipped)
         return out
