@@ -199,12 +199,18 @@ def test_owlv2_postprocess_by_hand(owl_dir: Path) -> None:
 # --- loading errors and laziness ---------------------------------------------------------------------
 
 
-def test_missing_weights_offline_error_names_id_and_fix() -> None:
+def test_missing_weights_offline_error_names_id_and_fix(monkeypatch: pytest.MonkeyPatch) -> None:
     with pytest.raises(DetectorWeightsNotFoundError) as err:
         make_detector("grounding-dino", model_id="no-such-org/no-such-dino", local_files_only=True)
     msg = str(err.value)
     assert "'no-such-org/no-such-dino'" in msg and "hf download no-such-org/no-such-dino" in msg
     assert "HF_HUB_OFFLINE=1" in msg and "folder" in msg
+    # With HF_HUB_OFFLINE set the cache miss is final too (no download attempt, no HTTP retries).
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    with pytest.raises(
+        DetectorWeightsNotFoundError, match=r"'no-such-org/no-such-owl'.*HF_HUB_OFFLINE.* is set"
+    ):
+        make_detector("owlv2", model_id="no-such-org/no-such-owl")
     with pytest.raises(DetectorWeightsNotFoundError, match=r"owlv2-missing.*does not exist"):
         make_detector("owlv2", model_id="/nonexistent/owlv2-missing")
 
