@@ -67,7 +67,7 @@ def test_synth_run_eval_end_to_end(tmp_path, capsys: pytest.CaptureFixture[str])
     run = tmp_path / "run"
     args = ["run", "--source", str(rec), *boxes, "--out", str(run), "--video", str(run / "a.mp4"), "--quiet"]
     assert main(args) == 0
-    assert (run / "a.mp4").stat().st_size > 0 and len((run / "results.jsonl").read_text().splitlines()) == 4
+    assert (run / "a.mp4").stat().st_size > 0 and len((run / "results.jsonl").read_text().splitlines()) == 10
     capsys.readouterr()
     assert main(["eval", "seg", "--pred", str(run), "--gt", str(rec), "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
