@@ -55,10 +55,9 @@ def test_run_needs_a_prompt(capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_synth_run_eval_end_to_end(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
     rec = tmp_path / "apple"
-    assert (
-        main(["synth", "apple", "--out", str(rec), "--frames", "4", "--resolution", "320x180", "--quiet"])
-        == 0
-    )
+    # 10 frames: the approach from 0.9 to 0.3 m then moves 6 cm per frame (4 frames would be 20 cm)
+    synth = ["synth", "apple", "--out", str(rec), "--frames", "10", "--resolution", "320x180", "--quiet"]
+    assert main(synth) == 0
     first = RecordingSource(rec)[0]
     boxes = []
     for obj_id in sorted(int(i) for i in np.unique(first.gt.masks) if i):
