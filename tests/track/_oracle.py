@@ -102,7 +102,11 @@ class Oracle:
     """transformers' own ``Sam2VideoModel`` streaming session, fed the same pixels and prompts."""
 
     def __init__(
-        self, model: torch.nn.Module, dtype: torch.dtype, full_precision_memories: bool = False
+        self,
+        model: torch.nn.Module,
+        dtype: torch.dtype,
+        full_precision_memories: bool = False,
+        device: str = "cpu",
     ) -> None:
         from transformers.models.sam2_video.modeling_sam2_video import Sam2VideoInferenceSession
 
@@ -111,7 +115,8 @@ class Oracle:
         self.model = model
         self.dtype = dtype
         self.size = int(model.image_size)
-        self.session = Sam2VideoInferenceSession(inference_device="cpu", dtype=dtype)
+        self.device = torch.device(device)
+        self.session = Sam2VideoInferenceSession(inference_device=device, dtype=dtype)
         self.t = 0
         self._new: list[int] = []
 
@@ -128,7 +133,7 @@ class Oracle:
         s = self.session
         idx = s.obj_id_to_idx(obj_id)
         if mask is not None:
-            s.add_mask_inputs(idx, self.t, mask_to_model(mask, self.size, torch.device("cpu")))
+            s.add_mask_inputs(idx, self.t, mask_to_model(mask, self.size, self.device))
             s.remove_point_inputs(idx, self.t)
         else:
             pts, lbs = [], []
@@ -154,14 +159,14 @@ class Oracle:
 
     @torch.inference_mode()
     def step(self, rgb: np.ndarray) -> OracleFrame:
-        pixels = preprocess_frame(rgb, self.size, torch.device("cpu"), self.dtype)
+        pixels = preprocess_frame(rgb, self.size, self.device, self.dtype)
         out = self.model(inference_session=self.session, frame=pixels, frame_idx=self.t)
         self.t += 1
         self._new = []
         order = np.argsort(out.object_ids)
         ids = [out.object_ids[i] for i in order]
-        low = out.pred_masks[torch.from_numpy(order)]
-        score = out.object_score_logits.reshape(-1)[torch.from_numpy(order)]
+        low = out.pred_masks[torch.from_numpy(order).to(self.device)].cpu()
+        score = out.object_score_logits.reshape(-1)[torch.from_numpy(order).to(self.device)].cpu()
         masks = (upsample_logits(low, self.size, rgb.shape[0], rgb.shape[1]) > 0).numpy()
         return OracleFrame(ids, low, score, masks)
 

@@ -7,6 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+pytest.importorskip("torch")
+pytest.importorskip("transformers")
+
 import torch
 from _oracle import Oracle, box_of, centre_of, default_scene, iou
 
@@ -147,3 +151,38 @@ def test_mask_prompt_matches_transformers_session(tiny_model_dir: Path) -> None:
         assert float((ours.last_details.score_logits - ref.score_logits).abs().max()) <= 1e-6
         for i in range(len(mine)):
             assert iou(mine.masks[i], ref.masks[i]) >= 0.999
+
+
+def test_sam3_tracker_matches_its_transformers_session(tmp_path: Path) -> None:
+    """SAM3-tracker checkpoints share the engine; its config limits prompted frames to the 4 closest
+    (max_cond_frame_num=4), which ``policy="sam2"`` must reproduce: object 1 is re-prompted 5 times."""
+    import transformers
+
+    from stereotrack.track.sam2.testing import randomize_weights, tiny_sam3_tracker_video_config
+
+    if not hasattr(transformers, "Sam3TrackerVideoModel"):
+        pytest.skip("transformers has no Sam3TrackerVideoModel")
+    model = transformers.Sam3TrackerVideoModel(tiny_sam3_tracker_video_config())
+    randomize_weights(model, seed=1)
+    model.save_pretrained(tmp_path)
+    dtype = torch.float64
+    ours = Sam2Tracker.from_pretrained(tmp_path, dtype=dtype, memory=SAM2_FULL)
+    assert ours.rule.max_prompt_frames == 4
+    reference = transformers.Sam3TrackerVideoModel.from_pretrained(tmp_path, dtype=dtype).eval()
+    oracle = Oracle(reference, dtype, full_precision_memories=True)
+    scene = default_scene()
+    for t in range(16):
+        rgb, gt = scene.frame(t)
+        prompts: dict[int, dict[str, np.ndarray]] = {}
+        if t in (0, 2, 4, 6, 8):
+            prompts[1] = {"box": box_of(gt[1])}
+        if t == 0:
+            prompts[2] = {"points": centre_of(gt[2]), "labels": np.array([1])}
+        for obj_id, p in prompts.items():
+            ours.add_object(obj_id, **p)
+            oracle.add(obj_id, rgb.shape[:2], **p)
+        mine, ref = ours.step(rgb), oracle.step(rgb)
+        assert ours.last_details is not None
+        assert float((ours.last_details.score_logits - ref.score_logits).abs().max()) <= 1e-6, t
+        for i in range(len(mine)):
+            assert iou(mine.masks[i], ref.masks[i]) >= 0.999, t
