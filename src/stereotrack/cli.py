@@ -212,16 +212,17 @@ def cmd_eval_seg(args: argparse.Namespace) -> int:
     )
 
     frames = _frames_arg(args.frames)
+    only = [int(v) if v.strip().isdigit() else v.strip() for v in args.only.split(",")] if args.only else None
     single = not args.case and args.pred is not None and len(args.pred) == 1 and "@" not in args.pred[0]
     if single and not (args.csv or args.md or args.plot):
         # One run against one GT: the original per-object table / JSON (keys per_object, mean, ...).
-        result = evaluate_segmentation(args.pred[0], args.gt, frames=frames)
+        result = evaluate_segmentation(args.pred[0], args.gt, frames=frames, only=only)
         print(json_dumps(result) if args.json else format_seg_table(result))
         return 0
     cases, names = _seg_cases(args)
-    table = evaluate_cases(cases, frames=frames, runs=names)
+    table = evaluate_cases(cases, frames=frames, runs=names, only=only)
     if single:  # keep the single-run JSON keys alongside the table
-        table.update(evaluate_segmentation(args.pred[0], args.gt, frames=frames))
+        table.update(evaluate_segmentation(args.pred[0], args.gt, frames=frames, only=only))
     markdown = format_cases_markdown(table)
     if args.md:
         write_text(args.md, markdown)
@@ -547,6 +548,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--frames",
         help='every:N, a list 0,5,10, or keyframes[:FLAG] (frames.jsonl lines with "keyframe": true)',
     )
+    e.add_argument(
+        "--only", help="score only these GT objects: ids or labels, e.g. 1,2 or apple (the tracked targets)"
+    )
     e.add_argument("--md", help="write the per-case table as markdown to this file")
     e.add_argument("--csv", help="write the per-case table as CSV to this file")
     e.add_argument("--plot", help="write IoU/BIoU bars per case to this PNG")
@@ -586,7 +590,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--charuco", metavar="COLSxROWS", help="a ChArUco board of COLSxROWS squares")
     e.add_argument("--square", type=float, help="ChArUco square side, m")
     e.add_argument(
-        "--min-samples", type=int, default=10, help="bins with fewer points are not fitted (default 10)"
+        "--min-samples", type=int, default=5, help="bins with fewer points are not fitted (default 5)"
     )
     e.add_argument("--frames", help="every:N, a list, or keyframes")
     e.add_argument("--plot", help="PNG of RMSE per bin with both fits")

@@ -185,3 +185,20 @@ def test_cli_two_runs_one_gt(cases: list) -> None:
 def test_plot_cases(cases: list, tmp_path: Path) -> None:
     table = evaluate_cases([SegCase(n, g, r) for n, g, r in cases])
     assert plot_cases(table, tmp_path / "p.png").stat().st_size > 3000
+
+
+def test_only_scores_the_targets(tmp_path: Path) -> None:
+    # GT: an apple (1) and a banana (2); the run tracked only the apple (as with --text "apple.").
+    apple, banana = square(5, 5), square(30, 40)
+    write(tmp_path / "rec/gt/masks", {t: {1: apple, 2: banana} for t in range(3)})
+    (tmp_path / "rec/gt/objects.json").write_text(
+        json.dumps({"1": {"label": "apple"}, "2": {"label": "banana"}})
+    )
+    write(tmp_path / "run/masks", {t: {1: apple} for t in range(3)})
+    everything = evaluate_segmentation(tmp_path / "run", tmp_path / "rec")
+    assert everything["mean"]["iou"] == pytest.approx(0.5)  # the untracked banana scores 0
+    for only in (["apple"], [1]):
+        r = evaluate_segmentation(tmp_path / "run", tmp_path / "rec", only=only)
+        assert [o["id"] for o in r["per_object"]] == [1] and r["mean"]["iou"] == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="no GT object"):
+        evaluate_segmentation(tmp_path / "run", tmp_path / "rec", only=["cup"])

@@ -12,7 +12,7 @@ the sample count (eq. 2.5); ``a*Z^2 + b*Z + c`` and ``a*exp(b*Z)`` are fitted to
 (eq. 2.6, ``scipy.optimize.curve_fit``) with their R^2 on the bins.
 
 What it measures: the depth's error *plus* the marker's own pose error, which grows as Z^2/(fx*s)
-(about 12 mm at 1 m for a 50 mm marker at fx = 700 px). With ground-truth depth the reported error
+(about 12 mm at 1 m for a 50 mm marker at fx = 700 px; a board divides it by sqrt(corners / 4)). With ground-truth depth the reported error
 is that pose error alone. A single small marker is therefore a poor reference far away; ChArUco
 boards (many corners, a large extent) are far better. ``warnings`` says when the modelled pose error
 reaches half the measured RMSE in some bin.
@@ -83,9 +83,9 @@ class ArucoConfig:
     """ChArUco board (columns, rows) of squares; None = single markers."""
     square_m: float | None = None
     """ChArUco square side, metres (required with ``charuco``)."""
-    min_samples: int = 10
-    """Bins with fewer points (10 = two marker detections) are reported but left out of the fits: a
-    bin filled by one frame carries that frame's pose error, not a trend."""
+    min_samples: int = 5
+    """Bins with fewer points than one whole marker detection (4 corners + centre) are reported but
+    left out of the fits: a bin holding part of one frame's marker carries that pose error, not a trend."""
     min_charuco_corners: int = 6
     """A board pose needs at least this many interpolated corners."""
 
@@ -109,6 +109,13 @@ class ArucoConfig:
         if self.charuco is not None and self.square_m is not None:
             return max(self.charuco) * self.square_m
         return self.marker_size_m
+
+    @property
+    def pose_points(self) -> int:
+        """Points the pose rests on: a marker's 4 corners, or every inner corner of the board."""
+        if self.charuco is not None:
+            return (self.charuco[0] - 1) * (self.charuco[1] - 1)
+        return 4
 
 
 @dataclass(frozen=True)
@@ -353,9 +360,14 @@ def fit_error_curves(z: Sequence[float] | np.ndarray, rmse: Sequence[float] | np
     return out
 
 
-def pose_error_model(z: float | np.ndarray, size_m: float, fx: float) -> float | np.ndarray:
-    """Modelled ArUco pose error at depth z for a target of ``size_m``: Z^2 * CORNER_ERROR_PX / (fx * size)."""
-    return np.asarray(z) ** 2 * CORNER_ERROR_PX / (fx * size_m)
+def pose_error_model(z: float | np.ndarray, size_m: float, fx: float, points: int = 4) -> float | np.ndarray:
+    """Modelled pose error at depth z of a target of ``size_m`` whose pose rests on ``points`` corners:
+    Z^2 * CORNER_ERROR_PX / (fx * size) * sqrt(4 / points) (independent corner noise averages out).
+
+    On the synthetic scenes (1280x720) it tracks the pose error measured with GT depth: 60 / 150 mm
+    markers within ~25%; the 7x5 ChArUco board (24 corners) within ~1.5x beyond 0.5 m (nearer, the GT
+    depth's 1 mm quantisation dominates)."""
+    return np.asarray(z) ** 2 * CORNER_ERROR_PX / (fx * size_m) * math.sqrt(4 / points)
 
 
 # ---- evaluation ------------------------------------------------------------------------------------------
@@ -468,7 +480,7 @@ def _summarise(
     in_range = (z >= cfg.min_depth_m) & ((z <= cfg.max_depth_m) if cfg.max_depth_m is not None else True)
     bins = bin_errors(z, err, cfg.bin_m, cfg.min_depth_m, cfg.max_depth_m)
     for b in bins:
-        b["pose_model_m"] = float(pose_error_model(b["z_m"], cfg.target_size_m, camera.fx))
+        b["pose_model_m"] = float(pose_error_model(b["z_m"], cfg.target_size_m, camera.fx, cfg.pose_points))
     fitted = [b for b in bins if b["n"] >= cfg.min_samples]
     fits = fit_error_curves([b["z_m"] for b in fitted], [b["rmse_m"] for b in fitted])
     valid = in_range & np.isfinite(err)

@@ -197,8 +197,12 @@ def evaluate_segmentation(
     frames: FramesArg = None,
     dilation_ratio: float = 0.02,
     bound_th: float = 0.008,
+    only: Sequence[int | str] | None = None,
 ) -> dict[str, Any]:
     """Per-object and mean IoU, Boundary IoU and DAVIS J&F of ``pred_dir``'s masks against ``gt_dir``'s.
+
+    ``only``: score just these objects, by GT id (int) or label (str, e.g. "apple": every GT object so
+    labelled), as when only the apples of a fruit scene were the target; other ids are ignored on both sides.
 
     ``pred_dir``: a folder holding ``masks/`` (preferred) or ``gt/masks/``; ``gt_dir``: one holding
     ``gt/masks/`` (preferred) or ``masks/``, with labels from ``gt_dir/gt/objects.json``. See the
@@ -211,6 +215,15 @@ def evaluate_segmentation(
         frames = keyframes(gt_dir, frames.strip().partition(":")[2] or "keyframe")
     selected, skipped = select_frames(pred_files, gt_files, frames, str(pred_masks), str(gt_masks))
     labels = read_labels(gt_dir)
+    keep: set[int] | None = None
+    if only is not None:
+        keep = {int(o) for o in only if not isinstance(o, str)}
+        wanted = {o for o in only if isinstance(o, str)}
+        keep |= {i for i, name in labels.items() if name in wanted}
+        if not keep:
+            raise ValueError(
+                f"only={list(only)}: no GT object has these ids or labels; {gt_dir}'s labels: {sorted(set(labels.values()))}"
+            )
 
     # Per object: sums of (iou, biou, j, f, j_and_f) and the number of frames scored.
     sums: dict[int, np.ndarray] = {}
@@ -222,6 +235,8 @@ def evaluate_segmentation(
         pred = _read_mask(pred_files[index], gt.shape, gt_files[index])
         in_gt = set(np.unique(gt).tolist()) - {0}
         in_pred = set(np.unique(pred).tolist()) - {0}
+        if keep is not None:
+            in_gt, in_pred = in_gt & keep, in_pred & keep
         gt_ids |= in_gt
         pred_only_ids |= in_pred - in_gt
         for obj in in_gt | in_pred:
@@ -341,7 +356,10 @@ class SegCase:
 
 
 def evaluate_cases(
-    cases: Sequence[SegCase], frames: FramesArg = None, runs: Sequence[str] | None = None
+    cases: Sequence[SegCase],
+    frames: FramesArg = None,
+    runs: Sequence[str] | None = None,
+    only: Sequence[int | str] | None = None,
 ) -> dict[str, Any]:
     """IoU / BIoU / J&F mean per (case, run); see the module docstring for the returned dict.
 
@@ -361,7 +379,7 @@ def evaluate_cases(
                 continue
             gt = case.gts.get(run, case.gt)
             try:
-                r = evaluate_segmentation(case.preds[run], gt, frames=frames)
+                r = evaluate_segmentation(case.preds[run], gt, frames=frames, only=only)
             except (FileNotFoundError, ValueError) as err:
                 raise type(err)(f"case {case.name!r}, run {run!r}: {err}") from err
             entry["runs"][run] = {
