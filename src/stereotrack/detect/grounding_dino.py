@@ -41,9 +41,11 @@ class GroundingDinoDetectorConfig:
     text_threshold: float = 0.25
     """Keep a box only if its best phrase's token probability exceeds this (GroundingDINO's text threshold)."""
     shortest_edge: int | None = None
-    """Resize the image so its short side is this many pixels (None: the checkpoint's setting, 800)."""
+    """Resize the image so its short side is this many pixels. With both this and ``longest_edge`` None the
+    checkpoint's preprocessor setting applies (800 / 1333 for the hub models); setting one of them makes the
+    other default to 800 / max(1333, shortest_edge)."""
     longest_edge: int | None = None
-    """Cap on the long side after resizing (None: the checkpoint's setting, 1333)."""
+    """Cap on the long side after resizing (see ``shortest_edge``)."""
     nms_iou: float | None = 0.7
     """Suppress boxes of the same phrase overlapping a better one by more than this IoU (None: off)."""
     max_detections: int = 50
