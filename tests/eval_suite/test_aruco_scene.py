@@ -139,3 +139,16 @@ def test_charuco_board_is_far_more_accurate(tmp_path: Path) -> None:
     # A 60 mm marker's pose error reaches several mm (tests above); the board's stays below ~1 mm
     # (the GT depth's 1 mm quantisation included).
     assert r["overall"]["rmse_m"] < 0.0012
+
+
+def test_keyframes_select_frames(aruco_rec: Path, tmp_path: Path) -> None:
+    import shutil
+
+    rec = tmp_path / "rec"
+    shutil.copytree(aruco_rec, rec)
+    lines = [json.loads(line) for line in (rec / "frames.jsonl").read_text().splitlines() if line.strip()]
+    for line in lines:
+        line["keyframe"] = line["index"] in (2, 5)
+    (rec / "frames.jsonl").write_text("\n".join(json.dumps(line) for line in lines) + "\n")
+    r = evaluate_aruco(rec, ArucoConfig(), depth="gt", frames="keyframes")
+    assert r["frames"] == 2 and r["frames_with_detections"] == 2

@@ -552,11 +552,13 @@ def evaluate_aruco(
     samples: bool = False,
 ) -> dict[str, Any]:
     """The protocol on a recording folder; ``depth``: "auto" (its depth/ when present, else SGBM),
-    "sgbm", "camera" or "gt"; ``frames`` as in ``stereotrack.eval.seg.select_frames`` (every:N, a list)."""
-    from stereotrack.eval.seg import select_frames
+    "sgbm", "camera" or "gt"; ``frames``: every:N, a list, or keyframes[:FLAG] (as in ``eval seg``)."""
+    from stereotrack.eval.seg import keyframes, select_frames
     from stereotrack.sources.recording import RecordingSource
 
     source = RecordingSource(recording)
+    if isinstance(frames, str) and frames.strip().startswith("keyframes"):
+        frames = keyframes(recording, frames.strip().partition(":")[2] or "keyframe")
     position = {index: i for i, index in enumerate(source.indices)}
     selected, _ = select_frames(position, position, frames, str(recording), str(recording))
     result = evaluate_aruco_frames(
