@@ -79,6 +79,10 @@ class PipelineConfig:
     """Detector checkpoint (hub id or folder); None = the backend's default."""
     redetect_every: int = 30
     """Re-run the detector every N frames to add objects that appear later (0 = start-up only)."""
+    lost_after: int = 5
+    """Re-detect at once when a tracked object has been absent this many frames (re-anchors it)."""
+    max_objects: int | None = 10
+    """Cap on tracked objects per text phrase (None = no cap)."""
     max_frames: int | None = None
     """Stop after this many frames (None = until the source ends)."""
     queue_size: int = 2
@@ -165,7 +169,10 @@ class Pipeline:
             if cfg.detector != "oracle":
                 opts["device"] = cfg.device
             detector = make_detector(cfg.detector, **opts)
-        return Prompter(detector, cfg.text, PrompterConfig(redetect_every=cfg.redetect_every))
+        prompter_cfg = PrompterConfig(
+            redetect_every=cfg.redetect_every, lost_after=cfg.lost_after, max_objects=cfg.max_objects
+        )
+        return Prompter(detector, cfg.text, prompter_cfg)
 
     # ---- runtime commands (thread-safe; applied before the next frame) --------------------------
     def add_prompt(
