@@ -379,6 +379,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         detector=args.detector,
         detector_model=args.detector_model,
         redetect_every=args.redetect_every,
+        lost_after=args.lost_after,
+        max_objects=args.max_objects,
         max_frames=args.frames if not args.source.startswith("synth:") else None,
     )
     pipeline = Pipeline(config)
@@ -474,6 +476,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--redetect-every", type=int, default=30, help="re-detect every N frames (0: start-up only)"
     )
+    p.add_argument("--lost-after", type=int, default=5, help="re-detect when an object is absent N frames")
+    p.add_argument("--max-objects", type=int, default=10, help="cap on objects per text phrase")
     p.add_argument("--tracker", default="classical", choices=["classical", "sam2"])
     p.add_argument("--model", default="facebook/sam2.1-hiera-tiny", help="SAM2 checkpoint id or local folder")
     p.add_argument("--device", default="cpu", help="cpu or cuda")
