@@ -48,7 +48,9 @@ class ScenePrompter:
 
     def prompts(self, frame: StereoFrame, previous: FrameResult | None) -> list[ScenePrompt]:
         if frame.gt is None or frame.gt.masks is None:
-            raise ValueError("the scene prompter needs ground-truth masks (a synthetic scene or annotated recording)")
+            raise ValueError(
+                "the scene prompter needs ground-truth masks (a synthetic scene or annotated recording)"
+            )
         out = []
         masks = frame.gt.masks
         h, w = masks.shape
@@ -88,7 +90,11 @@ class ScenarioScore:
         for k, v in result.timings_ms.items():
             self.stage_ms.setdefault(k, []).append(v)
         gt_ids = [int(i) for i in np.unique(frame.gt.masks) if i != 0]
-        pred = {int(i): m for i, m in zip(result.ids, result.masks, strict=True)} if result.masks is not None else {}
+        pred = (
+            {int(i): m for i, m in zip(result.ids, result.masks, strict=True)}
+            if result.masks is not None
+            else {}
+        )
         gt_depth = frame.gt.depth
         for obj_id in sorted(set(gt_ids) | set(pred)):
             gt_mask = frame.gt.masks == obj_id
@@ -121,7 +127,9 @@ class ScenarioScore:
             "frames": self.frames,
             "iou": mean(self.iou),
             "biou": mean(self.biou),
-            "depth_mae_mm": None if not self.depth_abs_m else round(1e3 * float(np.mean(self.depth_abs_m)), 2),
+            "depth_mae_mm": None
+            if not self.depth_abs_m
+            else round(1e3 * float(np.mean(self.depth_abs_m)), 2),
             "centroid_err_mm": None
             if not self.centroid_err_m
             else round(1e3 * float(np.median(self.centroid_err_m)), 2),
@@ -178,8 +186,10 @@ def run_demo(
     from stereotrack.sinks.recorder import RunRecorder
     from stereotrack.sinks.video import VideoSink
     from stereotrack.sources.synthetic import SynthConfig, SyntheticSource, list_scenarios
+    from stereotrack.sources.synthetic.aruco_scene import SCENARIOS as FIDUCIAL_SCENES
 
-    names = scenarios or [name for name, _ in list_scenarios()]
+    # Fiducial scenes are for `eval aruco`: paper sheets, nothing to track.
+    names = scenarios or [name for name, _ in list_scenarios() if name not in FIDUCIAL_SCENES]
     use_models = models_available()
     tracker = "sam2" if use_models else "classical"
     log = sys.stderr
@@ -205,7 +215,10 @@ def run_demo(
             detector="grounding-dino",
         )
         run_dir = out / name
-        sinks = [RunRecorder(run_dir, {"demo": asdict(config)}, overwrite=overwrite), VideoSink(run_dir / "annotated.mp4")]
+        sinks = [
+            RunRecorder(run_dir, {"demo": asdict(config)}, overwrite=overwrite),
+            VideoSink(run_dir / "annotated.mp4"),
+        ]
         pipeline = Pipeline(config, source=source, sinks=sinks)
         if not use_models:
             pipeline.prompter = ScenePrompter()
@@ -225,6 +238,8 @@ def run_demo(
         print(json.dumps(rows, indent=1))
     else:
         print(table)
-        print(f"\nFPS counts the pipeline's work per frame (depth, tracking, refinement, 3-D); rendering the scene "
-              f"is excluded. Outputs: {out}/<scenario>/ (results.jsonl, masks/, annotated.mp4), {out}/summary.md")
+        print(
+            f"\nFPS counts the pipeline's work per frame (depth, tracking, refinement, 3-D); rendering the scene "
+            f"is excluded. Outputs: {out}/<scenario>/ (results.jsonl, masks/, annotated.mp4), {out}/summary.md"
+        )
     return 0
