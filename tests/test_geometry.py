@@ -60,8 +60,8 @@ def test_subsampled_statistics_match_full_resolution() -> None:
     depth, mask = planar_patch(CAM, tuple(C_BOOK), (0.2, 0.15), R_BOOK)
     depth = np.where(mask, depth, 2.0).astype(np.float32)
     (full,) = objects_3d(depth, mask[None], CAM, max_points=None).objects
-    (fast,) = objects_3d(depth, mask[None], CAM).objects  # default: ~8k-point subsample
-    assert fast.n_points == full.n_points == mask.sum() and len(fast.points) < 9000
+    (fast,) = objects_3d(depth, mask[None], CAM).objects  # default: ~4k-point subsample
+    assert fast.n_points == full.n_points == mask.sum() and len(fast.points) < 4500
     np.testing.assert_allclose(fast.centroid_m, full.centroid_m, atol=5e-4)
     np.testing.assert_allclose(fast.extents_m, full.extents_m, atol=2e-3)
     np.testing.assert_allclose(fast.normal, full.normal, atol=1e-3)

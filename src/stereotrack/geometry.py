@@ -386,7 +386,7 @@ def objects_3d(
     voxel_m: float | None = None,
     inlier_k: float = 4.0,
     normal_threshold_m: float = 0.003,
-    max_points: int | None = 8192,
+    max_points: int | None = 4096,
 ) -> Objects3D:
     """3-D summaries of every object in a frame.
 
@@ -416,8 +416,8 @@ def objects_3d(
     for obj_id, flat in zip(ids, groups, strict=True):  # per object, all pixel work is vectorised
         n_valid = None
         if max_points is not None and len(flat) > max_points:
-            # Statistics from an even pixel subsample: centroid/box/normal move by < 0.1 mm at 8k points
-            # (sampling error ~ spread / sqrt(n)), and cost drops from ~20 ms to ~2 ms per 50k-px object.
+            # Statistics from an even pixel subsample: centroid/box/normal move by < 0.5 mm at 4k points
+            # (sampling error ~ spread / sqrt(n)); cost drops from ~20 ms to ~1.5 ms per 50k-px object.
             z = depth.ravel()[flat]
             n_valid = int(np.count_nonzero(np.isfinite(z) & (z > 0)))
             flat = flat[:: -(-len(flat) // max_points)]
