@@ -201,7 +201,7 @@ def _seg_cases(args: argparse.Namespace) -> tuple[list[Any], list[str]]:
 
 
 def cmd_eval_seg(args: argparse.Namespace) -> int:
-    from stereotrack.eval.report import json_dumps, write_text
+    from stereotrack.eval.report import json_dumps
     from stereotrack.eval.seg import (
         cases_csv,
         evaluate_cases,
@@ -223,15 +223,27 @@ def cmd_eval_seg(args: argparse.Namespace) -> int:
     table = evaluate_cases(cases, frames=frames, runs=names, only=only)
     if single:  # keep the single-run JSON keys alongside the table
         table.update(evaluate_segmentation(args.pred[0], args.gt, frames=frames, only=only))
-    markdown = format_cases_markdown(table)
+    _emit_tables(args, table, format_cases_markdown(table), cases_csv, plot_cases)
+    return 0
+
+
+def _emit_tables(
+    args: argparse.Namespace,
+    result: dict[str, Any],
+    markdown: str,
+    to_csv: Any,
+    plot: Any,
+) -> None:
+    """Write --md/--csv/--plot files when asked, print markdown (or --json)."""
+    from stereotrack.eval.report import json_dumps, write_text
+
     if args.md:
         write_text(args.md, markdown)
     if args.csv:
-        write_text(args.csv, cases_csv(table))
+        write_text(args.csv, to_csv(result))
     if args.plot:
-        plot_cases(table, args.plot)
-    print(json_dumps(table) if args.json else markdown)
-    return 0
+        plot(result, args.plot)
+    print(json_dumps(result) if args.json else markdown)
 
 
 def _charuco_arg(text: str | None) -> tuple[int, int] | None:
@@ -278,7 +290,6 @@ def cmd_bench(args: argparse.Namespace) -> int:
         plot_bench,
         run_bench,
     )
-    from stereotrack.eval.report import json_dumps, write_text
 
     config = BenchConfig(
         source=args.source,
@@ -295,14 +306,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         depth=args.depth,
     )
     result = run_bench(config, progress=not args.quiet)
-    markdown = format_bench_markdown(result)
-    if args.md:
-        write_text(args.md, markdown)
-    if args.csv:
-        write_text(args.csv, bench_csv(result))
-    if args.plot:
-        plot_bench(result, args.plot)
-    print(json_dumps(result) if args.json else markdown)
+    _emit_tables(args, result, format_bench_markdown(result), bench_csv, plot_bench)
     return 0
 
 

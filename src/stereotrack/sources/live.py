@@ -256,3 +256,62 @@ class LiveSource:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class DeviceSource:
+    """What SDK sources (ZED, RealSense) share: live through a LiveSource, files frame by frame.
+
+    Subclasses set ``_live`` (None for a file), ``_playback_name`` and ``_read_errors``, and
+    implement ``_grab_file`` (None at the end of the file) and ``_close_device``.
+    """
+
+    _live: LiveSource | None = None
+    _playback_name: str = "recording"
+    _read_errors: tuple[type[BaseException], ...] = (OSError,)
+    frames_read: int = 0
+    corrupt: int = 0
+    stop_reason: str | None = None
+
+    def _grab_file(self) -> StereoFrame | None:
+        raise NotImplementedError
+
+    def _close_device(self) -> None:
+        raise NotImplementedError
+
+    @property
+    def stats(self) -> LiveStats | dict[str, object]:
+        if self._live is not None:
+            return self._live.stats
+        return {"frames": self.frames_read, "corrupt": self.corrupt, "stop_reason": self.stop_reason}
+
+    def __iter__(self) -> Iterator[StereoFrame]:
+        if self._live is not None:
+            yield from self._live
+            return
+        while True:
+            try:
+                frame = self._grab_file()
+            except CorruptFrame as err:
+                self.corrupt += 1
+                log.warning("%s: corrupt frame skipped (%s)", self._playback_name, err)
+                continue
+            except self._read_errors as err:  # a truncated file ends the stream, reported
+                self.stop_reason = f"playback failed after {self.frames_read} frames: {err}"
+                log.warning("%s: %s", self._playback_name, self.stop_reason)
+                return
+            if frame is None:
+                self.stop_reason = "end of file"
+                return
+            self.frames_read += 1
+            yield frame
+
+    def close(self) -> None:
+        if self._live is not None:
+            self._live.close()
+        self._close_device()
+
+    def __enter__(self) -> DeviceSource:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import datetime
 import logging
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
@@ -26,7 +25,7 @@ import numpy as np
 
 from stereotrack.camera import StereoCamera
 from stereotrack.frame import StereoFrame
-from stereotrack.sources.live import CorruptFrame, LiveConfig, LiveSource, LiveStats, NoFrameYet
+from stereotrack.sources.live import CorruptFrame, DeviceSource, LiveConfig, LiveSource, NoFrameYet
 
 log = logging.getLogger(__name__)
 
@@ -342,7 +341,7 @@ class _RealSenseGrabber:
         self.rs_cam.close()
 
 
-class RealSenseSource:
+class RealSenseSource(DeviceSource):
     """StereoFrames from a RealSense camera (live, newest frame only) or a recording (every frame)."""
 
     def __init__(self, config: RealSenseConfig | None = None) -> None:
@@ -350,9 +349,8 @@ class RealSenseSource:
         self.is_live = cfg.file is None
         self._rs = _RealSense(cfg)
         self._live: LiveSource | None = None
-        self.frames_read = 0
-        self.corrupt = 0
-        self.stop_reason: str | None = None
+        self._playback_name = str(cfg.file) if not self.is_live else ""
+        self._read_errors = (RuntimeError, OSError)
         if self.is_live:
             self._live = LiveSource(_RealSenseGrabber(self._rs), cfg.live, name=self._rs._name)
         else:
@@ -361,43 +359,11 @@ class RealSenseSource:
         self.has_right = self._rs.has_right
         self.depth_scale = self._rs.depth_scale
 
-    @property
-    def stats(self) -> LiveStats | dict[str, object]:
-        if self._live is not None:
-            return self._live.stats
-        return {"frames": self.frames_read, "corrupt": self.corrupt, "stop_reason": self.stop_reason}
+    def _grab_file(self) -> StereoFrame | None:
+        return self._rs.grab()
 
-    def __iter__(self) -> Iterator[StereoFrame]:
-        if self._live is not None:
-            yield from self._live
-            return
-        while True:
-            try:
-                frame = self._rs.grab()
-            except CorruptFrame as err:
-                self.corrupt += 1
-                log.warning("%s: %s; skipped", self.config.file, err)
-                continue
-            except (RuntimeError, OSError) as err:
-                self.stop_reason = f"playback failed after {self.frames_read} frames: {err}"
-                log.warning("%s: %s", self.config.file, self.stop_reason)
-                return
-            if frame is None:
-                self.stop_reason = "end of file"
-                return
-            self.frames_read += 1
-            yield frame
-
-    def close(self) -> None:
-        if self._live is not None:
-            self._live.close()
+    def _close_device(self) -> None:
         self._rs.close()
-
-    def __enter__(self) -> RealSenseSource:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def open_realsense(arg: str = "", **options: object) -> RealSenseSource:

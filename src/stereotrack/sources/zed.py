@@ -11,7 +11,6 @@ unknown: the SDK marks occlusions NaN and out-of-range pixels +-inf) and the SDK
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
@@ -20,7 +19,7 @@ import numpy as np
 
 from stereotrack.camera import StereoCamera
 from stereotrack.frame import StereoFrame
-from stereotrack.sources.live import CorruptFrame, LiveConfig, LiveSource, LiveStats, NoFrameYet
+from stereotrack.sources.live import CorruptFrame, DeviceSource, LiveConfig, LiveSource, NoFrameYet
 
 log = logging.getLogger(__name__)
 
@@ -245,7 +244,7 @@ class _ZedGrabber:
         self.cam.close()
 
 
-class ZedSource:
+class ZedSource(DeviceSource):
     """StereoFrames from a ZED camera (live, newest frame only) or an SVO/SVO2 file (every frame)."""
 
     def __init__(self, config: ZedConfig | None = None) -> None:
@@ -253,57 +252,24 @@ class ZedSource:
         self.is_live = cfg.svo is None
         self._cam = _ZedCamera(cfg)
         self._live: LiveSource | None = None
-        self.frames_read = 0
-        self.corrupt = 0
-        self.stop_reason: str | None = None
+        self._playback_name = str(cfg.svo) if not self.is_live else ""
+        self._read_errors = (OSError, NoFrameYet)
         if self.is_live:
             self._live = LiveSource(_ZedGrabber(self._cam), cfg.live, name=f"zed:{cfg.serial or ''}")
         else:
             self._cam.open()
         self.camera: StereoCamera = self._cam.camera
 
-    @property
-    def stats(self) -> LiveStats | dict[str, object]:
-        if self._live is not None:
-            return self._live.stats
-        return {"frames": self.frames_read, "corrupt": self.corrupt, "stop_reason": self.stop_reason}
-
     def __len__(self) -> int:
         if self.is_live:
             raise TypeError("a live ZED camera has no length")
         return self._cam.svo_frames
 
-    def __iter__(self) -> Iterator[StereoFrame]:
-        if self._live is not None:
-            yield from self._live
-            return
-        while True:
-            try:
-                frame = self._cam.grab()
-            except CorruptFrame as err:
-                self.corrupt += 1
-                log.warning("%s: corrupt frame skipped (%s)", self.config.svo, err)
-                continue
-            except (OSError, NoFrameYet) as err:
-                self.stop_reason = f"SVO read failed after {self.frames_read} frames: {err}"
-                log.warning("%s: %s", self.config.svo, self.stop_reason)
-                return
-            if frame is None:
-                self.stop_reason = "end of file"
-                return
-            self.frames_read += 1
-            yield frame
+    def _grab_file(self) -> StereoFrame | None:
+        return self._cam.grab()
 
-    def close(self) -> None:
-        if self._live is not None:
-            self._live.close()
+    def _close_device(self) -> None:
         self._cam.close()
-
-    def __enter__(self) -> ZedSource:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def open_zed(arg: str = "", **options: object) -> ZedSource:
