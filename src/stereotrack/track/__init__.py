@@ -11,12 +11,20 @@ from typing import TYPE_CHECKING, Any
 from stereotrack.track.base import TRACKERS, ObjectMask, Tracker, TrackOutput, register_tracker
 
 if TYPE_CHECKING:
+    from stereotrack.track.classical import ClassicalTracker, ClassicalTrackerConfig
     from stereotrack.track.sam2 import MemoryConfig, Sam2Tracker
 
-_LAZY = {"Sam2Tracker": "stereotrack.track.sam2", "MemoryConfig": "stereotrack.track.sam2"}
+_LAZY = {
+    "Sam2Tracker": "stereotrack.track.sam2",
+    "MemoryConfig": "stereotrack.track.sam2",
+    "ClassicalTracker": "stereotrack.track.classical",
+    "ClassicalTrackerConfig": "stereotrack.track.classical",
+}
 
 __all__ = [
     "TRACKERS",
+    "ClassicalTracker",
+    "ClassicalTrackerConfig",
     "MemoryConfig",
     "ObjectMask",
     "Sam2Tracker",
