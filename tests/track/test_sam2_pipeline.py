@@ -1,0 +1,50 @@
+"""The SAM2 engine inside the real pipeline and CLI (tiny random model: wiring, not accuracy)."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("torch")
+pytest.importorskip("transformers")
+
+from pipeline_helpers import write_recording
+from stereotrack.cli import main
+from stereotrack.sinks.recorder import read_results, rle_to_mask
+
+
+def test_cli_run_with_sam2_tracker(tiny_model_dir: Path, tmp_path: Path) -> None:
+    rec = write_recording(tmp_path / "rec", 4)
+    out = tmp_path / "run"
+    args = ["run", "--source", str(rec), "--tracker", "sam2", "--model", str(tiny_model_dir)]
+    args += ["--box", "1:50,40,80,70", "--point", "2:120,90", "--out", str(out), "--quiet"]
+    assert main(args) == 0
+    lines = read_results(out)
+    assert [line["index"] for line in lines] == [0, 1, 2, 3]
+    for line in lines:
+        assert [o["id"] for o in line["objects"]] == [1, 2]
+        assert rle_to_mask(line["objects"][0]["mask_rle"]).shape == (120, 160)  # full resolution
+        assert line["timings_ms"]["track"] > 0
+    assert json.loads((out / "run.json").read_text())["config"]["tracker"] == "sam2"
+
+
+def test_missing_local_model_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rec = write_recording(tmp_path / "rec", 1)
+    missing = tmp_path / "no-such-model"
+    assert (
+        main(
+            [
+                "run",
+                "--source",
+                str(rec),
+                "--tracker",
+                "sam2",
+                "--model",
+                str(missing),
+                "--box",
+                "1:50,40,80,70",
+            ]
+        )
+        == 1
+    )
+    assert str(missing) in capsys.readouterr().err
