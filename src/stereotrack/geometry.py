@@ -133,7 +133,7 @@ def robust_centroid(points: np.ndarray, k: float = 4.0, min_scale_m: float = 0.0
     return p[robust_inliers(p, k, min_scale_m)].mean(axis=0)
 
 
-def pca_box(points: np.ndarray, sample: int = 1024) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def pca_box(points: np.ndarray, sample: int = 512) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Oriented bounding box: (centre (3,), rotation (3, 3), extents (3,)).
 
     The thinnest axis is PCA's least-variance direction; within the plane of the other two, the box
@@ -176,7 +176,7 @@ def pca_box(points: np.ndarray, sample: int = 1024) -> tuple[np.ndarray, np.ndar
 def dominant_normal(
     points: np.ndarray,
     threshold_m: float = 0.003,
-    trials: int = 64,
+    trials: int = 48,
     sample: int = 1024,
     seed: int = 0,
 ) -> np.ndarray:
