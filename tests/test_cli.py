@@ -74,3 +74,15 @@ def test_synth_run_eval_end_to_end(tmp_path, capsys: pytest.CaptureFixture[str])
     # a box outside the image is refused with a message that names it
     assert main(["run", "--source", str(rec), "--box", "1:300,10,400,50", "--quiet"]) == 1
     assert "not inside the 320x180 image" in capsys.readouterr().err
+
+
+def test_record_replays_any_source(tmp_path) -> None:
+    from pipeline_helpers import write_recording
+
+    src = write_recording(tmp_path / "src", 5)
+    out = tmp_path / "copy"
+    assert main(["record", "--source", str(src), "--out", str(out), "--frames", "3"]) == 0
+    a, b = RecordingSource(src), RecordingSource(out)
+    assert len(b) == 3 and b.camera == a.camera
+    np.testing.assert_array_equal(a[2].left, b[2].left)
+    np.testing.assert_array_equal(a[2].right, b[2].right)
