@@ -48,6 +48,7 @@ def test_recording_every_frame_in_order_with_outputs(tmp_path: Path) -> None:
         expected = [(u.mean() - CAM.cx) * 0.4 / CAM.fx, (v.mean() - CAM.cy) * 0.4 / CAM.fy, 0.4]
         np.testing.assert_allclose(obj["centroid_m"], expected, atol=0.004)
         np.testing.assert_allclose(obj["bbox_xyxy"], [u.min(), v.min(), u.max() + 1, v.max() + 1])
+        np.testing.assert_allclose(obj["normal"], [0, 0, -1], atol=0.05)  # fronto-parallel, facing the camera
     run = json.loads((out / "run.json").read_text())
     assert run["complete"] and run["summary"]["frames"] == 8 and "track" in run["summary"]["stage_ms"]
 

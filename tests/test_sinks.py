@@ -44,7 +44,8 @@ def test_record_has_the_documented_fields_and_no_nan() -> None:
     rec = result_to_record(r)
     (obj,) = rec["objects"]
     assert set(obj) == {
-        "id", "label", "score", "present", "bbox_xyxy", "mask_rle", "depth_median_m", "centroid_m", "extent_m", "n_points",
+        "id", "label", "score", "present", "bbox_xyxy", "mask_rle", "depth_median_m", "centroid_m", "extent_m", "normal",
+        "n_points",
     }  # fmt: skip
     assert obj["centroid_m"][0] is None and obj["bbox_xyxy"] == [50.0, 40.0, 80.0, 70.0]
 

@@ -81,6 +81,7 @@ class ObjectState:
     centroid_m: np.ndarray
     extent_m: np.ndarray
     n_points: int
+    normal: np.ndarray
 
 
 def _empty(n: int, *shape: int, fill: float = np.nan) -> np.ndarray:
@@ -117,6 +118,8 @@ class FrameResult:
     """(N, 3) robust centroid in the left camera frame, metres."""
     extents_m: np.ndarray | None = None
     """(N, 3) oriented-box extents, metres."""
+    normals: np.ndarray | None = None
+    """(N, 3) unit normal of each object's dominant flat part, pointing at the camera."""
     n_points: np.ndarray | None = None
     """(N,) number of valid 3-D points inside each mask."""
     timings_ms: dict[str, float] = field(default_factory=dict)
@@ -167,6 +170,7 @@ class FrameResult:
         cen = self.centroids_m if self.centroids_m is not None else _empty(n, 3)
         ext = self.extents_m if self.extents_m is not None else _empty(n, 3)
         npts = self.n_points if self.n_points is not None else np.zeros(n, dtype=np.int64)
+        nrm = self.normals if self.normals is not None else _empty(n, 3)
         for i in range(n):
             yield ObjectState(
                 id=int(self.ids[i]),
@@ -179,6 +183,7 @@ class FrameResult:
                 centroid_m=np.asarray(cen[i]),
                 extent_m=np.asarray(ext[i]),
                 n_points=int(npts[i]),
+                normal=np.asarray(nrm[i]),
             )
 
     def row(self, obj_id: int) -> int:

@@ -378,7 +378,9 @@ class Pipeline:
         if len(out):
             from stereotrack.geometry import objects_3d
 
-            fields3d = objects_3d(depth, masks, self.camera).as_fields()
+            objects = objects_3d(depth, masks, self.camera)
+            fields3d = objects.as_fields()
+            result.normals = objects.normals
             result.depth_median_m = fields3d["depth_median_m"]
             result.centroids_m = fields3d["centroids_m"]
             result.extents_m = fields3d["extents_m"]

@@ -65,6 +65,7 @@ def result_to_record(result: FrameResult) -> dict[str, Any]:
                 "depth_median_m": _num(obj.depth_median_m),
                 "centroid_m": _vec(obj.centroid_m),
                 "extent_m": _vec(obj.extent_m),
+                "normal": _vec(obj.normal),
                 "n_points": obj.n_points,
             }
         )
