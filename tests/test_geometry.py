@@ -162,3 +162,28 @@ def test_fruit1_apple_centroids_from_sgbm_within_5mm() -> None:
     medians = {k: float(np.median(v)) for k, v in errors.items()}
     assert all(len(v) == 6 and np.isfinite(v).all() for v in errors.values())
     assert max(medians.values()) <= 0.005, medians
+
+
+def test_frame_summaries_match_full_resolution_objects() -> None:
+    """The pipeline's batched fast path against the per-object full-resolution statistics."""
+    from stereotrack.geometry import frame_summaries
+
+    book_depth, book = planar_patch(CAM, tuple(C_BOOK), (0.2, 0.15), R_BOOK)
+    tile_depth, tile = planar_patch(CAM, (-0.15, 0.05, 0.6), (0.06, 0.04), np.eye(3))  # a small one too
+    depth = np.where(book, book_depth, np.where(tile, tile_depth, np.nan)).astype(np.float32)
+    rng = np.random.default_rng(0)
+    depth[rng.random(depth.shape) < 0.3] = np.nan  # holes: counts must follow the valid pixels
+    masks = np.stack([book, tile & ~book, np.zeros_like(book)])  # the third object is empty
+    full = objects_3d(depth, masks, CAM, max_points=None)
+    fast = frame_summaries(depth, masks, CAM)
+    np.testing.assert_array_equal(fast.n_points, full.n_points)
+    assert fast.n_points[2] == 0 and np.isnan(fast.centroids_m[2]).all() and np.isnan(fast.normals[2]).all()
+    np.testing.assert_allclose(fast.centroids_m[:2], full.centroids_m[:2], atol=5e-4)
+    np.testing.assert_allclose(fast.depth_median_m[:2], full.depth_median_m[:2], atol=5e-4)
+    np.testing.assert_allclose(fast.normals[:2], full.normals[:2], atol=5e-3)
+    # PCA-aligned box (no min-area search): exact for a rectangle, within a pixel footprint
+    np.testing.assert_allclose(fast.extents_m[:2], full.extents_m[:2], atol=3e-3)
+    inst = np.zeros(depth.shape, np.uint16)
+    inst[book], inst[tile & ~book] = 1, 2
+    from_map = frame_summaries(depth, inst, CAM)  # instance map input: same numbers
+    np.testing.assert_allclose(from_map.centroids_m, fast.centroids_m[:2])

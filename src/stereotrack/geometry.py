@@ -424,3 +424,135 @@ def objects_3d(
         pts, pix = _points_from_pixels(depth, flat, camera)
         out.append(object_3d(int(obj_id), pts, pix, voxel_m, inlier_k, normal_threshold_m, n_valid))
     return Objects3D(tuple(out))
+
+
+def _median(a: np.ndarray, axis: int) -> np.ndarray:
+    """np.median without its NaN checks and generic reduction: two partitions, ~5x faster on our arrays."""
+    n = a.shape[axis]
+    k = n // 2
+    part = np.partition(a, [k - 1, k] if n % 2 == 0 and n > 1 else [k], axis=axis)
+    hi = np.take(part, k, axis=axis)
+    return hi if n % 2 else 0.5 * (hi + np.take(part, k - 1, axis=axis))
+
+
+@dataclass(frozen=True, eq=False)
+class FrameSummaries:
+    """Per-object 3-D summaries of one frame as arrays (what FrameResult stores), from ``frame_summaries``."""
+
+    depth_median_m: np.ndarray
+    """(N,) median depth of the valid pixels."""
+    centroids_m: np.ndarray
+    """(N, 3) robust centroid (mean of the robust inliers)."""
+    extents_m: np.ndarray
+    """(N, 3) PCA-box side lengths of the inliers, longest first (in-plane axes not min-area searched)."""
+    normals: np.ndarray
+    """(N, 3) normal of the dominant flat part, towards the camera."""
+    n_points: np.ndarray
+    """(N,) valid depth pixels inside each mask (all of them, not the sample)."""
+
+    def as_fields(self) -> dict[str, np.ndarray]:
+        return {
+            "depth_median_m": self.depth_median_m,
+            "centroids_m": self.centroids_m,
+            "extents_m": self.extents_m,
+            "n_points": self.n_points,
+        }
+
+
+def frame_summaries(
+    depth: np.ndarray,
+    masks: np.ndarray,
+    camera: StereoCamera,
+    sample: int = 2048,
+    inlier_k: float = 4.0,
+    normal_threshold_m: float = 0.003,
+    trials: int = 48,
+    seed: int = 0,
+) -> FrameSummaries:
+    """The per-frame fields of every object in one batched pass: the pipeline's fast path.
+
+    Same statistics as :func:`objects_3d` (robust inliers, centroid, PCA extents, RANSAC normal), but
+    every object is resampled to exactly ``sample`` valid pixels (evenly spread over its mask; small
+    objects repeat pixels) so all objects go through one set of array operations instead of ~60 small
+    numpy calls each: per-object Python overhead was ~2.5 ms, more than the arithmetic. Differences to
+    the full-resolution statistics: centroid ~0.1-0.5 mm, extents within a pixel footprint (the box is
+    PCA-aligned, not min-area rotated). Objects without valid depth get NaN.
+    """
+    depth = np.asarray(depth)
+    masks = np.asarray(masks)
+    if masks.ndim == 3 and masks.dtype == bool and masks.shape[1:] == depth.shape:
+        # mask and depth validity tested together on each mask's bounding box: no full-mask gathers
+        grid = _pixel_index_grid(*depth.shape)
+        valid_groups = []
+        for m in masks:
+            r0, r1, c0, c1 = _bbox(m)
+            d = depth[r0:r1, c0:c1]
+            valid_groups.append(grid[r0:r1, c0:c1][m[r0:r1, c0:c1] & (d > 0) & (d < np.inf)])
+    else:
+        _, groups = mask_indices(masks, depth.shape)
+        zf = depth.ravel()
+        valid_groups = [f[np.isfinite(zf[f]) & (zf[f] > 0)] for f in groups]
+    n = len(valid_groups)
+    nan = np.full((n, 3), np.nan)
+    counts = np.zeros(n, dtype=np.int64)
+    if n == 0:
+        return FrameSummaries(np.zeros(0), nan, nan.copy(), nan.copy(), counts)
+    zflat = depth.ravel()
+    rows, picks = [], []
+    for i, good in enumerate(valid_groups):
+        counts[i] = len(good)
+        if len(good) >= 3:
+            rows.append(i)
+            picks.append(good[(np.arange(sample) * len(good)) // sample])
+    out_med = np.full(n, np.nan)
+    out_cen, out_ext, out_nrm = nan, nan.copy(), nan.copy()
+    if rows:
+        flat = np.stack(picks)  # (B, S) flat pixel indices
+        z = zflat[flat].astype(np.float64)
+        v, u = np.divmod(flat, camera.width)
+        p = np.stack(
+            [(u - camera.cx) * z / camera.fx, (v - camera.cy) * z / camera.fy, z], axis=2
+        )  # (B, S, 3)
+        med = _median(p, axis=1)[:, None, :]
+        dev = np.abs(p - med)
+        lim = inlier_k * np.maximum(1.4826 * _median(dev, axis=1), 0.002)  # (B, 3)
+        inl = (
+            (dev[..., 0] <= lim[:, None, 0])
+            & (dev[..., 1] <= lim[:, None, 1])
+            & (dev[..., 2] <= lim[:, None, 2])
+        )
+        w = inl / inl.sum(axis=1, keepdims=True)
+        cen = np.matmul(w[:, None, :], p)[:, 0]  # matmul, not einsum: BLAS, ~5x faster here
+        q = p - cen[:, None, :]
+        cov = np.matmul((q * w[:, :, None]).transpose(0, 2, 1), q)
+        _, vecs = np.linalg.eigh(cov)  # ascending
+        rot = vecs[:, :, ::-1]
+        local = np.matmul(q, rot)
+        # outliers moved to the inliers' mean (0 here), which lies inside their span: min/max unchanged
+        kept = local * inl[..., None]
+        ext = kept.max(axis=1) - kept.min(axis=1)
+        # RANSAC normal: `trials` planes from random triples, scored on all samples in one batched GEMM.
+        rng = np.random.default_rng(seed)
+        tri = np.take_along_axis(
+            p[:, :, None, :], rng.integers(0, sample, (len(rows), trials * 3))[:, :, None, None], 1
+        )
+        tri = tri.reshape(len(rows), trials, 3, 3)
+        nv = np.cross(tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 0])
+        nv /= np.maximum(np.linalg.norm(nv, axis=2, keepdims=True), 1e-12)
+        off = np.einsum("bti,bti->bt", tri[:, :, 0], nv)
+        score_idx = np.arange(0, sample, max(1, sample // 256))  # planes are scored on ~256 spread samples
+        dist = np.abs(np.matmul(p[:, score_idx], nv.transpose(0, 2, 1)) - off[:, None, :])
+        best = np.argmax(((dist < normal_threshold_m) & inl[:, score_idx, None]).sum(axis=1), axis=1)
+        nb = np.take_along_axis(nv, best[:, None, None], 1)[:, 0]  # (B, 3) winning plane
+        ob = np.take_along_axis(off, best[:, None], 1)
+        face = (np.abs(np.matmul(p, nb[:, :, None])[:, :, 0] - ob) < normal_threshold_m) & inl
+        face[face.sum(axis=1) < 3] = inl[face.sum(axis=1) < 3]
+        wf = face / face.sum(axis=1, keepdims=True)
+        cf = np.matmul(wf[:, None, :], p)[:, 0]
+        qf = p - cf[:, None, :]
+        _, fvecs = np.linalg.eigh(np.matmul((qf * wf[:, :, None]).transpose(0, 2, 1), qf))
+        nrm = fvecs[:, :, 0]
+        nrm *= np.where(np.einsum("bi,bi->b", nrm, cf) > 0, -1.0, 1.0)[:, None]
+        out_med[rows] = _median(z, axis=1)
+        out_cen[rows], out_ext[rows], out_nrm[rows] = cen, ext, nrm
+    return FrameSummaries(out_med, out_cen, out_ext, out_nrm, counts)

@@ -376,11 +376,11 @@ class Pipeline:
             timings_ms=timings,
         )
         if len(out):
-            from stereotrack.geometry import objects_3d
+            from stereotrack.geometry import frame_summaries
 
-            objects = objects_3d(depth, masks, self.camera)
-            fields3d = objects.as_fields()
-            result.normals = objects.normals
+            summaries = frame_summaries(depth, masks, self.camera)  # batched: the per-frame fast path
+            fields3d = summaries.as_fields()
+            result.normals = summaries.normals
             result.depth_median_m = fields3d["depth_median_m"]
             result.centroids_m = fields3d["centroids_m"]
             result.extents_m = fields3d["extents_m"]
