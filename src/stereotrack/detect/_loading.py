@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import TypeVar
 
 T = TypeVar("T")
+D = TypeVar("D", bound="TransformersDetector")
 
 
 class DetectorWeightsNotFoundError(OSError):
@@ -88,3 +89,70 @@ def require_models_extra(what: str) -> None:
             f"{what} needs {' and '.join(missing)}; install them with `pip install 'stereotrack[models]'` "
             "(or use the 'oracle' detector on recordings with ground truth)"
         )
+
+
+class TransformersDetector:
+    """What the transformers-backed detectors share: loading (or wrapping) model, tokenizer, processor.
+
+    Subclasses set ``backend`` (registry name), ``title`` (for messages) and ``config_class``, implement
+    ``_classes()`` (the model and image-processor classes, imported lazily) and ``_setup()`` (their own
+    checks once the parts are in place). ``config.model_id``, ``config.device`` and
+    ``config.local_files_only`` are read from the config.
+    """
+
+    backend: str = ""
+    title: str = ""
+    config_class: type = object
+
+    def __init__(self, config: object | None = None, **options: object) -> None:
+        from stereotrack.detect.base import apply_options
+
+        self.config = apply_options(config or self.config_class(), options, self.backend)
+        cfg = self.config
+        what = f"{self.title} detector ({cfg.model_id})"
+        require_models_extra(what)
+        self._require(what)
+        from transformers import AutoTokenizer
+
+        model_class, processor_class = self._classes()
+        common = {"what": what, "local_files_only": cfg.local_files_only}
+        self._init_parts(
+            load_pretrained(model_class.from_pretrained, cfg.model_id, part="model", **common),
+            load_pretrained(AutoTokenizer.from_pretrained, cfg.model_id, part="tokenizer", **common),
+            load_pretrained(processor_class.from_pretrained, cfg.model_id, part="image processor", **common),
+        )
+
+    @classmethod
+    def from_parts(
+        cls: type[D],
+        model: object,
+        tokenizer: object,
+        image_processor: object,
+        config: object | None = None,
+        **options: object,
+    ) -> D:
+        """Wrap an already-built model, tokenizer and image processor (no loading); options as for __init__."""
+        from stereotrack.detect.base import apply_options
+
+        self = cls.__new__(cls)
+        self.config = apply_options(config or cls.config_class(), options, cls.backend)
+        self._init_parts(model, tokenizer, image_processor)
+        return self
+
+    def _init_parts(self, model: object, tokenizer: object, image_processor: object) -> None:
+        import torch
+
+        self.model = model.to(self.config.device).eval()  # type: ignore[attr-defined]
+        self.tokenizer = tokenizer
+        self.image_processor = image_processor
+        self._torch = torch
+        self._setup()
+
+    def _require(self, what: str) -> None:
+        """Extra imports a backend needs beyond the models extra (raise ImportError naming them)."""
+
+    def _classes(self) -> tuple[type, type]:
+        raise NotImplementedError
+
+    def _setup(self) -> None:
+        raise NotImplementedError

@@ -11,10 +11,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stereotrack.detect._loading import load_pretrained, require_models_extra
+from stereotrack.detect._loading import TransformersDetector
 from stereotrack.detect.base import (
     Detections,
-    apply_options,
     check_rgb,
     format_text_prompt,
     nms_per_phrase,
@@ -57,58 +56,25 @@ class GroundingDinoDetectorConfig:
 
 
 @register_detector("grounding-dino")
-class GroundingDinoDetector:
+class GroundingDinoDetector(TransformersDetector):
     """Open-vocabulary boxes with GroundingDINO.
 
     Each box is assigned the phrase whose tokens score highest for it; its score is that phrase's best
     token probability. ``make_detector("grounding-dino", box_threshold=0.3)`` overrides config fields.
     """
 
-    def __init__(self, config: GroundingDinoDetectorConfig | None = None, **options: Any) -> None:
-        self.config = apply_options(config or GroundingDinoDetectorConfig(), options, "grounding-dino")
+    backend = "grounding-dino"
+    title = "GroundingDINO"
+    config_class = GroundingDinoDetectorConfig
+    config: GroundingDinoDetectorConfig
+
+    def _classes(self) -> tuple[type, type]:
+        from transformers import GroundingDinoForObjectDetection, GroundingDinoImageProcessorPil
+
+        return GroundingDinoForObjectDetection, GroundingDinoImageProcessorPil
+
+    def _setup(self) -> None:
         cfg = self.config
-        what = f"GroundingDINO detector ({cfg.model_id})"
-        require_models_extra(what)
-        from transformers import (
-            AutoTokenizer,
-            GroundingDinoForObjectDetection,
-            GroundingDinoImageProcessorPil,
-        )
-
-        common = {"what": what, "local_files_only": cfg.local_files_only}
-        self._init_parts(
-            load_pretrained(
-                GroundingDinoForObjectDetection.from_pretrained, cfg.model_id, part="model", **common
-            ),
-            load_pretrained(AutoTokenizer.from_pretrained, cfg.model_id, part="tokenizer", **common),
-            load_pretrained(
-                GroundingDinoImageProcessorPil.from_pretrained, cfg.model_id, part="image processor", **common
-            ),
-        )
-
-    @classmethod
-    def from_parts(
-        cls,
-        model: Any,
-        tokenizer: Any,
-        image_processor: Any,
-        config: GroundingDinoDetectorConfig | None = None,
-        **options: Any,
-    ) -> GroundingDinoDetector:
-        """Wrap an already-built model, tokenizer and image processor (no loading); options as for __init__."""
-        self = cls.__new__(cls)
-        self.config = apply_options(config or GroundingDinoDetectorConfig(), options, "grounding-dino")
-        self._init_parts(model, tokenizer, image_processor)
-        return self
-
-    def _init_parts(self, model: Any, tokenizer: Any, image_processor: Any) -> None:
-        import torch
-
-        cfg = self.config
-        self.model = model.to(cfg.device).eval()
-        self.tokenizer = tokenizer
-        self.image_processor = image_processor
-        self._torch = torch
         # Resize override applied per call, so it works for loaded and injected processors alike.
         self._size: dict[str, int] | None = None
         if cfg.shortest_edge is not None or cfg.longest_edge is not None:

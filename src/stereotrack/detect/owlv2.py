@@ -12,10 +12,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stereotrack.detect._loading import load_pretrained, require_models_extra
+from stereotrack.detect._loading import TransformersDetector
 from stereotrack.detect.base import (
     Detections,
-    apply_options,
     check_rgb,
     nms_per_phrase,
     parse_text_prompt,
@@ -47,60 +46,31 @@ class Owlv2DetectorConfig:
 
 
 @register_detector("owlv2")
-class Owlv2Detector:
+class Owlv2Detector(TransformersDetector):
     """Open-vocabulary boxes with OWLv2. ``make_detector("owlv2", score_threshold=0.2)`` overrides config fields."""
 
-    def __init__(self, config: Owlv2DetectorConfig | None = None, **options: Any) -> None:
-        self.config = apply_options(config or Owlv2DetectorConfig(), options, "owlv2")
-        cfg = self.config
-        if "{}" not in cfg.query_template:
-            raise ValueError(
-                f"owlv2 detector: query_template {cfg.query_template!r} needs a '{{}}' for the phrase"
-            )
-        what = f"OWLv2 detector ({cfg.model_id})"
-        require_models_extra(what)
+    backend = "owlv2"
+    title = "OWLv2"
+    config_class = Owlv2DetectorConfig
+    config: Owlv2DetectorConfig
+
+    def _require(self, what: str) -> None:
         try:
             import scipy  # noqa: F401  (Owlv2ImageProcessorPil resizes with scipy)
         except ImportError as e:
             raise ImportError(f"{what} needs scipy for its image processor; `pip install scipy`") from e
-        from transformers import AutoTokenizer, Owlv2ForObjectDetection, Owlv2ImageProcessorPil
 
-        common = {"what": what, "local_files_only": cfg.local_files_only}
-        self._init_parts(
-            load_pretrained(Owlv2ForObjectDetection.from_pretrained, cfg.model_id, part="model", **common),
-            load_pretrained(AutoTokenizer.from_pretrained, cfg.model_id, part="tokenizer", **common),
-            load_pretrained(
-                Owlv2ImageProcessorPil.from_pretrained, cfg.model_id, part="image processor", **common
-            ),
-        )
+    def _classes(self) -> tuple[type, type]:
+        from transformers import Owlv2ForObjectDetection, Owlv2ImageProcessorPil
 
-    @classmethod
-    def from_parts(
-        cls,
-        model: Any,
-        tokenizer: Any,
-        image_processor: Any,
-        config: Owlv2DetectorConfig | None = None,
-        **options: Any,
-    ) -> Owlv2Detector:
-        """Wrap an already-built model, tokenizer and image processor (no loading); options as for __init__."""
-        self = cls.__new__(cls)
-        self.config = apply_options(config or Owlv2DetectorConfig(), options, "owlv2")
-        self._init_parts(model, tokenizer, image_processor)
-        return self
+        return Owlv2ForObjectDetection, Owlv2ImageProcessorPil
 
-    def _init_parts(self, model: Any, tokenizer: Any, image_processor: Any) -> None:
-        import torch
-
+    def _setup(self) -> None:
         cfg = self.config
         if "{}" not in cfg.query_template:
             raise ValueError(
                 f"owlv2 detector: query_template {cfg.query_template!r} needs a '{{}}' for the phrase"
             )
-        self.model = model.to(cfg.device).eval()
-        self.tokenizer = tokenizer
-        self.image_processor = image_processor
-        self._torch = torch
         self._max_text = int(self.model.config.text_config.max_position_embeddings)
 
     def _encode_queries(self, phrases: list[str]) -> dict[str, Any]:
