@@ -2,8 +2,9 @@
 
 Full-size random-weight sam2.1-hiera-tiny (transformers' default Sam2VideoConfig), saved and loaded through
 ``from_pretrained``. On every frame all variants run one after another (interleaved) so machine noise hits
-them alike; only frames after the memory is full (prompt + 6 recent) are timed. Gated variants accept every
-frame (thresholds off) so they carry their full memory: the worst case cost.
+them alike; only frames after the memory is full (prompt + 6 recent) are timed. "vs theirs" is the ratio of
+means; "paired" the median [quartiles] of per-frame ratios, which a slow spell of the machine cannot skew.
+Gated variants accept every frame (thresholds off) so they carry their full memory: the worst case cost.
 
     python benchmarks/sam2_latency.py                      # CPU, 2 threads, 1/3/2 objects
     python benchmarks/sam2_latency.py --device cuda        # + bf16 autocast and torch.compile rows
@@ -143,12 +144,17 @@ def latency(args: argparse.Namespace) -> None:
                 v.sync()
                 if t >= args.warmup:
                     v.times.append(time.perf_counter() - t0)
-        base = float(np.mean(variants[0].times))
+        base = np.asarray(variants[0].times)
         print(f"\n{n} object(s)")
-        print(f"{'variant':40s} {'ms/frame':>10s} {'std':>8s} {'vs theirs':>10s}")
+        print(f"{'variant':40s} {'ms/frame':>10s} {'std':>8s} {'vs theirs':>10s} {'paired':>16s}")
         for v in variants:
-            m, s = float(np.mean(v.times)) * 1e3, float(np.std(v.times)) * 1e3
-            print(f"{v.name:40s} {m:10.0f} {s:8.0f} {m / 1e3 / base:9.2f}x")
+            times = np.asarray(v.times)
+            m, s = float(times.mean()) * 1e3, float(times.std()) * 1e3
+            # per-frame ratios of back-to-back runs: robust to the VM's slow spells lasting many frames
+            ratio = times / base
+            lo, hi = np.percentile(ratio, [25, 75])
+            paired = f"{np.median(ratio):.2f}x [{lo:.2f}-{hi:.2f}]"
+            print(f"{v.name:40s} {m:10.0f} {s:8.0f} {m / 1e3 / base.mean():9.2f}x {paired:>16s}")
         sys.stdout.flush()
         del variants
         gc.collect()

@@ -146,6 +146,71 @@ def test_batched_padded_memories_equal_objects_run_alone(tiny_model_dir: Path) -
             assert torch.allclose(a, b, atol=1e-9, rtol=0), (obj_id, float((a - b).abs().max()))
 
 
+@pytest.mark.parametrize("attention", ["sdpa", "eager"])
+def test_batched_memory_attention_equals_transformers_module_per_object(attention: str) -> None:
+    """Our batched memory attention (shared first layer, in-place RoPE, padded keys) against transformers'
+    ``Sam2VideoMemoryAttention.forward`` run on each object alone; 2 layers and 2 heads so the batch split
+    after the first layer and the head reshapes are exercised (float64: differences are rounding only)."""
+    from transformers import Sam2VideoModel
+    from transformers.modeling_utils import ALL_ATTENTION_FUNCTIONS
+    from transformers.models.sam2_video.modeling_sam2_video import eager_attention_forward
+
+    from stereotrack.track.sam2.engine import _memory_attention
+    from stereotrack.track.sam2.testing import randomize_weights, tiny_sam2_video_config
+
+    cfg = tiny_sam2_video_config(memory_attention_num_layers=2, memory_attention_num_attention_heads=2)
+    model = Sam2VideoModel(cfg)
+    randomize_weights(model, seed=3)
+    module = model.memory_attention.double().eval()
+    attention_fn = ALL_ATTENTION_FUNCTIONS["sdpa"] if attention == "sdpa" else eager_attention_forward
+    # transformers' eager attention takes its softmax in float32 even for float64 inputs: rounding flips there
+    atol = 1e-10 if attention == "sdpa" else 1e-5
+    hw, c, cm = 64, cfg.memory_attention_hidden_size, model.mem_dim
+    g = torch.Generator().manual_seed(0)
+    feats, pos = (
+        torch.randn(hw, c, generator=g, dtype=torch.float64),
+        torch.randn(hw, c, generator=g, dtype=torch.float64),
+    )
+    layouts = [(3, 8), (3, 8), (1, 4), (2, 0)]  # (memory frames, pointer tokens) per object
+    objects = []
+    for n, p in layouts:
+        mem = torch.randn(n * hw + p, cm, generator=g, dtype=torch.float64)
+        objects.append((mem, torch.randn_like(mem), n * hw, p))
+    with torch.no_grad():
+        expected = [
+            module(feats[:, None], mem[:, None], pos[:, None], mpos[:, None], p)[:, 0]
+            for mem, mpos, _, p in objects
+        ]
+        uniform = _memory_attention(
+            module,
+            feats,
+            pos,
+            torch.stack([o[0] for o in objects[:2]]),
+            torch.stack([o[1] for o in objects[:2]]),
+            8,
+            None,
+            attention_fn,
+        )
+        for i in range(2):
+            assert torch.allclose(uniform[i], expected[i], atol=atol, rtol=0), float(
+                (uniform[i] - expected[i]).abs().max()
+            )
+        s_max, p_max = max(o[2] for o in objects), max(o[3] for o in objects)
+        memory = torch.zeros(len(objects), s_max + p_max, cm, dtype=torch.float64)
+        memory_pos = torch.zeros_like(memory)
+        keep = torch.zeros(len(objects), s_max + p_max, dtype=torch.bool)
+        for i, (mem, mpos, n, p) in enumerate(objects):
+            memory[i, :n], memory_pos[i, :n] = mem[:n], mpos[:n]
+            memory[i, s_max : s_max + p], memory_pos[i, s_max : s_max + p] = mem[n:], mpos[n:]
+            keep[i, :n] = keep[i, s_max : s_max + p] = True
+        padded = _memory_attention(module, feats, pos, memory, memory_pos, p_max, keep, attention_fn)
+    for i in range(len(objects)):
+        assert torch.allclose(padded[i], expected[i], atol=atol, rtol=0), (
+            i,
+            float((padded[i] - expected[i]).abs().max()),
+        )
+
+
 def test_image_size_option_runs_smaller(tiny_model_dir: Path) -> None:
     tr = Sam2Tracker.from_pretrained(tiny_model_dir, image_size=64)
     assert tr.image_size == 64

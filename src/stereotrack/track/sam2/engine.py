@@ -74,33 +74,38 @@ class _Decoded:
     iou: torch.Tensor  # (B,)
 
 
-def _rope_attention(
+def _rope(x: torch.Tensor, cos: torch.Tensor, sin_signed: torch.Tensor) -> torch.Tensor:
+    """SAM2's pairwise RoPE, ``x * cos + rotate_pairwise(x) * sin``, with fewer copies than transformers'.
+
+    ``rotate_pairwise(x) * sin == swap_pairs(x) * sin_signed`` with the even entries of ``sin`` negated:
+    the same products and sum, so bit-identical (``addcmul`` would fuse and round differently). Float32, as
+    SAM2 computes it.
+    """
+    xf = x.float()
+    swapped = xf.unflatten(-1, (-1, 2)).flip(-1).flatten(-2)
+    return (xf * cos + swapped * sin_signed).to(x.dtype)
+
+
+def _heads(x: torch.Tensor, attn: torch.nn.Module) -> torch.Tensor:
+    """(B, N, heads * head_dim) -> (B, heads, N, head_dim)."""
+    return x.unflatten(-1, (attn.num_attention_heads, attn.head_dim)).transpose(1, 2)
+
+
+def _attend(
     attn: torch.nn.Module,
-    query: torch.Tensor,
-    key: torch.Tensor,
-    value: torch.Tensor,
-    rope: tuple[torch.Tensor, torch.Tensor],
-    num_k_exclude_rope: int,
+    q: torch.Tensor,
+    k: torch.Tensor,
+    v: torch.Tensor,
     attention_mask: torch.Tensor | None,
     attention_fn: Callable[..., tuple[torch.Tensor, Any]],
 ) -> torch.Tensor:
-    """``Sam2VideoRoPEAttention.forward`` with a key-padding mask (transformers always passes None)."""
-    from transformers.models.sam2_video.modeling_sam2_video import apply_rotary_pos_emb_2d
-
-    b, pb = query.shape[:2]
-    shape = (b * pb, -1, attn.num_attention_heads, attn.head_dim)
-    q = attn.q_proj(query).view(*shape).transpose(1, 2)
-    k = attn.k_proj(key).view(*shape).transpose(1, 2)
-    v = attn.v_proj(value).view(*shape).transpose(1, 2)
-    cos, sin = rope
-    q, k = apply_rotary_pos_emb_2d(
-        q, k, cos, sin, repeat_freqs_k=attn.rope_k_repeat, num_k_exclude_rope=num_k_exclude_rope
-    )
+    """Attention over (B, heads, N, d) projected inputs, then the output projection: (B, Nq, C)."""
+    if attention_mask is not None:
+        attention_mask = attention_mask.to(q.dtype)
     out, _ = attention_fn(
         attn, q, k, v, attention_mask=attention_mask, dropout=0.0, scaling=attn.scaling, is_causal=False
     )
-    out = out.reshape(b, pb, -1, attn.num_attention_heads * attn.head_dim).contiguous()
-    return attn.o_proj(out)
+    return attn.o_proj(out.reshape(q.shape[0], q.shape[2], -1))
 
 
 def _memory_attention(
@@ -113,28 +118,40 @@ def _memory_attention(
     key_padding: torch.Tensor | None,
     attention_fn: Callable[..., tuple[torch.Tensor, Any]],
 ) -> torch.Tensor:
-    """``Sam2VideoMemoryAttention.forward`` at batch B with a key mask. feats (HW, B, C), memory (M, B, Cm).
+    """``Sam2VideoMemoryAttention.forward`` for B objects of one frame, with a key-padding mask.
 
-    Returns (B, HW, C).
+    feats, feats_pos (HW, C): the frame's features, shared by all objects; memory, memory_pos (B, M, Cm),
+    the last ``num_pointer_tokens`` of M being object-pointer tokens (no RoPE). Returns (B, HW, C).
+    Same arithmetic as transformers' per-object forward, restructured for a batch: the first layer's self-
+    attention sees the same features for every object, so it runs once; RoPE tables for the keys are built
+    once per frame, not per layer; keys are rotated in place instead of rotated, split and concatenated.
     """
-    out = (feats + 0.1 * feats_pos).transpose(0, 1).unsqueeze(1)  # (B, 1, HW, C)
-    keys = memory.transpose(0, 1).unsqueeze(1)
-    keys_pos = memory_pos.transpose(0, 1).unsqueeze(1)
-    rope = module.rotary_emb(out, module.position_ids)
+    b = memory.shape[0]
+    out = (feats + 0.1 * feats_pos)[None]  # (1, HW, C): identical for all objects until memory enters
+    cos, sin = module.rotary_emb(out, module.position_ids)  # (1, HW, d)
+    sin = sin.clone()
+    sin[..., 0::2] *= -1
+    n_rot = memory.shape[1] - num_pointer_tokens
+    repeat = n_rot // cos.shape[1]
+    cos_k, sin_k = cos.repeat(1, repeat, 1), sin.repeat(1, repeat, 1)
+    keys_in = memory + memory_pos
     mask = None
     if key_padding is not None:  # additive, works for eager and sdpa alike
         mask = torch.zeros(key_padding.shape, dtype=out.dtype, device=out.device)
         mask = mask.masked_fill(~key_padding, torch.finfo(out.dtype).min)[:, None, None, :]
     for layer in module.layers:
-        q = layer.layer_norm1(out)
-        out = out + _rope_attention(layer.self_attn, q, q, q, rope, 0, None, attention_fn)
-        q = layer.layer_norm2(out)
-        out = out + _rope_attention(
-            layer.cross_attn_image, q, keys + keys_pos, keys, rope, num_pointer_tokens, mask, attention_fn
-        )
-        q = layer.layer_norm3(out)
-        out = out + layer.linear2(layer.activation(layer.linear1(q)))
-    return module.layer_norm(out)[:, 0]
+        sa = layer.self_attn
+        x = layer.layer_norm1(out)
+        q = _rope(_heads(sa.q_proj(x), sa), cos, sin)
+        k = _rope(_heads(sa.k_proj(x), sa), cos, sin)
+        out = out + _attend(sa, q, k, _heads(sa.v_proj(x), sa), None, attention_fn)
+        ca = layer.cross_attn_image
+        q = _rope(_heads(ca.q_proj(layer.layer_norm2(out)), ca), cos, sin).expand(b, -1, -1, -1)
+        k = _heads(ca.k_proj(keys_in), ca)  # (B, heads, M, d): rotate spatial tokens in place, pointers pass
+        k[:, :, :n_rot] = _rope(k[:, :, :n_rot], cos_k, sin_k)
+        out = out + _attend(ca, q, k, _heads(ca.v_proj(memory), ca), mask, attention_fn)
+        out = out + layer.linear2(layer.activation(layer.linear1(layer.layer_norm3(out))))
+    return module.layer_norm(out)
 
 
 class Sam2Tracker:
@@ -565,28 +582,29 @@ class Sam2Tracker:
         b = len(objs)
         mem_dim = model.mem_dim
         uniform = all(f.shape[0] == s_max for f, _ in spatial) and all(p.shape[0] == p_max for p, _ in ptrs)
+        # (B, M, mem_dim), batch first and contiguous so the key/value projections are single GEMMs
         if uniform:  # the steady state: no padding, exactly transformers' computation
             memory = torch.stack(
-                [torch.cat([f.to(self.dtype), p]) for (f, _), (p, _) in zip(spatial, ptrs, strict=True)], 1
+                [torch.cat([f.to(self.dtype), p]) for (f, _), (p, _) in zip(spatial, ptrs, strict=True)]
             )
             memory_pos = torch.stack(
-                [torch.cat([fp, pp]) for (_, fp), (_, pp) in zip(spatial, ptrs, strict=True)], 1
+                [torch.cat([fp, pp]) for (_, fp), (_, pp) in zip(spatial, ptrs, strict=True)]
             )
             key_padding = None
         else:
-            memory = torch.zeros(s_max + p_max, b, mem_dim, dtype=self.dtype, device=self.device)
+            memory = torch.zeros(b, s_max + p_max, mem_dim, dtype=self.dtype, device=self.device)
             memory_pos = torch.zeros_like(memory)
             key_padding = torch.zeros(b, s_max + p_max, dtype=torch.bool, device=self.device)
             for i, ((f, fp), (p, pp)) in enumerate(zip(spatial, ptrs, strict=True)):
                 n, m = f.shape[0], p.shape[0]
-                memory[:n, i], memory_pos[:n, i] = f.to(self.dtype), fp
-                memory[s_max : s_max + m, i], memory_pos[s_max : s_max + m, i] = p, pp
+                memory[i, :n], memory_pos[i, :n] = f.to(self.dtype), fp
+                memory[i, s_max : s_max + m], memory_pos[i, s_max : s_max + m] = p, pp
                 key_padding[i, :n] = True
                 key_padding[i, s_max : s_max + m] = True
         out = self._memory_attention_fn(
             model.memory_attention,
-            top.expand(-1, b, -1),
-            top_pos.expand(-1, b, -1),
+            top[:, 0],
+            top_pos[:, 0],
             memory,
             memory_pos,
             p_max,
