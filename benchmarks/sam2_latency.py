@@ -7,7 +7,7 @@ means; "paired" the median [quartiles] of per-frame ratios, which a slow spell o
 Gated variants accept every frame (thresholds off) so they carry their full memory: the worst case cost.
 
     python benchmarks/sam2_latency.py                      # CPU, 2 threads, 1/3/2 objects
-    python benchmarks/sam2_latency.py --device cuda        # + bf16 autocast and torch.compile rows
+    python benchmarks/sam2_latency.py --device cuda        # + a torch.compile row
     python benchmarks/sam2_latency.py --memory 500         # RSS growth, tiny model, 3 objects, ours vs theirs
 """
 
@@ -92,14 +92,15 @@ def make_variants(model_dir: Path, device: str, only: list[str] | None = None) -
             image_size=512,
         )
     )
-    if device == "cuda":
-        variants.append(
-            ours(
-                "ours, sam2 policy, bf16 autocast",
-                memory=MemoryConfig(policy="sam2"),
-                autocast_dtype=torch.bfloat16,
-            )
+    # on CPU bf16 pays where the cores have AMX / AVX512-BF16 (matmuls and attention in bf16)
+    variants.append(
+        ours(
+            "ours, sam2 policy, bf16 autocast",
+            memory=MemoryConfig(policy="sam2"),
+            autocast_dtype=torch.bfloat16,
         )
+    )
+    if device == "cuda":
         variants.append(
             ours(
                 "ours, sam2 policy, bf16 + compile",

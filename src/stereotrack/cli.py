@@ -301,7 +301,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         tracker=args.tracker,
         model=args.model,
         random_weights=args.random_weights,
-        sam2_image_size=args.image_size,
+        sam2=_sam2_settings(args),
         device=args.device,
         depth=args.depth,
     )
@@ -359,6 +359,24 @@ def build_sinks(args: argparse.Namespace, config_dict: dict[str, Any], pipeline:
     return sinks
 
 
+def _add_sam2_flags(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("SAM2 speed options (--tracker sam2)")
+    g.add_argument(
+        "--image-size", type=int, help="model input size, multiple of 32 (default: the model's, 1024)"
+    )
+    g.add_argument("--precision", default="fp32", choices=["fp32", "bf16", "fp16"], help="mixed precision")
+    g.add_argument("--compile", action="store_true", help="torch.compile the image encoder (CUDA)")
+    g.add_argument("--num-recent", type=int, default=6, help="recent frames in each object's memory (0-6)")
+
+
+def _sam2_settings(args: argparse.Namespace) -> Any:
+    from stereotrack.track.sam2_settings import Sam2Settings
+
+    return Sam2Settings(
+        image_size=args.image_size, precision=args.precision, compile=args.compile, num_recent=args.num_recent
+    )
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from stereotrack.config import to_dict
     from stereotrack.pipeline import Pipeline, PipelineConfig
@@ -375,6 +393,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         source_options=_source_options(args),
         tracker=args.tracker,
         model=args.model,
+        sam2=_sam2_settings(args),
         device=args.device,
         depth=args.depth,
         refine=args.refine,
@@ -485,6 +504,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tracker", default="classical", choices=["classical", "sam2"])
     p.add_argument("--model", default="facebook/sam2.1-hiera-tiny", help="SAM2 checkpoint id or local folder")
     p.add_argument("--device", default="cpu", help="cpu or cuda")
+    _add_sam2_flags(p)
     p.add_argument("--depth", default="sgbm", choices=["sgbm", "camera", "gt"], help="depth source")
     p.add_argument("--refine", default="none", choices=["none", "thesis", "plane", "quadric", "auto"])
     p.add_argument("--calib", help="calibration file for stereo video / UVC sources")
@@ -623,8 +643,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--random-weights", action="store_true", help="SAM2: full-size model, random weights (no download)"
     )
-    p.add_argument("--image-size", type=int, help="SAM2 input size (default: the model's, 1024)")
     p.add_argument("--device", default="cpu", help="cpu or cuda (SAM2)")
+    _add_sam2_flags(p)
     p.add_argument("--depth", default="sgbm", choices=["sgbm", "camera", "gt"])
     p.add_argument("--md", help="write the markdown tables to this file")
     p.add_argument("--csv", help="write one CSV row per cell to this file")

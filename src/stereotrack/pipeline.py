@@ -26,6 +26,7 @@ from stereotrack.frame import FrameResult, StereoFrame
 from stereotrack.sinks.base import Sink
 from stereotrack.sources.base import Source
 from stereotrack.track.base import Tracker, TrackOutput
+from stereotrack.track.sam2_settings import Sam2Settings
 
 STAGES = ("capture", "depth", "detect", "track", "refine", "3d", "sinks")
 """Per-stage timings every FrameResult carries (ms); 'total' is the frame's wall time after capture."""
@@ -59,6 +60,8 @@ class PipelineConfig:
     """Tracker backend: ``classical`` (CPU, no weights) or ``sam2``."""
     model: str = "facebook/sam2.1-hiera-tiny"
     """SAM2 checkpoint: hub id or local folder in transformers format (tracker=sam2 only)."""
+    sam2: Sam2Settings = field(default_factory=Sam2Settings)
+    """SAM2 speed and memory settings: input size, precision, compile, memory length (tracker=sam2 only)."""
     device: str = "cpu"
     """Torch device for model backends: cpu or cuda."""
     depth: str = "sgbm"
@@ -507,5 +510,8 @@ def build_tracker(config: PipelineConfig, camera: Any) -> Tracker:
     if config.tracker == "sam2":
         from stereotrack.track.sam2 import Sam2Tracker
 
-        return Sam2Tracker.from_pretrained(config.model, device=config.device)
+        settings = config.sam2
+        return Sam2Tracker.from_pretrained(
+            config.model, device=config.device, image_size=settings.image_size, **settings.engine_kwargs()
+        )
     raise ValueError(f"unknown tracker {config.tracker!r}; choose classical or sam2")

@@ -48,3 +48,37 @@ def test_missing_local_model_is_a_clear_error(tmp_path: Path, capsys: pytest.Cap
         == 1
     )
     assert str(missing) in capsys.readouterr().err
+
+
+def test_cli_sam2_speed_options_reach_the_tracker(
+    tiny_model_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import torch
+
+    from stereotrack.track.sam2 import Sam2Tracker
+
+    built: list[Sam2Tracker] = []
+    init = Sam2Tracker.__init__
+
+    def spy(self: Sam2Tracker, *args: object, **kwargs: object) -> None:
+        init(self, *args, **kwargs)  # type: ignore[arg-type]
+        built.append(self)
+
+    monkeypatch.setattr(Sam2Tracker, "__init__", spy)
+    rec = write_recording(tmp_path / "rec", 2)
+    out = tmp_path / "run"
+    args = ["run", "--source", str(rec), "--tracker", "sam2", "--model", str(tiny_model_dir), "--quiet"]
+    args += ["--box", "1:50,40,80,70", "--out", str(out), "--image-size", "64", "--precision", "bf16"]
+    args += ["--num-recent", "2"]
+    assert main(args) == 0
+    (tr,) = built
+    assert tr.image_size == 64 and tr.autocast_dtype == torch.bfloat16 and tr.rule.num_recent == 2
+    saved = json.loads((out / "run.json").read_text())["config"]["sam2"]
+    assert saved == {"image_size": 64, "precision": "bf16", "compile": False, "num_recent": 2, "min_iou": 0.5}
+
+
+def test_cli_bad_sam2_option_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rec = write_recording(tmp_path / "rec", 1)
+    args = ["run", "--source", str(rec), "--tracker", "sam2", "--box", "1:50,40,80,70", "--image-size", "100"]
+    assert main(args) == 1
+    assert "multiple of 32" in capsys.readouterr().err

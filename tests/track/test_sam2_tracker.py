@@ -117,9 +117,9 @@ def test_batched_padded_memories_equal_objects_run_alone(tiny_model_dir: Path) -
         calls: list[bool] = []
         inner = tr._memory_attention_fn
 
-        def spy(*args: object) -> torch.Tensor:
+        def spy(*args: object, **kwargs: object) -> torch.Tensor:
             calls.append(args[6] is not None)  # key_padding given
-            return inner(*args)
+            return inner(*args, **kwargs)
 
         tr._memory_attention_fn = spy
         logits: dict[int, list[torch.Tensor]] = {i: [] for i in ids}
@@ -146,11 +146,15 @@ def test_batched_padded_memories_equal_objects_run_alone(tiny_model_dir: Path) -
             assert torch.allclose(a, b, atol=1e-9, rtol=0), (obj_id, float((a - b).abs().max()))
 
 
-@pytest.mark.parametrize("attention", ["sdpa", "eager"])
-def test_batched_memory_attention_equals_transformers_module_per_object(attention: str) -> None:
-    """Our batched memory attention (shared first layer, in-place RoPE, padded keys) against transformers'
-    ``Sam2VideoMemoryAttention.forward`` run on each object alone; 2 layers and 2 heads so the batch split
-    after the first layer and the head reshapes are exercised (float64: differences are rounding only)."""
+@pytest.mark.parametrize(
+    ("attention", "per_pass"), [("sdpa", None), ("sdpa", 1), ("sdpa", 3), ("eager", None)]
+)
+def test_batched_memory_attention_equals_transformers_module_per_object(
+    attention: str, per_pass: int | None
+) -> None:
+    """Our batched memory attention (shared first layer, in-place RoPE, padded keys, objects in one pass or
+    in chunks) against transformers' ``Sam2VideoMemoryAttention.forward`` run on each object alone; 2 layers
+    and 2 heads so the batch split after the first layer and the head reshapes are exercised (float64)."""
     from transformers import Sam2VideoModel
     from transformers.modeling_utils import ALL_ATTENTION_FUNCTIONS
     from transformers.models.sam2_video.modeling_sam2_video import eager_attention_forward
@@ -190,6 +194,7 @@ def test_batched_memory_attention_equals_transformers_module_per_object(attentio
             8,
             None,
             attention_fn,
+            objects_per_pass=per_pass,
         )
         for i in range(2):
             assert torch.allclose(uniform[i], expected[i], atol=atol, rtol=0), float(
@@ -203,7 +208,9 @@ def test_batched_memory_attention_equals_transformers_module_per_object(attentio
             memory[i, :n], memory_pos[i, :n] = mem[:n], mpos[:n]
             memory[i, s_max : s_max + p], memory_pos[i, s_max : s_max + p] = mem[n:], mpos[n:]
             keep[i, :n] = keep[i, s_max : s_max + p] = True
-        padded = _memory_attention(module, feats, pos, memory, memory_pos, p_max, keep, attention_fn)
+        padded = _memory_attention(
+            module, feats, pos, memory, memory_pos, p_max, keep, attention_fn, objects_per_pass=per_pass
+        )
     for i in range(len(objects)):
         assert torch.allclose(padded[i], expected[i], atol=atol, rtol=0), (
             i,
@@ -225,11 +232,38 @@ def test_image_size_option_runs_smaller(tiny_model_dir: Path) -> None:
         Sam2Tracker.from_pretrained(tiny_model_dir, image_size=100)
 
 
-def test_gpu_options_refused_on_cpu(tiny_model_dir: Path) -> None:
-    with pytest.raises(ValueError, match="CUDA"):
-        Sam2Tracker.from_pretrained(tiny_model_dir, autocast_dtype=torch.bfloat16)
+def test_bad_speed_options_refused(tiny_model_dir: Path) -> None:
     with pytest.raises(ValueError, match="CUDA"):
         Sam2Tracker.from_pretrained(tiny_model_dir, compile=True)
+    with pytest.raises(ValueError, match="autocast_dtype"):
+        Sam2Tracker.from_pretrained(tiny_model_dir, autocast_dtype=torch.float64)
+
+
+@pytest.mark.parametrize("dtype", [torch.bfloat16, torch.float16])
+def test_autocast_tracks_like_float32(tiny_model_dir: Path, dtype: torch.dtype) -> None:
+    """Mixed precision (the CUDA speed option, also valid on CPU) through every path: box and point prompts,
+    an object added mid-stream (padded memories), a mask correction; masks stay close to float32's."""
+    mem = MemoryConfig(min_iou=0.0)
+    fast = Sam2Tracker.from_pretrained(tiny_model_dir, memory=mem, autocast_dtype=dtype)
+    ref = Sam2Tracker.from_pretrained(tiny_model_dir, memory=mem)
+    scene = default_scene()
+    _, gt = scene.frame(0)
+    for tr in (fast, ref):
+        tr.add_object(1, box=box_of(gt[1]))
+        tr.add_object(2, points=centre_of(gt[2]))
+    for t in range(16):
+        rgb, gt = scene.frame(t)
+        if t == 4:
+            for tr in (fast, ref):
+                tr.add_object(3, box=box_of(gt[3]))
+        if t == 8:
+            for tr in (fast, ref):
+                tr.add_object(2, mask=gt[2])
+        a, b = fast.step(rgb), ref.step(rgb)
+    assert fast.last_details is not None and fast.last_details.low_res_logits.dtype == dtype
+    for i in range(3):
+        inter, union = (a.masks[i] & b.masks[i]).sum(), (a.masks[i] | b.masks[i]).sum()
+        assert b.masks[i].sum() > 50 and inter / union >= 0.9, (i, inter / union)
 
 
 def test_registered_as_sam2_backend(tiny_model_dir: Path) -> None:

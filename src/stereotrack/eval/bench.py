@@ -34,7 +34,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Iterator, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +43,7 @@ import numpy as np
 
 from stereotrack.camera import StereoCamera
 from stereotrack.frame import GroundTruth, StereoFrame
+from stereotrack.track.sam2_settings import Sam2Settings
 
 __all__ = [
     "BenchConfig",
@@ -82,8 +83,8 @@ class BenchConfig:
     """SAM2 checkpoint (its config gives the architecture when ``random_weights``)."""
     random_weights: bool = False
     """SAM2: full-size model with random weights (no download; same compute as real weights)."""
-    sam2_image_size: int | None = None
-    """SAM2 input size (None = the model's own, 1024)."""
+    sam2: Sam2Settings = field(default_factory=Sam2Settings)
+    """SAM2 input size, precision, compile and memory length."""
     device: str = "cpu"
     """Torch device for SAM2."""
     depth: str = "sgbm"
@@ -235,15 +236,16 @@ def random_sam2_model(
 def _sam2_factory(config: BenchConfig) -> tuple[Any, str]:
     from stereotrack.track.sam2 import Sam2Tracker
 
+    settings = config.sam2
     if config.random_weights:
-        net = random_sam2_model(config.model, config.device, config.sam2_image_size)
+        net = random_sam2_model(config.model, config.device, settings.image_size)
         weights = f"random (full-size architecture from {net.stereotrack_architecture}; timings valid, masks meaningless)"
-        return (lambda: Sam2Tracker(net)), weights
+        return (lambda: Sam2Tracker(net, **settings.engine_kwargs())), weights
     tracker = Sam2Tracker.from_pretrained(
-        config.model, device=config.device, image_size=config.sam2_image_size
+        config.model, device=config.device, image_size=settings.image_size, **settings.engine_kwargs()
     )
     net = tracker.model
-    return (lambda: Sam2Tracker(net)), f"pretrained {config.model}"
+    return (lambda: Sam2Tracker(net, **settings.engine_kwargs())), f"pretrained {config.model}"
 
 
 # ---- running ---------------------------------------------------------------------------------------------

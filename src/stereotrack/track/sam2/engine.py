@@ -74,16 +74,27 @@ class _Decoded:
     iou: torch.Tensor  # (B,)
 
 
-def _rope(x: torch.Tensor, cos: torch.Tensor, sin_signed: torch.Tensor) -> torch.Tensor:
-    """SAM2's pairwise RoPE, ``x * cos + rotate_pairwise(x) * sin``, with fewer copies than transformers'.
+def _rope_tables(cos: torch.Tensor, sin: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """SAM2's per-pair tables: cos and sin are repeat-interleaved (equal within each pair); keep one of each."""
+    return cos[..., 0::2].contiguous(), sin[..., 0::2].contiguous()
 
-    ``rotate_pairwise(x) * sin == swap_pairs(x) * sin_signed`` with the even entries of ``sin`` negated:
-    the same products and sum, so bit-identical (``addcmul`` would fuse and round differently). Float32, as
-    SAM2 computes it.
+
+def _rope(x: torch.Tensor, cos: torch.Tensor, sin: torch.Tensor) -> torch.Tensor:
+    """SAM2's pairwise RoPE, ``x * cos + rotate_pairwise(x) * sin``, in place on a float32 ``x``.
+
+    Per pair (even e, odd o): ``e' = e*c - o*s`` and ``o' = o*c + e*s``; transformers computes
+    ``e*c + (-o)*s``, which is the same IEEE value, so the result is bit-identical. In place because the keys
+    are tens of MB per object, and fresh buffers that large cost page faults on every call (glibc serves
+    them by mmap). Other dtypes (float64, autocast) are rotated in float32, as SAM2 does, then written back.
+    ``cos``/``sin``: (..., N, d / 2) from ``_rope_tables``.
     """
-    xf = x.float()
-    swapped = xf.unflatten(-1, (-1, 2)).flip(-1).flatten(-2)
-    return (xf * cos + swapped * sin_signed).to(x.dtype)
+    if x.dtype != torch.float32:
+        return x.copy_(_rope(x.float(), cos, sin))
+    even, odd = x[..., 0::2], x[..., 1::2]
+    odd_sin, even_sin = odd * sin, even * sin
+    even.mul_(cos).sub_(odd_sin)
+    odd.mul_(cos).add_(even_sin)
+    return x
 
 
 def _heads(x: torch.Tensor, attn: torch.nn.Module) -> torch.Tensor:
@@ -108,6 +119,16 @@ def _attend(
     return attn.o_proj(out.reshape(q.shape[0], q.shape[2], -1))
 
 
+def _self_attention(
+    layer: torch.nn.Module, out: torch.Tensor, rope: tuple[torch.Tensor, torch.Tensor], fn: Any
+) -> torch.Tensor:
+    sa = layer.self_attn
+    x = layer.layer_norm1(out)
+    q = _rope(_heads(sa.q_proj(x), sa), *rope)
+    k = _rope(_heads(sa.k_proj(x), sa), *rope)
+    return out + _attend(sa, q, k, _heads(sa.v_proj(x), sa), None, fn)
+
+
 def _memory_attention(
     module: torch.nn.Module,
     feats: torch.Tensor,
@@ -117,41 +138,49 @@ def _memory_attention(
     num_pointer_tokens: int,
     key_padding: torch.Tensor | None,
     attention_fn: Callable[..., tuple[torch.Tensor, Any]],
+    objects_per_pass: int | None = None,
 ) -> torch.Tensor:
     """``Sam2VideoMemoryAttention.forward`` for B objects of one frame, with a key-padding mask.
 
     feats, feats_pos (HW, C): the frame's features, shared by all objects; memory, memory_pos (B, M, Cm),
     the last ``num_pointer_tokens`` of M being object-pointer tokens (no RoPE). Returns (B, HW, C).
-    Same arithmetic as transformers' per-object forward, restructured for a batch: the first layer's self-
-    attention sees the same features for every object, so it runs once; RoPE tables for the keys are built
-    once per frame, not per layer; keys are rotated in place instead of rotated, split and concatenated.
+    Same arithmetic as transformers' per-object forward, restructured: the first layer's self-attention
+    sees the same features for every object, so it runs once; RoPE tables are built once per frame, not per
+    layer; keys are rotated in place instead of rotated, split and concatenated. ``objects_per_pass`` splits
+    the batch after the shared part (CPU: 1, since batching saves nothing there and B-fold tensors cost
+    page faults; CUDA: all at once, where batching is what pays).
     """
     b = memory.shape[0]
     out = (feats + 0.1 * feats_pos)[None]  # (1, HW, C): identical for all objects until memory enters
-    cos, sin = module.rotary_emb(out, module.position_ids)  # (1, HW, d)
-    sin = sin.clone()
-    sin[..., 0::2] *= -1
+    rope = _rope_tables(*module.rotary_emb(out, module.position_ids))  # (1, HW, d / 2) each
     n_rot = memory.shape[1] - num_pointer_tokens
-    repeat = n_rot // cos.shape[1]
-    cos_k, sin_k = cos.repeat(1, repeat, 1), sin.repeat(1, repeat, 1)
-    keys_in = memory + memory_pos
+    repeat = n_rot // rope[0].shape[1]
+    rope_k = (rope[0].repeat(1, repeat, 1), rope[1].repeat(1, repeat, 1))
     mask = None
     if key_padding is not None:  # additive, works for eager and sdpa alike
         mask = torch.zeros(key_padding.shape, dtype=out.dtype, device=out.device)
         mask = mask.masked_fill(~key_padding, torch.finfo(out.dtype).min)[:, None, None, :]
-    for layer in module.layers:
-        sa = layer.self_attn
-        x = layer.layer_norm1(out)
-        q = _rope(_heads(sa.q_proj(x), sa), cos, sin)
-        k = _rope(_heads(sa.k_proj(x), sa), cos, sin)
-        out = out + _attend(sa, q, k, _heads(sa.v_proj(x), sa), None, attention_fn)
-        ca = layer.cross_attn_image
-        q = _rope(_heads(ca.q_proj(layer.layer_norm2(out)), ca), cos, sin).expand(b, -1, -1, -1)
-        k = _heads(ca.k_proj(keys_in), ca)  # (B, heads, M, d): rotate spatial tokens in place, pointers pass
-        k[:, :, :n_rot] = _rope(k[:, :, :n_rot], cos_k, sin_k)
-        out = out + _attend(ca, q, k, _heads(ca.v_proj(memory), ca), mask, attention_fn)
-        out = out + layer.linear2(layer.activation(layer.linear1(layer.layer_norm3(out))))
-    return module.layer_norm(out)
+    first = _self_attention(module.layers[0], out, rope, attention_fn)
+    step = b if objects_per_pass is None else max(1, objects_per_pass)
+    results = []
+    for i in range(0, b, step):
+        rows = slice(i, i + step)
+        mem = memory[rows]
+        keys_in = mem + memory_pos[rows]
+        out = first
+        for j, layer in enumerate(module.layers):
+            if j:
+                out = _self_attention(layer, out, rope, attention_fn)
+            ca = layer.cross_attn_image
+            q = _rope(_heads(ca.q_proj(layer.layer_norm2(out)), ca), *rope).expand(mem.shape[0], -1, -1, -1)
+            k = _heads(ca.k_proj(keys_in), ca)  # (B, heads, M, d): spatial tokens rotated, pointers pass
+            _rope(k[:, :, :n_rot], *rope_k)
+            out = out + _attend(
+                ca, q, k, _heads(ca.v_proj(mem), ca), None if mask is None else mask[rows], attention_fn
+            )
+            out = out + layer.linear2(layer.activation(layer.linear1(layer.layer_norm3(out))))
+        results.append(module.layer_norm(out))
+    return results[0] if len(results) == 1 else torch.cat(results)
 
 
 class Sam2Tracker:
@@ -190,12 +219,16 @@ class Sam2Tracker:
             model.image_size if isinstance(model.image_size, int) else model.image_size[0]
         )
         self.autocast_dtype = autocast_dtype
-        if autocast_dtype is not None and self.device.type != "cuda":
-            raise ValueError("autocast_dtype is only supported on CUDA")
+        if autocast_dtype not in (None, torch.bfloat16, torch.float16):
+            raise ValueError(
+                f"autocast_dtype must be torch.bfloat16, torch.float16 or None, got {autocast_dtype}"
+            )
         self._attention_fn = ALL_ATTENTION_FUNCTIONS.get_interface(
             self.config._attn_implementation, eager_attention_forward
         )
         self._memory_attention_fn: Callable[..., torch.Tensor] = _memory_attention
+        # CPU: compute-bound, batching saves nothing and B-fold tensors cost page faults; GPU: batch all
+        self._objects_per_pass: int | None = 1 if self.device.type == "cpu" else None
         self._vision: Callable[[torch.Tensor], Any] = lambda x: model.get_image_features(x, return_dict=True)
         if compile:
             if self.device.type != "cuda":
@@ -231,7 +264,8 @@ class Sam2Tracker:
         """Load a SAM2 / SAM2.1 / SAM3-tracker video checkpoint (hub id or local folder, safetensors only).
 
         ``image_size`` (e.g. 512) runs the model at a smaller square input: ~4-8x cheaper, coarser masks.
-        ``autocast_dtype`` (torch.bfloat16 / float16) and ``compile`` are CUDA speed options.
+        ``autocast_dtype`` (torch.bfloat16 / float16) runs the model in mixed precision (CUDA; on CPUs with
+        AMX, bf16 is also much faster); ``compile`` (CUDA only) compiles the image encoder.
         ``local_files_only`` defaults to the HF_HUB_OFFLINE environment variable.
         """
         model = load_model(
@@ -544,7 +578,7 @@ class Sam2Tracker:
 
         model = self.model
         hidden, mem_dim = model.hidden_dim, model.mem_dim
-        ptr = torch.stack([p.reshape(-1) for _, p in pointers])  # (P, hidden)
+        ptr = torch.stack([p.reshape(-1).to(self.dtype) for _, p in pointers])  # (P, hidden)
         if self.config.enable_temporal_pos_encoding_for_object_pointers:
             # SAM2 divides offsets by (max pointers - 1) and does not clamp
             denom = float(self.config.max_object_pointers_in_encoder - 1)
@@ -573,7 +607,8 @@ class Sam2Tracker:
             if not read.spatial:
                 raise RuntimeError(f"object {o.obj_id} has no spatial memory at frame {t}")
             # slot 0 (prompted frames) picks the last temporal encoding, as SAM2's [offset - 1] indexing does
-            feats = torch.cat([f for _, f in read.spatial])
+            # stored in bf16: back to the model dtype first (autocast cannot mix bf16 into an fp16 region)
+            feats = torch.cat([f.to(self.dtype) for _, f in read.spatial])
             fpos = torch.cat([self._mem_pos + temporal[slot - 1, 0] for slot, _ in read.spatial])
             spatial.append((feats, fpos))
             ptrs.append(self._pointer_tokens(read.pointers) if read.pointers else (feats[:0], fpos[:0]))
@@ -584,9 +619,7 @@ class Sam2Tracker:
         uniform = all(f.shape[0] == s_max for f, _ in spatial) and all(p.shape[0] == p_max for p, _ in ptrs)
         # (B, M, mem_dim), batch first and contiguous so the key/value projections are single GEMMs
         if uniform:  # the steady state: no padding, exactly transformers' computation
-            memory = torch.stack(
-                [torch.cat([f.to(self.dtype), p]) for (f, _), (p, _) in zip(spatial, ptrs, strict=True)]
-            )
+            memory = torch.stack([torch.cat([f, p]) for (f, _), (p, _) in zip(spatial, ptrs, strict=True)])
             memory_pos = torch.stack(
                 [torch.cat([fp, pp]) for (_, fp), (_, pp) in zip(spatial, ptrs, strict=True)]
             )
@@ -597,7 +630,7 @@ class Sam2Tracker:
             key_padding = torch.zeros(b, s_max + p_max, dtype=torch.bool, device=self.device)
             for i, ((f, fp), (p, pp)) in enumerate(zip(spatial, ptrs, strict=True)):
                 n, m = f.shape[0], p.shape[0]
-                memory[i, :n], memory_pos[i, :n] = f.to(self.dtype), fp
+                memory[i, :n], memory_pos[i, :n] = f, fp
                 memory[i, s_max : s_max + m], memory_pos[i, s_max : s_max + m] = p, pp
                 key_padding[i, :n] = True
                 key_padding[i, s_max : s_max + m] = True
@@ -610,6 +643,7 @@ class Sam2Tracker:
             p_max,
             key_padding,
             self._attention_fn,
+            objects_per_pass=self._objects_per_pass,
         )  # (B, HW, C)
         return out.transpose(1, 2).reshape(b, -1, h, w)
 
@@ -651,7 +685,7 @@ class Sam2Tracker:
         store = torch.bfloat16 if self.memory_config.storage_dtype == "bfloat16" else self.dtype
         feats = feats.to(store).flatten(2).permute(0, 2, 1)  # (B, HW, mem_dim)
         if self._mem_pos is None:
-            self._mem_pos = pos_enc[0].to(masks.dtype).flatten(1).permute(1, 0).contiguous()  # (HW, mem_dim)
+            self._mem_pos = pos_enc[0].to(self.dtype).flatten(1).permute(1, 0).contiguous()  # (HW, mem_dim)
         for i, o in enumerate(to_write):
             d = decoded[o.obj_id]
             o.memory.write(
