@@ -82,3 +82,47 @@ def test_cli_bad_sam2_option_is_a_clear_error(tmp_path: Path, capsys: pytest.Cap
     args = ["run", "--source", str(rec), "--tracker", "sam2", "--box", "1:50,40,80,70", "--image-size", "100"]
     assert main(args) == 1
     assert "multiple of 32" in capsys.readouterr().err
+
+
+def test_bench_runs_sam2_with_its_settings(tiny_model_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("pybullet")
+    import torch
+
+    from stereotrack.eval.bench import BenchConfig, run_bench
+    from stereotrack.track.sam2 import Sam2Tracker
+    from stereotrack.track.sam2_settings import Sam2Settings
+
+    built: list[Sam2Tracker] = []
+    init = Sam2Tracker.__init__
+
+    def spy(self: Sam2Tracker, *args: object, **kwargs: object) -> None:
+        init(self, *args, **kwargs)  # type: ignore[arg-type]
+        built.append(self)
+
+    monkeypatch.setattr(Sam2Tracker, "__init__", spy)
+
+    settings = Sam2Settings(image_size=64, precision="bf16", num_recent=2)
+    cfg = BenchConfig(
+        tracker="sam2",
+        model=str(tiny_model_dir),
+        sam2=settings,
+        refine=("none",),
+        resolutions=((256, 144),),
+        objects=(1,),
+        frames=2,
+        warmup=1,
+    )
+    result = run_bench(cfg)
+    (cell,) = result["cells"]
+    assert cell["frames"] == 2 and cell["fps_mean"] > 0 and cell["stage_ms"]["track"] > 0
+    assert built and all(
+        t.image_size == 64 and t.autocast_dtype == torch.bfloat16 and t.rule.num_recent == 2 for t in built
+    )
+    assert "64 px input, bf16, 2 recent memories" in result["note"]
+    assert result["config"]["sam2"] == {
+        "image_size": 64,
+        "precision": "bf16",
+        "compile": False,
+        "num_recent": 2,
+        "min_iou": 0.5,
+    }

@@ -365,10 +365,20 @@ def _threads() -> int:
 def _note(config: BenchConfig, weights: str) -> str:
     note = (
         f"full pipeline ({config.depth} depth, {config.tracker} tracker"
-        + (f" on {config.device}, weights: {weights}" if config.tracker == "sam2" else "")
+        + (
+            f" on {config.device}, {_sam2_summary(config.sam2)}, weights: {weights}"
+            if config.tracker == "sam2"
+            else ""
+        )
         + f"), {config.frames} timed frames per cell after {config.warmup} warm-up frames, {_threads()} CPU threads"
     )
     return note
+
+
+def _sam2_summary(settings: Sam2Settings) -> str:
+    size = f"{settings.image_size} px input" if settings.image_size else "model's input size"
+    extra = ", compiled" if settings.compile else ""
+    return f"{size}, {settings.precision}, {settings.num_recent} recent memories{extra}"
 
 
 def _versions() -> dict[str, str]:
