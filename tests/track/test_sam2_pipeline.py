@@ -50,11 +50,9 @@ def test_missing_local_model_is_a_clear_error(tmp_path: Path, capsys: pytest.Cap
     assert str(missing) in capsys.readouterr().err
 
 
-def test_cli_sam2_speed_options_reach_the_tracker(
-    tiny_model_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    import torch
-
+@pytest.fixture
+def built_trackers(monkeypatch: pytest.MonkeyPatch) -> list:
+    """Every Sam2Tracker constructed during the test, to check what the CLI / bench configured."""
     from stereotrack.track.sam2 import Sam2Tracker
 
     built: list[Sam2Tracker] = []
@@ -65,13 +63,21 @@ def test_cli_sam2_speed_options_reach_the_tracker(
         built.append(self)
 
     monkeypatch.setattr(Sam2Tracker, "__init__", spy)
+    return built
+
+
+def test_cli_sam2_speed_options_reach_the_tracker(
+    tiny_model_dir: Path, tmp_path: Path, built_trackers: list
+) -> None:
+    import torch
+
     rec = write_recording(tmp_path / "rec", 2)
     out = tmp_path / "run"
     args = ["run", "--source", str(rec), "--tracker", "sam2", "--model", str(tiny_model_dir), "--quiet"]
     args += ["--box", "1:50,40,80,70", "--out", str(out), "--image-size", "64", "--precision", "bf16"]
     args += ["--num-recent", "2"]
     assert main(args) == 0
-    (tr,) = built
+    (tr,) = built_trackers
     assert tr.image_size == 64 and tr.autocast_dtype == torch.bfloat16 and tr.rule.num_recent == 2
     saved = json.loads((out / "run.json").read_text())["config"]["sam2"]
     assert saved == {"image_size": 64, "precision": "bf16", "compile": False, "num_recent": 2, "min_iou": 0.5}
@@ -84,22 +90,12 @@ def test_cli_bad_sam2_option_is_a_clear_error(tmp_path: Path, capsys: pytest.Cap
     assert "multiple of 32" in capsys.readouterr().err
 
 
-def test_bench_runs_sam2_with_its_settings(tiny_model_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_bench_runs_sam2_with_its_settings(tiny_model_dir: Path, built_trackers: list) -> None:
     pytest.importorskip("pybullet")
     import torch
 
     from stereotrack.eval.bench import BenchConfig, run_bench
-    from stereotrack.track.sam2 import Sam2Tracker
     from stereotrack.track.sam2_settings import Sam2Settings
-
-    built: list[Sam2Tracker] = []
-    init = Sam2Tracker.__init__
-
-    def spy(self: Sam2Tracker, *args: object, **kwargs: object) -> None:
-        init(self, *args, **kwargs)  # type: ignore[arg-type]
-        built.append(self)
-
-    monkeypatch.setattr(Sam2Tracker, "__init__", spy)
 
     settings = Sam2Settings(image_size=64, precision="bf16", num_recent=2)
     cfg = BenchConfig(
@@ -115,8 +111,9 @@ def test_bench_runs_sam2_with_its_settings(tiny_model_dir: Path, monkeypatch: py
     result = run_bench(cfg)
     (cell,) = result["cells"]
     assert cell["frames"] == 2 and cell["fps_mean"] > 0 and cell["stage_ms"]["track"] > 0
-    assert built and all(
-        t.image_size == 64 and t.autocast_dtype == torch.bfloat16 and t.rule.num_recent == 2 for t in built
+    assert built_trackers and all(
+        t.image_size == 64 and t.autocast_dtype == torch.bfloat16 and t.rule.num_recent == 2
+        for t in built_trackers
     )
     assert "64 px input, bf16, 2 recent memories" in result["note"]
     assert result["config"]["sam2"] == {
