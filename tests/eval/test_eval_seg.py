@@ -142,3 +142,50 @@ def test_no_objects_gives_null_means(tmp_path: Path) -> None:
     r = evaluate_segmentation(tmp_path, tmp_path)
     assert r["per_object"] == [] and r["mean"]["iou"] is None and r["extra_pred_ids"] == [3]
     assert "- |" in format_seg_table(r)
+
+
+def _relabelled(src: Path, dst: Path, mapping: dict[int, int]) -> None:
+    from stereotrack.sources.recording import read_uint16
+
+    dst.mkdir(parents=True)
+    for png in sorted(src.glob("*.png")):
+        img = read_uint16(png)
+        out = np.zeros_like(img)
+        for old, new in mapping.items():
+            out[img == old] = new
+        write_uint16(dst / png.name, out)
+
+
+def test_permuted_ids_score_like_gt_ids(folders: tuple[Path, Path, dict], tmp_path: Path) -> None:
+    """A run whose ids are a permutation of GT's scores exactly as the run with GT ids (overlap match)."""
+    run, gt_root, _ = folders
+    permuted = tmp_path / "permuted"
+    _relabelled(run / "masks", permuted / "masks", {1: 7, 2: 1, 4: 2, 9: 4})
+    ref = evaluate_segmentation(run, gt_root, match="id")
+    got = evaluate_segmentation(permuted, gt_root)
+    assert got["assignment"] == {"1": 2, "2": 4, "7": 1}
+    assert got["per_object"] == ref["per_object"]
+    assert got["mean"] == ref["mean"]
+    assert got["extra_pred_ids"] == [4]  # the spurious track, under its own (predicted) id
+    by_id = evaluate_segmentation(permuted, gt_root, match="id")
+    assert by_id["mean"]["iou"] < ref["mean"]["iou"] - 0.3  # scoring by number would be wrong
+
+
+def test_overlap_match_leaves_misses_and_false_positives(tmp_path: Path) -> None:
+    """One prediction, two GT objects: the prediction goes to the one it overlaps; the other is a miss."""
+    a, b = square(5, 5), square(30, 40)
+    write_masks(tmp_path / "rec/gt/masks", {t: {1: a, 2: b} for t in range(3)})
+    far = square(45, 2, 6)  # overlaps neither GT object
+    write_masks(tmp_path / "run/masks", {t: {5: np.roll(b, 1, axis=0), 6: far} for t in range(3)})
+    r = evaluate_segmentation(tmp_path / "run", tmp_path / "rec")
+    assert r["assignment"] == {"5": 2}
+    scores = {o["id"]: o["iou"] for o in r["per_object"]}
+    assert scores[1] == 0.0
+    assert scores[2] == pytest.approx(iou(np.roll(b, 1, axis=0), b))
+    assert r["extra_pred_ids"] == [6]
+
+
+def test_unknown_match_mode_is_refused(folders: tuple[Path, Path, dict]) -> None:
+    run, gt_root, _ = folders
+    with pytest.raises(ValueError, match="match='name'"):
+        evaluate_segmentation(run, gt_root, match="name")

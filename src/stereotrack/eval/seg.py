@@ -1,7 +1,16 @@
 """Segmentation evaluation of a folder of predicted instance masks against a recording's ground truth.
 
 A mask folder is ``DIR/masks/`` (a run folder) or ``DIR/gt/masks/`` (a recording) holding uint16
-instance PNGs named by frame index (``000000.png``), 0 = background. Objects are matched by id.
+instance PNGs named by frame index (``000000.png``), 0 = background.
+
+Matching (``match``): predicted ids are arbitrary (a run numbers its objects in prompt order, a text
+prompt in detection order), so by default (``"overlap"``) each predicted object is assigned to at most
+one GT object by the Hungarian algorithm on their mean IoU over the evaluated frames (the same
+frames and averaging as the scores below; pairs that never overlap are never matched), as DAVIS and
+MOTS evaluations do; the assignment is reported as ``assignment`` (predicted id -> GT id). A GT object
+left unmatched is a miss (scored 0 wherever it appears); a predicted object left unmatched is a false
+positive, listed under ``extra_pred_ids``. ``"id"`` scores predicted id N against GT id N, for runs
+prompted with GT ids.
 
 Averaging: each GT object is scored on every evaluated frame where it appears in the GT or in the
 prediction (a frame where only one side has it scores 0 on every metric; frames where neither has it
@@ -17,6 +26,7 @@ JSON format (``evaluate_segmentation``'s return value, also ``stereotrack eval s
      "frames": [0, 1, 2, ...],
      "skipped": {"missing_in_pred": [...], "missing_in_gt": [...]},
      "extra_pred_ids": [...],
+     "match": "overlap", "assignment": {"1": 3, "2": 4},
      "pred_dir": "...", "gt_dir": "..."}
 
 ``j`` (DAVIS J) equals ``iou``; ``f`` is the DAVIS boundary F-measure; ``frames`` per object is the
@@ -198,6 +208,7 @@ def evaluate_segmentation(
     dilation_ratio: float = 0.02,
     bound_th: float = 0.008,
     only: Sequence[int | str] | None = None,
+    match: str = "overlap",
 ) -> dict[str, Any]:
     """Per-object and mean IoU, Boundary IoU and DAVIS J&F of ``pred_dir``'s masks against ``gt_dir``'s.
 
@@ -225,6 +236,13 @@ def evaluate_segmentation(
                 f"only={list(only)}: no GT object has these ids or labels; {gt_dir}'s labels: {sorted(set(labels.values()))}"
             )
 
+    if match not in MATCH_MODES:
+        raise ValueError(f"match={match!r}: choose one of {list(MATCH_MODES)}")
+    assignment: dict[int, int] | None = None
+    if match == "overlap":
+        assignment = match_by_overlap([(pred_files[i], gt_files[i]) for i in selected], _read_mask)
+    relabel = _Relabel(assignment)
+
     # Per object: sums of (iou, biou, j, f, j_and_f) and the number of frames scored.
     sums: dict[int, np.ndarray] = {}
     counts: dict[int, int] = {}
@@ -232,7 +250,7 @@ def evaluate_segmentation(
     pred_only_ids: set[int] = set()
     for index in selected:
         gt = _read_mask(gt_files[index], None, gt_files[index])
-        pred = _read_mask(pred_files[index], gt.shape, gt_files[index])
+        pred = relabel(_read_mask(pred_files[index], gt.shape, gt_files[index]))
         in_gt = set(np.unique(gt).tolist()) - {0}
         in_pred = set(np.unique(pred).tolist()) - {0}
         if keep is not None:
@@ -269,10 +287,84 @@ def evaluate_segmentation(
         "mean": mean,
         "frames": selected,
         "skipped": skipped,
-        "extra_pred_ids": sorted(int(i) for i in pred_only_ids - gt_ids),
+        "extra_pred_ids": sorted(relabel.original(int(i)) for i in pred_only_ids - gt_ids),
+        "match": match,
+        "assignment": None if assignment is None else {str(p): g for p, g in sorted(assignment.items())},
         "pred_dir": str(pred_masks),
         "gt_dir": str(gt_masks),
     }
+
+
+MATCH_MODES = ("overlap", "id")
+"""How predicted objects are paired with GT objects (see the module docstring)."""
+
+_UNMATCHED = 1 << 20  # unmatched predicted ids are moved above every uint16 GT id
+
+
+def match_by_overlap(pairs: Sequence[tuple[Path, Path]], read: Any, min_iou: float = 1e-9) -> dict[int, int]:
+    """Predicted id -> GT id maximising the summed mean IoU (Hungarian), over (pred, gt) mask files.
+
+    ``read(path, shape, other)`` reads one uint16 instance mask (checking its shape against ``other``'s).
+
+    A pair's mean IoU averages its per-frame IoU over the frames where either object appears (the
+    scoring rule of ``evaluate_segmentation``), so an assignment and its scores agree.
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    iou_sum: dict[tuple[int, int], float] = {}
+    pred_frames: dict[int, int] = {}
+    gt_frames: dict[int, int] = {}
+    both_frames: dict[tuple[int, int], int] = {}
+    for pred_path, gt_path in pairs:
+        gt = read(gt_path, None, gt_path).astype(np.int64)
+        pred = read(pred_path, gt.shape, gt_path).astype(np.int64)
+        p_ids, p_area = np.unique(pred, return_counts=True)
+        g_ids, g_area = np.unique(gt, return_counts=True)
+        p_area_of = {int(i): int(a) for i, a in zip(p_ids, p_area, strict=True) if i}
+        g_area_of = {int(i): int(a) for i, a in zip(g_ids, g_area, strict=True) if i}
+        for i in p_area_of:
+            pred_frames[i] = pred_frames.get(i, 0) + 1
+            for j in g_area_of:
+                both_frames[(i, j)] = both_frames.get((i, j), 0) + 1
+        for j in g_area_of:
+            gt_frames[j] = gt_frames.get(j, 0) + 1
+        fg = (pred > 0) & (gt > 0)
+        codes, inter = np.unique(pred[fg] * 65536 + gt[fg], return_counts=True)
+        for code, n in zip(codes.tolist(), inter.tolist(), strict=True):
+            key = (code // 65536, code % 65536)
+            union = p_area_of[key[0]] + g_area_of[key[1]] - n
+            iou_sum[key] = iou_sum.get(key, 0.0) + n / union
+    if not iou_sum:
+        return {}
+    preds = sorted({p for p, _ in iou_sum})
+    gts = sorted({g for _, g in iou_sum})
+    score = np.zeros((len(preds), len(gts)))
+    for (p, g), total in iou_sum.items():
+        either = pred_frames[p] + gt_frames[g] - both_frames[(p, g)]
+        score[preds.index(p), gts.index(g)] = total / either
+    rows, cols = linear_sum_assignment(-score)
+    return {preds[r]: gts[c] for r, c in zip(rows, cols, strict=True) if score[r, c] > min_iou}
+
+
+class _Relabel:
+    """Maps a predicted mask's ids to GT ids by an assignment; unmatched ids move out of GT's range."""
+
+    def __init__(self, assignment: dict[int, int] | None) -> None:
+        self.assignment = assignment
+        self.back = {} if assignment is None else {g: p for p, g in assignment.items()}
+
+    def __call__(self, pred: np.ndarray) -> np.ndarray:
+        if self.assignment is None:
+            return pred
+        out = pred.astype(np.int64) + _UNMATCHED * (pred > 0)
+        for p, g in self.assignment.items():
+            out[pred == p] = g
+        return out
+
+    def original(self, obj: int) -> int:
+        if self.assignment is None:
+            return obj
+        return self.back.get(obj, obj - _UNMATCHED)
 
 
 def _fmt(v: float | None, digits: int = 3) -> str:
@@ -360,6 +452,7 @@ def evaluate_cases(
     frames: FramesArg = None,
     runs: Sequence[str] | None = None,
     only: Sequence[int | str] | None = None,
+    match: str = "overlap",
 ) -> dict[str, Any]:
     """IoU / BIoU / J&F mean per (case, run); see the module docstring for the returned dict.
 
@@ -379,7 +472,7 @@ def evaluate_cases(
                 continue
             gt = case.gts.get(run, case.gt)
             try:
-                r = evaluate_segmentation(case.preds[run], gt, frames=frames, only=only)
+                r = evaluate_segmentation(case.preds[run], gt, frames=frames, only=only, match=match)
             except (FileNotFoundError, ValueError) as err:
                 raise type(err)(f"case {case.name!r}, run {run!r}: {err}") from err
             entry["runs"][run] = {
