@@ -205,6 +205,7 @@ def test_missing_weights_offline_error_names_id_and_fix(monkeypatch: pytest.Monk
     msg = str(err.value)
     assert "'no-such-org/no-such-dino'" in msg and "hf download no-such-org/no-such-dino" in msg
     assert "HF_HUB_OFFLINE=1" in msg and "folder" in msg
+    assert "--detector-model" in msg and "--detector oracle" in msg and "huggingface-cli" not in msg
     # With HF_HUB_OFFLINE set the cache miss is final too (no download attempt, no HTTP retries).
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
     with pytest.raises(

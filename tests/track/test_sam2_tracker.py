@@ -288,8 +288,9 @@ def test_missing_hub_weights_offline_explain_how_to_get_them(monkeypatch: pytest
         Sam2Tracker.from_pretrained("facebook/sam2.1-hiera-tiny-not-cached")
     msg = str(e.value)
     assert "'facebook/sam2.1-hiera-tiny-not-cached'" in msg
-    assert "hf download facebook/sam2.1-hiera-tiny-not-cached" in msg and "huggingface-cli download" in msg
+    assert "hf download facebook/sam2.1-hiera-tiny-not-cached" in msg and "huggingface-cli" not in msg
     assert "HF_HUB_OFFLINE" in msg and "local folder" in msg
+    assert "--model" in msg and "--tracker classical" in msg
 
 
 def test_local_folder_errors(tmp_path: Path, tiny_model_dir: Path) -> None:

@@ -2,38 +2,25 @@
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
+
+from stereotrack.hub import WeightsNotFoundError, check_hub_weights, how_to_get, looks_like_path
 
 T = TypeVar("T")
 D = TypeVar("D", bound="TransformersDetector")
 
 
-class DetectorWeightsNotFoundError(OSError):
-    """A detector checkpoint is neither a local folder nor available from the Hugging Face cache/hub."""
+DetectorWeightsNotFoundError = WeightsNotFoundError
+"""A detector checkpoint is neither a local folder nor available from the Hugging Face cache/hub."""
 
-
-def _offline_env() -> bool:
-    return any(
-        os.environ.get(k, "").lower() in ("1", "true", "yes", "on")
-        for k in ("HF_HUB_OFFLINE", "TRANSFORMERS_OFFLINE")
-    )
+FLAG = "--detector-model (Python: model_id=)"
+WITHOUT = "--detector oracle (recordings with ground truth), or --box / --point prompts"
 
 
 def _looks_like_path(model_id: str) -> bool:
-    return model_id.startswith(("/", "./", "../", "~", ".\\")) or Path(model_id).expanduser().exists()
-
-
-def offline_help(model_id: str, what: str) -> str:
-    return (
-        f"To run {what} offline: on a machine with internet access download it once "
-        f"(`hf download {model_id}` or `huggingface-cli download {model_id}`; copy ~/.cache/huggingface "
-        f"if that machine is another one) and set HF_HUB_OFFLINE=1 so nothing is fetched at start-up; "
-        f"or save the model folder (config.json, model.safetensors, tokenizer and preprocessor files) and "
-        f"pass that folder as model_id."
-    )
+    return looks_like_path(model_id)
 
 
 def load_pretrained(
@@ -58,21 +45,17 @@ def load_pretrained(
                 f"{what}: could not load the {part} from folder {str(folder)!r} ({e}). The folder must hold what "
                 f"save_pretrained writes for the model, its tokenizer and its image processor."
             ) from e
+    cached = check_hub_weights(
+        model_id, what=what, flag=FLAG, without=WITHOUT, local_files_only=True if local_files_only else None
+    )
     try:
-        return loader(model_id, local_files_only=True, **kwargs)
-    except OSError as cached_error:
-        if local_files_only or _offline_env():
-            raise DetectorWeightsNotFoundError(
-                f"{what}: the {part} of {model_id!r} is not in the local Hugging Face cache and downloads are off "
-                f"({'local_files_only=True' if local_files_only else 'HF_HUB_OFFLINE/TRANSFORMERS_OFFLINE is set'}). "
-                + offline_help(model_id, what)
-            ) from cached_error
-    try:
-        return loader(model_id, **kwargs)
+        return loader(model_id, local_files_only=cached, **kwargs)
     except OSError as e:
+        reason = (
+            f"the {part} is not in the local cache" if cached else f"the download of the {part} failed ({e})"
+        )
         raise DetectorWeightsNotFoundError(
-            f"{what}: could not load the {part} of {model_id!r}: not cached locally and the download failed ({e}). "
-            + offline_help(model_id, what)
+            how_to_get(model_id, what=what, flag=FLAG, without=WITHOUT, reason=reason)
         ) from e
 
 

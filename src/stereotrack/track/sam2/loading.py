@@ -9,6 +9,8 @@ from typing import TYPE_CHECKING, Any
 
 import torch
 
+from stereotrack.hub import WeightsNotFoundError, check_hub_weights, how_to_get, offline_from_env
+
 if TYPE_CHECKING:
     from transformers import PreTrainedConfig, PreTrainedModel
 
@@ -27,24 +29,17 @@ UNSUPPORTED_MODEL_TYPES: dict[str, str] = {
 }
 
 
-class WeightsNotFoundError(FileNotFoundError):
-    """The checkpoint is neither a usable local folder nor available from the hub (or its cache)."""
+WHAT = "SAM2 tracker"
+FLAG = "--model (Python: Sam2Tracker.from_pretrained('/path/to/folder'))"
+WITHOUT = "--tracker classical (CPU, no weights)"
 
 
 def _offline_from_env() -> bool:
-    return os.environ.get("HF_HUB_OFFLINE", "0").lower() in ("1", "true", "yes", "on") or os.environ.get(
-        "TRANSFORMERS_OFFLINE", "0"
-    ).lower() in ("1", "true", "yes", "on")
+    return offline_from_env()
 
 
 def _how_to_get(id_or_path: str, reason: str) -> str:
-    return (
-        f"Could not load SAM2 weights {id_or_path!r}: {reason}.\n"
-        f"Pre-download them while online:\n"
-        f"    hf download {id_or_path}            (or: huggingface-cli download {id_or_path})\n"
-        f"then run with HF_HUB_OFFLINE=1 to use the cache, or pass a local folder in transformers format "
-        f"(config.json + *.safetensors), e.g. Sam2Tracker.from_pretrained('/path/to/sam2.1-hiera-tiny')."
-    )
+    return how_to_get(id_or_path, what=WHAT, flag=FLAG, without=WITHOUT, reason=reason)
 
 
 def _check_local_folder(path: Path) -> None:
@@ -73,6 +68,8 @@ def load_config(id_or_path: str | os.PathLike[str], local_files_only: bool | Non
         _check_local_folder(path)
     elif name.startswith((".", "/", "~")) or name.count("/") > 1:
         raise WeightsNotFoundError(_how_to_get(name, f"the local folder {path} does not exist"))
+    else:  # a hub id: the cache first, the network once with a short timeout
+        offline = check_hub_weights(name, what=WHAT, flag=FLAG, without=WITHOUT, local_files_only=offline)
     try:
         config = AutoConfig.from_pretrained(str(path) if path.exists() else name, local_files_only=offline)
     except (OSError, ValueError) as e:  # hub/cache misses surface as OSError subclasses
@@ -146,6 +143,10 @@ def load_model(
     name = str(id_or_path)
     path = Path(name).expanduser()
     offline = _offline_from_env() if local_files_only is None else local_files_only
+    if not path.exists() and not offline:
+        from stereotrack.hub import is_cached
+
+        offline = is_cached(name)  # load_config checked the cache and the network already
     try:
         model = cls.from_pretrained(
             str(path) if path.exists() else name,
