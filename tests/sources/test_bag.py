@@ -1,0 +1,201 @@
+"""The ROS bag source: a synthetic recording written as camera-wrapper bags replays like the folder."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline_helpers import CAM, textured_frame
+from ros_helpers import REALSENSE, ZED, _store, frame_messages, write_bag
+from stereotrack import StereoFrame
+from stereotrack.depth import CameraDepth, SGBMDepth
+from stereotrack.eval.depth import evaluate_depth
+from stereotrack.eval.seg import evaluate_segmentation
+from stereotrack.pipeline import Pipeline, PipelineConfig, PromptSpec
+from stereotrack.sinks.recorder import RunRecorder
+from stereotrack.sources import RecordingSource, RecordingWriter
+from stereotrack.sources.bag import BagConfig, BagSource, BagTopicError, open_bag
+from stereotrack.track.base import TrackOutput
+
+pytest.importorskip("rosbags")
+
+N = 6
+
+
+def _recording(root: Path) -> Path:
+    """textured_frame stream with a measured depth (GT + 3 mm ripple, stored in mm like a camera's)."""
+    with RecordingWriter(root, CAM) as w:
+        for i in range(N):
+            f = textured_frame(i)
+            ripple = 0.003 * np.sin(np.arange(CAM.width) / 7.0)[None, :].astype(np.float32)
+            w.write(
+                StereoFrame(f.left, f.right, CAM, f.index, f.timestamp, depth=f.gt.depth + ripple, gt=f.gt)
+            )
+    return root
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _recording(tmp_path_factory.mktemp("bag") / "rec")
+
+
+class DepthBandTracker:
+    """A deterministic tracker that depends on the input: pixels within 3 cm of the prompt box's median depth.
+
+    (The classical tracker is not bit-reproducible run to run, so it cannot show "identical" results.)
+    """
+
+    uses_depth = True
+
+    def __init__(self) -> None:
+        self.boxes: dict[int, np.ndarray] = {}
+        self.z: dict[int, float] = {}
+
+    @property
+    def object_ids(self) -> list[int]:
+        return sorted(self.boxes)
+
+    def add_object(self, obj_id: int, box: np.ndarray | None = None, **_: object) -> None:
+        assert box is not None
+        self.boxes[obj_id] = box
+
+    def remove_object(self, obj_id: int) -> None:
+        self.boxes.pop(obj_id, None)
+
+    def reset(self) -> None:
+        self.boxes.clear()
+
+    def step(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> TrackOutput:
+        assert depth is not None
+        masks = []
+        for i in self.object_ids:
+            x0, y0, x1, y1 = self.boxes[i].astype(int)
+            self.z.setdefault(i, float(np.nanmedian(depth[y0:y1, x0:x1])))
+            with np.errstate(invalid="ignore"):
+                masks.append(np.abs(depth - self.z[i]) < 0.03)
+        ids = np.array(self.object_ids, dtype=np.int64)
+        m = np.stack(masks) if masks else np.zeros((0, *rgb.shape[:2]), bool)
+        n = len(ids)
+        return TrackOutput(ids, m, np.ones(n), np.full(n, np.nan), m.any(axis=(1, 2)))
+
+
+def _run(source: object, out: Path, depth: str) -> None:
+    cfg = PipelineConfig(prompts=(PromptSpec(1, box=(50, 40, 80, 70), label="box"),))
+    estimator = SGBMDepth(CAM, 0.2, 2.0) if depth == "sgbm" else CameraDepth(CAM)
+    sinks = [RunRecorder(out, save_depth=True)]
+    with Pipeline(cfg, source=source, tracker=DepthBandTracker(), depth=estimator, sinks=sinks) as pipe:  # type: ignore[arg-type]
+        pipe.run()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap", "ros1"])
+def test_zed_bag_replays_like_the_recording_folder(recording: Path, tmp_path: Path, storage: str) -> None:
+    frames = list(RecordingSource(recording))
+    bag = write_bag(tmp_path / ("take.bag" if storage == "ros1" else "take"), frames, ZED, storage)
+    src = open_bag(str(bag))
+    assert isinstance(src, BagSource) and src.roles["depth"] == ZED["depth"] and src.rectified_input
+    assert src.camera == CAM  # fx, cx, cy from P; baseline from the right P[0,3]
+    replayed = list(src)
+    assert [f.index for f in replayed] == list(range(N)) and src.dropped == 0
+    for a, b in zip(frames, replayed, strict=True):
+        assert np.array_equal(a.left, b.left) and np.array_equal(a.right, b.right)
+        assert np.allclose(a.depth, b.depth, equal_nan=True, atol=0, rtol=0)
+        assert b.timestamp == pytest.approx(a.timestamp, abs=1e-9)
+    for depth in ("sgbm", "camera"):
+        _run(RecordingSource(recording), tmp_path / f"folder-{depth}", depth)
+        _run(open_bag(str(bag)), tmp_path / f"bag-{depth}", depth)
+        seg_f = evaluate_segmentation(tmp_path / f"folder-{depth}", recording)
+        seg_b = evaluate_segmentation(tmp_path / f"bag-{depth}", recording)
+        assert seg_f["frames"] == seg_b["frames"] == list(range(N))
+        assert seg_b["per_object"] == seg_f["per_object"] and seg_b["per_object"][0]["iou"] > 0.5
+        dep_f = evaluate_depth(tmp_path / f"folder-{depth}", recording)
+        dep_b = evaluate_depth(tmp_path / f"bag-{depth}", recording)
+        assert dep_b["overall"] == dep_f["overall"] and dep_b["overall"]["n"] > 0
+
+
+def test_realsense_compressed_bag_with_mm_depth_and_a_dropped_left(recording: Path, tmp_path: Path) -> None:
+    frames = list(RecordingSource(recording))
+    lost = frames[2].timestamp + 0.5 / 30  # a left image between frames 2 and 3 whose right twin never came
+    bag = write_bag(tmp_path / "rs.mcap.d", frames, REALSENSE, "mcap", extra=[(lost, "left")])
+    mcap_file = next(bag.glob("*.mcap"))
+    src = open_bag(str(mcap_file))  # a bare .mcap file, no metadata.yaml needed
+    assert src.roles == REALSENSE
+    replayed = list(src)
+    assert len(replayed) == N and src.dropped == 1 and src.dropped_by_role["left"] == 1
+    for a, b in zip(frames, replayed, strict=True):
+        assert np.array_equal(a.left, b.left)  # PNG is lossless
+        assert np.array_equal(np.isnan(a.depth), np.isnan(b.depth))
+        assert np.nanmax(np.abs(a.depth - b.depth)) < 1e-6  # 16UC1 mm back to metres
+
+
+def test_stamp_tolerance_pairs_and_drops(recording: Path, tmp_path: Path) -> None:
+    frames = list(RecordingSource(recording))
+    late = [StereoFrame(f.left, f.right, CAM, f.index, f.timestamp + 0.003) for f in frames]
+    # right images 3 ms after their left: paired at 5 ms tolerance, all dropped at 1 ms.
+    topics = {k: v for k, v in ZED.items() if k != "depth"}
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    bag = tmp_path / "lr"
+    ts = _store(False)
+    rows = []
+    for f, g in zip(frames, late, strict=True):
+        rows += [
+            (round(f.timestamp * 1e9), m) for m in frame_messages(ts, f, topics, False) if "left" in m[0]
+        ]
+        rows += [
+            (round(g.timestamp * 1e9), m) for m in frame_messages(ts, g, topics, False) if "right" in m[0]
+        ]
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conns: dict[str, object] = {}
+        for t, (topic, typ, msg) in sorted(rows, key=lambda r: r[0]):
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, typ, typestore=ts)
+            w.write(conns[topic], t, ts.serialize_cdr(msg, typ))
+    assert len(list(BagSource(BagConfig(str(bag), tolerance_s=0.005)))) == N
+    strict = BagSource(BagConfig(str(bag), tolerance_s=0.001))
+    assert list(strict) == [] and strict.dropped == 2 * N
+
+
+def test_missing_right_image_is_a_clear_error(recording: Path, tmp_path: Path) -> None:
+    frames = list(RecordingSource(recording))[:2]
+    no_right = {k: v for k, v in ZED.items() if not k.startswith("right")}
+    bag = write_bag(tmp_path / "noright", frames, no_right, "sqlite3")
+    with pytest.raises(BagTopicError) as err:
+        open_bag(str(bag))
+    msg = str(err.value)
+    assert "right image is missing" in msg and ZED["right"] in msg  # what it looked for
+    assert f"{ZED['left']} [sensor_msgs/msg/Image]" in msg  # what the bag has
+    assert "--topics left=" in msg  # how to fix it
+
+
+def test_bag_without_stereo_topics_lists_topics_and_expected_types(tmp_path: Path) -> None:
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    with Writer(tmp_path / "odd", version=9) as w:
+        c = w.add_connection("/chatter", "std_msgs/msg/String", typestore=ts)
+        w.write(c, 1, ts.serialize_cdr(ts.types["std_msgs/msg/String"](data="x"), "std_msgs/msg/String"))
+    with pytest.raises(BagTopicError, match=r"/chatter \[std_msgs/msg/String\].*sensor_msgs/msg/Image"):
+        open_bag(str(tmp_path / "odd"))
+    with pytest.raises(ValueError, match="unknown role"):
+        open_bag(str(tmp_path / "odd"), topics="middle=/x")
+
+
+def test_given_topics_override_detection(recording: Path, tmp_path: Path) -> None:
+    frames = list(RecordingSource(recording))[:2]
+    custom = {
+        "left": "/a/img",
+        "right": "/b/img",
+        "left_info": "/a/info",
+        "right_info": "/b/info",
+        "depth": "/d",
+    }
+    bag = write_bag(tmp_path / "custom", frames, custom, "sqlite3")
+    with pytest.raises(BagTopicError):
+        open_bag(str(bag))
+    src = open_bag(str(bag), topics="left=/a/img,right=/b/img,left_info=/a/info,right_info=/b/info,depth=")
+    got = list(src)
+    assert len(got) == 2 and got[0].depth is None and np.array_equal(got[1].right, frames[1].right)
