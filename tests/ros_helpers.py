@@ -44,7 +44,7 @@ def _header(ts, stamp: float, frame_id: str, ros1: bool):
     return ts.types["std_msgs/msg/Header"](stamp=t, frame_id=frame_id)
 
 
-def _info(ts, frame: StereoFrame, right: bool, ros1: bool):
+def _info(ts, frame: StereoFrame, right: bool, ros1: bool, dr: tuple | None = None):
     c = frame.camera
     cx = c.cx + (c.doffs if right else 0.0)
     k = np.array([c.fx, 0, cx, 0, c.fy, c.cy, 0, 0, 1.0])
@@ -52,11 +52,8 @@ def _info(ts, frame: StereoFrame, right: bool, ros1: bool):
     roi = ts.types["sensor_msgs/msg/RegionOfInterest"](
         x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
     )
-    names = (
-        dict(D=np.zeros(5), K=k, R=np.eye(3).ravel(), P=p)
-        if ros1
-        else dict(d=np.zeros(5), k=k, r=np.eye(3).ravel(), p=p)
-    )
+    d, r = (np.zeros(5), np.eye(3)) if dr is None else dr
+    names = dict(D=d, K=k, R=r.ravel(), P=p) if ros1 else dict(d=d, k=k, r=r.ravel(), p=p)
     return ts.types["sensor_msgs/msg/CameraInfo"](
         header=_header(ts, frame.timestamp, "cam", ros1),
         height=c.height,
@@ -91,7 +88,7 @@ def _png(ts, stamp: float, rgb: np.ndarray, ros1: bool):
 
 
 def frame_messages(
-    ts, frame: StereoFrame, topics: dict[str, str], ros1: bool
+    ts, frame: StereoFrame, topics: dict[str, str], ros1: bool, dr: tuple | None = None
 ) -> list[tuple[str, str, object]]:
     """(topic, msgtype, message) of one frame: ZED style (bgra8 + 32FC1 m) or, for /compressed topics,
     PNG CompressedImage + 16UC1 mm depth (realsense2_camera style)."""
@@ -107,7 +104,11 @@ def frame_messages(
             bgra = cv2.cvtColor(img, cv2.COLOR_RGB2BGRA)
             out.append((topics[role], "sensor_msgs/msg/Image", _raw_image(ts, stamp, bgra, "bgra8", ros1)))
         out.append(
-            (topics[role + "_info"], "sensor_msgs/msg/CameraInfo", _info(ts, frame, role == "right", ros1))
+            (
+                topics[role + "_info"],
+                "sensor_msgs/msg/CameraInfo",
+                _info(ts, frame, role == "right", ros1, dr),
+            )
         )
     if frame.depth is not None and "depth" in topics:
         if compressed:
@@ -125,17 +126,19 @@ def write_bag(
     topics: dict[str, str] = ZED,
     storage: str = "sqlite3",
     extra: Sequence[tuple[float, str]] = (),
+    info_dr: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Path:
     """Write ``frames`` as a rosbag2 (storage sqlite3 / mcap) or, for storage 'ros1', a ROS 1 .bag.
 
     ``extra``: (stamp, role) images written on top, e.g. a left image whose right twin was lost.
+    ``info_dr``: (D, R) written into both camera infos (a raw, unrectified pair).
     Messages are logged at their stamp plus a per-topic delay, as a recorder receives them.
     """
     ros1 = storage == "ros1"
     ts = _store(ros1)
     rows: list[tuple[int, str, str, object]] = []
     for f in frames:
-        for k, (topic, typ, msg) in enumerate(frame_messages(ts, f, topics, ros1)):
+        for k, (topic, typ, msg) in enumerate(frame_messages(ts, f, topics, ros1, info_dr)):
             rows.append((round(f.timestamp * 1e9) + 1000 * k, topic, typ, msg))
     for stamp, role in extra:
         src = frames[0]

@@ -199,3 +199,38 @@ def test_given_topics_override_detection(recording: Path, tmp_path: Path) -> Non
     src = open_bag(str(bag), topics="left=/a/img,right=/b/img,left_info=/a/info,right_info=/b/info,depth=")
     got = list(src)
     assert len(got) == 2 and got[0].depth is None and np.array_equal(got[1].right, frames[1].right)
+
+
+def test_raw_pair_is_rectified_with_the_infos_k_d_r_p(recording: Path, tmp_path: Path) -> None:
+    """Raw images made by distorting the rectified pair (D = k1 0.08, small R) come back rectified."""
+    import cv2
+
+    frames = list(RecordingSource(recording))[:2]
+    K = CAM.K
+    D = np.array([0.08, 0.0, 0.0, 0.0, 0.0])
+    R = cv2.Rodrigues(np.array([0.0, 0.01, 0.0]))[0]  # rectified-from-raw rotation, as stereoRectify gives
+    h, w = CAM.height, CAM.width
+    uv = np.stack(np.meshgrid(np.arange(w), np.arange(h)), -1).reshape(-1, 1, 2).astype(np.float64)
+    # raw pixel -> where it lands in the rectified image (the inverse of the map image_proc builds)
+    rect_uv = cv2.undistortPoints(uv, K, D, R=R, P=K).reshape(h, w, 2).astype(np.float32)
+
+    def distort(img: np.ndarray) -> np.ndarray:
+        return cv2.remap(img, rect_uv[..., 0], rect_uv[..., 1], cv2.INTER_LINEAR)
+
+    raw = [StereoFrame(distort(f.left), distort(f.right), CAM, f.index, f.timestamp) for f in frames]
+    topics = {k: v for k, v in ZED.items() if k != "depth"}
+    bag = write_bag(tmp_path / "raw", raw, topics, "sqlite3", info_dr=(D, R))
+    src = open_bag(str(bag))
+    assert not src.rectified_input
+    got = list(src)
+    inner = (slice(15, h - 15), slice(15, w - 15))  # borders lose pixels to the two resamplings
+
+    def smooth(img: np.ndarray) -> np.ndarray:  # the texture is per-pixel noise: compare its low frequencies
+        return cv2.GaussianBlur(img.astype(np.float32), (0, 0), 2.0)[inner]
+
+    for f, r, g in zip(frames, raw, got, strict=True):
+        for side in ("left", "right"):
+            truth = smooth(getattr(f, side))
+            err_raw = np.abs(smooth(getattr(r, side)) - truth).mean()
+            err = np.abs(smooth(getattr(g, side)) - truth).mean()
+            assert err < 0.25 * err_raw, (side, err, err_raw)
