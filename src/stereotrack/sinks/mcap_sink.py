@@ -1,0 +1,93 @@
+"""MCAP sink: every frame's results as ROS 2 messages (CDR, ``ros2`` profile) in one ``.mcap`` file.
+
+Readable by Foxglove, ``ros2 bag play out.mcap`` (rosbag2's MCAP storage) and any MCAP reader. The
+channels and their messages come from :mod:`stereotrack.sinks.ros_msgs` (the same bytes the Foxglove
+view and the ROS 2 node publish); one message per channel per frame, logged at the frame's timestamp.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from stereotrack.frame import FrameResult
+from stereotrack.registry import register, require_extra
+from stereotrack.sinks import ros_msgs
+
+
+@dataclass(frozen=True)
+class McapConfig:
+    """Where and what the MCAP sink writes."""
+
+    path: str = "out.mcap"
+    """Output file (``--mcap out.mcap``)."""
+    prefix: str = "/stereotrack"
+    """Namespace of the topics (``/tf`` stays global)."""
+    max_points: int = 20000
+    """Most points in the per-frame object cloud (random subsample beyond)."""
+    overwrite: bool = False
+    """Replace an existing file."""
+
+
+class McapSink:
+    """Writes FrameResults into an MCAP file; ``close`` writes the summary (index, statistics)."""
+
+    def __init__(
+        self, path: str | Path, prefix: str = "/stereotrack", max_points: int = 20000, overwrite: bool = False
+    ) -> None:
+        writer_mod = require_extra("mcap.writer", "ros", "the MCAP sink")
+        self.path = Path(path)
+        if self.path.is_symlink():
+            raise FileExistsError(
+                f"{self.path} is a symlink; refusing to write through it (pick another --mcap path)"
+            )
+        if self.path.exists() and not overwrite:
+            raise FileExistsError(
+                f"{self.path} already exists; choose another --mcap path or pass --overwrite"
+            )
+        if self.path.suffix.lower() != ".mcap":
+            raise ValueError(f"--mcap {self.path}: the file name must end in .mcap")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.topics = ros_msgs.Topics(prefix=prefix)
+        self.max_points = max_points
+        self._file = self.path.open("wb")
+        self._writer = writer_mod.Writer(self._file)
+        self._writer.start(profile="ros2", library="stereotrack")
+        schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        for topic, msgtype in self.topics.channels().items():
+            if msgtype not in schemas:
+                schemas[msgtype] = self._writer.register_schema(
+                    name=msgtype, encoding="ros2msg", data=ros_msgs.msgdef(msgtype).encode()
+                )
+            self._channels[topic] = self._writer.register_channel(
+                topic=topic, message_encoding="cdr", schema_id=schemas[msgtype]
+            )
+        self.frames = 0
+        self._closed = False
+
+    def write(self, result: FrameResult) -> None:
+        ns = max(0, round(float(result.timestamp) * 1e9))
+        for topic, msg in ros_msgs.result_messages(result, self.topics, self.max_points):
+            self._writer.add_message(
+                self._channels[topic],
+                log_time=ns,
+                data=ros_msgs.serialize(msg),
+                publish_time=ns,
+                sequence=self.frames,
+            )
+        self.frames += 1
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._writer.finish()
+        finally:
+            self._file.close()
+
+
+register(
+    "sink", "mcap", McapSink, help="ROS 2 messages (CDR) in an .mcap file", extra="ros", config=McapConfig
+)
