@@ -1,4 +1,11 @@
-"""rerun-sdk viewer sink: live viewer or an .rrd file.
+"""rerun-sdk viewer sink: a live viewer, a gRPC server for remote viewers, or an .rrd file.
+
+Modes (``--viewer rerun``, ``rerun+serve``, ``rerun:FILE.rrd``): ``spawn`` starts a native viewer
+bound to 127.0.0.1 (rerun's own spawn listens on every interface, unauthenticated); on a machine
+without a display, or when the viewer exits at start, the sink says so once and writes the
+``fallback`` .rrd instead (open it later with ``rerun FILE.rrd``), so no frame is lost. ``serve`` runs
+rerun's gRPC proxy on ``host:port`` (127.0.0.1 unless the user names another host) for viewers that
+connect with ``rerun --connect rerun+http://HOST:PORT/proxy``. ``save`` writes the .rrd only.
 
 Entity layout (OpenCV optical frame, RDF): ``world/camera`` pinhole logged once,
 ``world/camera/image`` (left RGB), ``.../depth``, ``.../segmentation``; ``world/objects/<id>``
@@ -7,6 +14,13 @@ point clouds and ``world/centroids``; timeline ``frame`` (sequence) and ``time``
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
 from pathlib import Path
 from types import ModuleType
 
@@ -24,16 +38,109 @@ def _require_rerun() -> ModuleType:
     return rr
 
 
-class RerunSink:
-    """Logs every FrameResult to rerun. ``save`` writes an .rrd file instead of spawning a viewer."""
+VIEWER_MODES = ("spawn", "serve", "save")
 
-    def __init__(self, save: str | Path | None = None, spawn: bool = True, max_points: int = 20000) -> None:
+
+def parse_viewer(spec: str) -> tuple[str, str | None]:
+    """``rerun`` -> (spawn, None); ``rerun+serve`` -> (serve, None); ``rerun:FILE.rrd`` -> (save, FILE.rrd)."""
+    if spec == "rerun":
+        return "spawn", None
+    if spec == "rerun+serve":
+        return "serve", None
+    if spec.startswith("rerun:") and spec[len("rerun:") :]:
+        return "save", spec[len("rerun:") :]
+    raise ValueError(
+        f"viewer {spec!r}: use rerun (a local viewer), rerun+serve (localhost server) or rerun:FILE.rrd"
+    )
+
+
+def has_display() -> bool:
+    """A native window can open: always on macOS/Windows; on Linux/BSD only with X11 or Wayland."""
+    if sys.platform in ("darwin", "win32"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+class RerunSink:
+    """Logs every FrameResult to rerun (see the module docstring for the modes).
+
+    ``save`` alone (the old form) writes that .rrd; ``spawn=False`` without ``save`` only buffers.
+    """
+
+    def __init__(
+        self,
+        save: str | Path | None = None,
+        spawn: bool = True,
+        max_points: int = 20000,
+        *,
+        mode: str | None = None,
+        host: str = "127.0.0.1",
+        port: int = 9876,
+        fallback: str | Path | None = None,
+        start_timeout_s: float = 1.0,
+    ) -> None:
         self.rr = _require_rerun()
-        self.rr.init("stereotrack", spawn=spawn and save is None)
-        if save is not None:
-            self.rr.save(str(save))
+        if mode is None:
+            mode = "save" if save is not None else ("spawn" if spawn else "buffer")
+        if mode not in (*VIEWER_MODES, "buffer"):
+            raise ValueError(f"rerun sink mode {mode!r}: choose one of {list(VIEWER_MODES)}")
         self.max_points = max_points
         self._camera_logged = False
+        self._process: subprocess.Popen[bytes] | None = None
+        self.rr.init("stereotrack", spawn=False)
+        self.mode, self.url, self.path = mode, None, None
+        if mode == "spawn":
+            reason = self._start_viewer(["--expect-data-soon"], host, port, start_timeout_s)
+            if reason is not None:
+                path = Path(fallback if fallback is not None else "stereotrack.rrd")
+                warnings.warn(
+                    f"--viewer rerun: {reason}; writing the viewer log to {path} instead "
+                    f"(open it with `rerun {path}`, or use --viewer rerun+serve)",
+                    stacklevel=2,
+                )
+                self.mode, save = "save", path
+        elif mode == "serve":
+            reason = self._start_viewer(["--serve-grpc"], host, port, start_timeout_s)
+            if reason is not None:
+                raise OSError(f"--viewer rerun+serve: {reason}")
+            print(
+                f"rerun server on {self.url}: connect a viewer with `rerun --connect {self.url}`",
+                file=sys.stderr,
+            )
+        if self.mode == "save":
+            if save is None:
+                raise ValueError("rerun sink mode 'save' needs a file path")
+            self.path = Path(save)
+            self.rr.save(str(self.path))
+
+    def _start_viewer(self, args: list[str], host: str, port: int, timeout_s: float) -> str | None:
+        """Start ``rerun ARGS --bind host --port port`` and connect; the reason when it cannot run."""
+        if "--serve-grpc" not in args and not has_display():
+            return "no display (DISPLAY / WAYLAND_DISPLAY unset)"
+        exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+        if not Path(exe).exists():
+            return "the rerun viewer executable is not installed (pip install 'stereotrack[viewer]')"
+        # stderr to a file, not a pipe: a long-lived viewer would block on a full pipe nobody reads.
+        log = tempfile.TemporaryFile()  # noqa: SIM115 - kept open for the viewer's lifetime
+        self._process = subprocess.Popen(
+            [exe, *args, "--bind", host, "--port", str(port)],
+            stdout=subprocess.DEVNULL,
+            stderr=log,
+            env={**os.environ, "RERUN_ANALYTICS": "0"},
+        )
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if self._process.poll() is not None:
+                log.seek(0)
+                err = log.read().decode(errors="replace")
+                last = [line for line in err.strip().splitlines() if line.strip()]
+                self._process = None
+                return f"the viewer exited at start ({last[-1].strip() if last else 'no message'})"
+            time.sleep(0.05)
+        shown = f"[{host}]" if ":" in host else host
+        self.url = f"rerun+http://{shown}:{port}/proxy"
+        self.rr.connect_grpc(self.url)
+        return None
 
     def _set_time(self, result: FrameResult) -> None:
         rr = self.rr
@@ -89,3 +196,7 @@ class RerunSink:
     def close(self) -> None:
         if hasattr(self.rr, "disconnect"):
             self.rr.disconnect()
+        if self._process is not None and self.mode == "serve":
+            self._process.terminate()  # the proxy exists for this run only; a spawned viewer stays open
+            self._process.wait(timeout=5)
+            self._process = None
