@@ -45,22 +45,26 @@ _OBJ_BITS = (1 << 24) - 1  # pybullet packs (link + 1) << 24 | object id into se
 
 
 @contextmanager
-def quiet_stdout() -> Iterator[None]:
-    """Silence C-level prints on fd 1 (pybullet's build banner, EGL's GL strings) so --json stays clean."""
+def quiet_stdout(fds: tuple[int, ...] = (1,)) -> Iterator[None]:
+    """Silence C-level prints on ``fds`` (pybullet's build banner goes to fd 2, EGL's GL strings to fd 1)
+    so --json stays clean and a scene starts without noise."""
     try:
         sys.stdout.flush()
-        saved = os.dup(1)
+        sys.stderr.flush()
+        saved = [os.dup(fd) for fd in fds]
     except (OSError, ValueError):  # no real stdout (embedded interpreters): nothing to silence
         yield
         return
     devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, 1)
+    for fd in fds:
+        os.dup2(devnull, fd)
     try:
         yield
     finally:
-        _libc_fflush()  # C stdio buffers what pybullet printf()s: drop it while fd 1 is still /dev/null
-        os.dup2(saved, 1)
-        os.close(saved)
+        _libc_fflush()  # C stdio buffers what pybullet printf()s: drop it while the fds are still /dev/null
+        for fd, old in zip(fds, saved, strict=True):
+            os.dup2(old, fd)
+            os.close(old)
         os.close(devnull)
 
 
@@ -76,7 +80,7 @@ def _libc_fflush() -> None:
 def pybullet() -> ModuleType:
     """Import pybullet lazily (optional dependency: the ``sim`` extra), without its stdout banner."""
     try:
-        with quiet_stdout():
+        with quiet_stdout((1, 2)):
             import pybullet as p
     except ImportError as err:  # pragma: no cover - depends on the environment
         raise ImportError(
