@@ -264,7 +264,7 @@ def point_cloud(result: FrameResult, frame_id: str, max_points: int = 20000) -> 
         cloud = cloud[keep]
     field = _t("sensor_msgs/msg/PointField")
     fields = [
-        field(name=n, offset=_CLOUD_DTYPE.fields[n][1], datatype=dt, count=1)
+        field(name=n, offset=int(_CLOUD_DTYPE.fields[n][1]), datatype=dt, count=1)  # type: ignore[index]
         for n, dt in (("x", 7), ("y", 7), ("z", 7), ("rgb", 6), ("id", 6))
     ]
     return _t(CLOUD)(
