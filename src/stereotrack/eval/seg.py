@@ -396,7 +396,11 @@ def format_seg_table(result: dict[str, Any]) -> str:
             f"predicted frames without ground truth (not scored): {_compact(skipped['missing_in_gt'])}"
         )
     if result.get("extra_pred_ids"):
-        notes.append(f"predicted ids absent from the ground truth: {result['extra_pred_ids']}")
+        notes.append(f"predicted ids matched to no GT object (false positives): {result['extra_pred_ids']}")
+    moved = {p: g for p, g in (result.get("assignment") or {}).items() if int(p) != g}
+    if moved:
+        pairs = ", ".join(f"{p}->{g}" for p, g in moved.items())
+        notes.append(f"matched by overlap (predicted id -> GT id): {pairs}; --match id scores by id number")
     return "\n".join(lines + (["", *notes] if notes else []))
 
 
