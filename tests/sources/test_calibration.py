@@ -160,11 +160,12 @@ def test_zed_conf_reads_the_chosen_resolution(tmp_path: Path) -> None:
     hd = read_zed_conf(path, "720p")
     assert hd.size == (1280, 720)
     assert hd.K1[0, 0] == 700.25 and hd.K2[1, 2] == 364.3
-    np.testing.assert_allclose(hd.T, [-0.06305, 0.00021, -0.00035])
+    # Stereolabs rectifies with T = (Baseline, TY, TZ): the right camera on the right is -(Baseline, TY, TZ)
+    np.testing.assert_allclose(hd.T, [-0.06305, -0.00021, 0.00035])
     np.testing.assert_allclose(cv2.Rodrigues(hd.R)[0].ravel(), [-0.0012, 0.0021, 0.0004], atol=1e-12)
     two_k = load_calibration(path, image_size=(2208, 1242))
     assert two_k.K1[0, 0] == 1400.5 and two_k.size == (2208, 1242)
-    with pytest.raises(ValueError, match=r"resolutions \['2K', 'HD'\]"):
+    with pytest.raises(ValueError, match=r"this file has 2K 2208x1242, HD 1280x720"):
         read_zed_conf(path, "VGA")
     cam = hd.rectify().camera
     assert cam.baseline_m == pytest.approx(np.linalg.norm(hd.T), rel=1e-9)
