@@ -15,20 +15,16 @@ sibling ``camera_info``; ``depth=`` empty turns depth off).
 
 from __future__ import annotations
 
-import collections
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import cv2
-import numpy as np
-
-from stereotrack.camera import StereoCamera
 from stereotrack.frame import StereoFrame
 from stereotrack.registry import register, require_extra
 from stereotrack.sinks import ros_msgs
+from stereotrack.sources.stereo_sync import FrameBuilder, StereoSync
 
 IMAGE_TYPES = (ros_msgs.IMAGE, ros_msgs.COMPRESSED)
 ROLES = ("left", "right", "left_info", "right_info", "depth")
@@ -158,54 +154,6 @@ def detect_topics(available: dict[str, str], given: dict[str, str], where: str) 
     return roles
 
 
-def _is_rectified(info: dict[str, Any]) -> bool:
-    return bool(np.allclose(info["D"], 0) and np.allclose(info["R"], np.eye(3), atol=1e-9))
-
-
-def camera_from_infos(left: dict[str, Any], right: dict[str, Any], where: str) -> StereoCamera:
-    """The rectified camera from the two projection matrices (P[0,3] of the right = -fx * baseline)."""
-    Pl, Pr = left["P"], right["P"]
-    if left["size"] != right["size"]:
-        raise ValueError(
-            f"{where}: left camera_info is {left['size']}, right is {right['size']}; they must match"
-        )
-    if Pl[0, 0] <= 0:
-        raise ValueError(f"{where}: left camera_info has no projection matrix P (P[0,0] = {Pl[0, 0]})")
-    baseline = -float(Pr[0, 3]) / float(Pr[0, 0])
-    if not baseline > 0:
-        raise ValueError(
-            f"{where}: right camera_info P[0,3] = {Pr[0, 3]} carries no positive baseline (expected -fx * baseline); "
-            "is it the right camera of the pair?"
-        )
-    w, h = left["size"]
-    return StereoCamera(
-        fx=float(Pl[0, 0]),
-        fy=float(Pl[1, 1]),
-        cx=float(Pl[0, 2]),
-        cy=float(Pl[1, 2]),
-        baseline_m=baseline,
-        width=w,
-        height=h,
-        doffs=float(Pr[0, 2] - Pl[0, 2]),
-    )
-
-
-def rectify_maps(left: dict[str, Any], right: dict[str, Any]) -> tuple[np.ndarray, ...]:
-    """Remap tables from the infos' own K, D, R, P (what ROS image_proc does), raw pixel -> rectified."""
-    maps: list[np.ndarray] = []
-    for info in (left, right):
-        if info["model"] == "equidistant":
-            mx, my = cv2.fisheye.initUndistortRectifyMap(
-                info["K"], info["D"][:4], info["R"], info["P"][:, :3], info["size"], cv2.CV_32FC1
-            )
-        else:
-            mx, my = cv2.initUndistortRectifyMap(
-                info["K"], info["D"], info["R"], info["P"][:, :3], info["size"], cv2.CV_32FC1
-            )
-        maps += [mx, my]
-    return tuple(maps)
-
-
 def _is_librealsense(topics: dict[str, str]) -> bool:
     return any(t.startswith("/device_0/") for t in topics)
 
@@ -236,17 +184,12 @@ class BagSource:
             self._reader.close()
             err.available = self.available
             raise
-        rectify = (
-            config.rectify
-            if config.rectify is not None
-            else not (_is_rectified(left_info) and _is_rectified(right_info))
+        self._build = FrameBuilder.from_infos(
+            left_info, right_info, config.rectify, self.roles, str(self.path)
         )
-        self.rectified_input = not rectify
-        self.camera = camera_from_infos(left_info, right_info, str(self.path))
-        self._maps = rectify_maps(left_info, right_info) if rectify else None
-        self.dropped = 0
-        """Left, right or depth images without a partner within the tolerance."""
-        self.dropped_by_role: dict[str, int] = {"left": 0, "right": 0, "depth": 0}
+        self.camera = self._build.camera
+        self.rectified_input = self._build.maps is None
+        self._sync = StereoSync(config.tolerance_s, has_depth="depth" in self.roles)
 
     def _connections(self, *roles: str) -> list[Any]:
         topics = {self.roles[r] for r in roles if r in self.roles}
@@ -273,81 +216,26 @@ class BagSource:
             msg = self._reader.deserialize(raw, conn.msgtype)
             yield by_topic[conn.topic], ros_msgs.stamp_of(msg.header), msg
 
-    def _pairs(self) -> Iterator[tuple[float, Any, Any, Any | None]]:
-        """(stamp, left, right, depth or None) in stamp order; drops counted per role."""
-        tol = self.config.tolerance_s
-        q: dict[str, collections.deque[tuple[float, Any]]] = {
-            r: collections.deque() for r in ("left", "right", "depth")
-        }
-        ready: collections.deque[tuple[float, Any, Any]] = collections.deque()
-        has_depth = "depth" in self.roles
-        depth_seen = -np.inf
-
-        def drop(role: str) -> None:
-            q[role].popleft()
-            self.dropped += 1
-            self.dropped_by_role[role] += 1
-
-        def match_lr() -> None:
-            L, R = q["left"], q["right"]
-            while L and R:
-                dt = L[0][0] - R[0][0]
-                if abs(dt) <= tol:
-                    (ts, lm), (_, rm) = L.popleft(), R.popleft()
-                    ready.append((ts, lm, rm))
-                else:
-                    drop("left" if dt < 0 else "right")  # per-topic stamps rise: the older one has no partner
-
-        def flush(final: bool) -> Iterator[tuple[float, Any, Any, Any | None]]:
-            while ready and (final or not has_depth or depth_seen > ready[0][0] + tol):
-                ts, lm, rm = ready.popleft()
-                D = q["depth"]
-                while D and D[0][0] < ts - tol:
-                    drop("depth")
-                dm = None
-                if D and abs(D[0][0] - ts) <= tol:
-                    dm = D.popleft()[1]
-                yield ts, lm, rm, dm
-
-        for role, ts, msg in self._messages():
-            q[role].append((ts, msg))
-            if role == "depth":
-                depth_seen = max(depth_seen, ts)
-            else:
-                match_lr()
-            yield from flush(final=False)
-        yield from flush(final=True)
-        for role in ("left", "right", "depth"):
-            while q[role]:
-                drop(role)
-
-    def _to_frame(self, index: int, ts: float, lm: Any, rm: Any, dm: Any | None) -> StereoFrame:
-        left, right = ros_msgs.image_to_rgb(lm), ros_msgs.image_to_rgb(rm)
-        size = (self.camera.height, self.camera.width)
-        for role, img in (("left", left), ("right", right)):
-            if img.shape[:2] != size:
-                raise ValueError(
-                    f"{self.path}: {self.roles[role]} image is {img.shape[1]}x{img.shape[0]}, its camera_info says "
-                    f"{self.camera.width}x{self.camera.height}"
-                )
-        if self._maps is not None:
-            lx, ly, rx, ry = self._maps
-            left = cv2.remap(left, lx, ly, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-            right = cv2.remap(right, rx, ry, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-        depth = None
-        if dm is not None:
-            depth = ros_msgs.depth_to_metres(dm)
-            if depth.shape != size:
-                raise ValueError(
-                    f"{self.path}: depth {self.roles['depth']} is {depth.shape[1]}x{depth.shape[0]}, the left image "
-                    f"{self.camera.width}x{self.camera.height}; record depth registered to the left camera or pass "
-                    "--topics depth= to ignore it"
-                )
-        return StereoFrame(left, right, self.camera, index=index, timestamp=ts, depth=depth)
-
     def __iter__(self) -> Iterator[StereoFrame]:
-        for i, (ts, lm, rm, dm) in enumerate(self._pairs()):
-            yield self._to_frame(i, ts, lm, rm, dm)
+        sync = StereoSync(self.config.tolerance_s, has_depth="depth" in self.roles)
+        self._sync = sync
+        index = 0
+        for role, ts, msg in self._messages():
+            for pair in sync.push(role, ts, msg):
+                yield self._build(index, pair)
+                index += 1
+        for pair in sync.finish():
+            yield self._build(index, pair)
+            index += 1
+
+    @property
+    def dropped(self) -> int:
+        """Left, right or depth images without a partner within the tolerance (so far)."""
+        return self._sync.dropped_total
+
+    @property
+    def dropped_by_role(self) -> dict[str, int]:
+        return dict(self._sync.dropped)
 
     def close(self) -> None:
         self._reader.close()
