@@ -233,7 +233,7 @@ def detections_3d(result: FrameResult, frame_id: str) -> Any:
 
 
 def _colour(obj_id: int) -> tuple[int, int, int]:
-    from stereotrack.sinks.video import colour_of
+    from stereotrack.sinks.overlay import colour_of
 
     r, g, b = colour_of(obj_id)
     return int(r), int(g), int(b)
