@@ -94,7 +94,7 @@ def parse_topics(spec: str | dict[str, str] | None) -> dict[str, str]:
     return items
 
 
-def _info_of(image_topic: str) -> str:
+def info_topic_of(image_topic: str) -> str:
     """The sibling camera_info of an image topic (image_transport's ``/compressed`` stripped first)."""
     base = image_topic.removesuffix("/compressed")
     return base.rsplit("/", 1)[0] + "/camera_info"
@@ -132,7 +132,7 @@ def detect_topics(available: dict[str, str], given: dict[str, str], where: str) 
                 f"{where}: the {role} image is missing ({what}; left = {roles.get('left')}). "
                 f"Topics in the bag: {listing}. {_EXPECTED}"
             )
-        info = roles.setdefault(f"{role}_info", _info_of(topic))
+        info = roles.setdefault(f"{role}_info", info_topic_of(topic))
         if available.get(info) != ros_msgs.CAMERA_INFO:
             raise BagTopicError(
                 f"{where}: no sensor_msgs/msg/CameraInfo for the {role} image ({info} "

@@ -25,8 +25,8 @@ class StereoSync:
 
     ``push`` returns the pairs that became complete. Stamps of one topic rise, so when the oldest
     left and right differ by more than the tolerance the older one can never be paired: it is dropped
-    and counted. With depth, a pair waits until a depth newer than its stamp + tolerance has arrived
-    (or ``finish``), then takes the depth closest in stamp within the tolerance.
+    and counted. With depth, a pair takes the first depth within the tolerance of its stamp, waiting
+    for it until a depth newer than stamp + tolerance has arrived (then it goes without) or ``finish``.
     """
 
     def __init__(self, tolerance_s: float, has_depth: bool) -> None:
@@ -73,12 +73,16 @@ class StereoSync:
     def _flush(self, final: bool) -> list[Pair]:
         out: list[Pair] = []
         tol, D = self.tolerance_s, self._q["depth"]
-        while self._ready and (final or not self.has_depth or self._depth_seen > self._ready[0][0] + tol):
-            ts, lm, rm = self._ready.popleft()
+        while self._ready:
+            ts = self._ready[0][0]
             while D and D[0][0] < ts - tol:
                 self._drop("depth")
-            dm = D.popleft()[1] if D and abs(D[0][0] - ts) <= tol else None
-            out.append((ts, lm, rm, dm))
+            matched = bool(D) and abs(D[0][0] - ts) <= tol
+            # without a matching depth yet, wait until depth has moved past this stamp (or the end)
+            if self.has_depth and not (matched or final or self._depth_seen > ts + tol):
+                break
+            _, lm, rm = self._ready.popleft()
+            out.append((ts, lm, rm, D.popleft()[1] if matched else None))
         return out
 
 
