@@ -304,3 +304,7 @@ def main(args: list[str] | None = None, config: PipelineConfig | None = None) ->
         node.destroy_node()
         rclpy.shutdown()
     return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
