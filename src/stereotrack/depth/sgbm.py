@@ -103,21 +103,8 @@ class SGBMDepth:
             # unless minDisparity is 0, so search from 0 (the range check below still applies).
             span = self.min_disparity + self.num_disparities
             self.min_disparity, self.num_disparities = 0, math.ceil(span / 16) * 16
-        channels = 1  # matching on grey: colour adds cost with no gain on our scenes (see benchmarks)
-        area = channels * cfg.block_size**2
-        self._matcher = cv2.StereoSGBM_create(
-            minDisparity=self.min_disparity,
-            numDisparities=self.num_disparities,
-            blockSize=cfg.block_size,
-            P1=8 * area,
-            P2=32 * area,
-            disp12MaxDiff=cfg.disp12_max_diff,
-            preFilterCap=cfg.pre_filter_cap,
-            uniquenessRatio=cfg.uniqueness_ratio,
-            speckleWindowSize=cfg.speckle_window,
-            speckleRange=cfg.speckle_range,
-            mode=_MODES[cfg.mode],
-        )
+        # Matching on grey: colour adds cost with no gain on our scenes (see benchmarks).
+        self._matcher = self.matcher(self.min_disparity, self.num_disparities)
         self._wls = None
         if cfg.post_filter == "wls":
             self._right_matcher = cv2.ximgproc.createRightMatcher(self._matcher)
@@ -136,14 +123,47 @@ class SGBMDepth:
             return np.ascontiguousarray(img, dtype=np.uint8)
         return cv2.cvtColor(np.ascontiguousarray(img, dtype=np.uint8), cv2.COLOR_RGB2GRAY)
 
-    def disparity(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
-        """(H, W) float32 disparity in px, NaN where invalid or outside the working range."""
+    def grey_pair(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        """Grey left/right as the matcher sees them (mirror-padded on the left) and the pad width."""
         gl, gr = self._grey(left, "left"), self._grey(right, "right")
         pad = self.min_disparity + self.num_disparities if self.config.pad_left else 0
         if pad:
             # Mirrored padding: replicated or black columns attract false matches (13-21 % bad vs 2 %).
             gl = cv2.copyMakeBorder(gl, 0, 0, pad, 0, cv2.BORDER_REFLECT_101)
             gr = cv2.copyMakeBorder(gr, 0, 0, pad, 0, cv2.BORDER_REFLECT_101)
+        return gl, gr, pad
+
+    def matcher(self, min_disparity: int, num_disparities: int) -> cv2.StereoSGBM:
+        """An SGBM matcher with this instance's settings and another disparity search range."""
+        cfg = self.config
+        area = cfg.block_size**2  # grey matching: one channel
+        return cv2.StereoSGBM_create(
+            minDisparity=min_disparity,
+            numDisparities=num_disparities,
+            blockSize=cfg.block_size,
+            P1=8 * area,
+            P2=32 * area,
+            disp12MaxDiff=cfg.disp12_max_diff,
+            preFilterCap=cfg.pre_filter_cap,
+            uniquenessRatio=cfg.uniqueness_ratio,
+            speckleWindowSize=cfg.speckle_window,
+            speckleRange=cfg.speckle_range,
+            mode=_MODES[cfg.mode],
+        )
+
+    def finish(self, disp: np.ndarray, x0: int = 0) -> np.ndarray:
+        """NaN out (in place) disparities outside the working range or matching left of the right
+        image; ``disp`` holds columns ``x0..`` of the left image."""
+        d_lo = self.camera.focal_baseline / self.config.z_max_m - self.camera.doffs
+        d_hi = self.camera.focal_baseline / self.config.z_min_m - self.camera.doffs
+        cols = np.arange(x0, x0 + disp.shape[1], dtype=np.float32)[None, :]
+        with np.errstate(invalid="ignore"):
+            disp[(disp < d_lo) | (disp > d_hi) | (cols - disp < 0)] = np.nan
+        return disp
+
+    def disparity(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        """(H, W) float32 disparity in px, NaN where invalid or outside the working range."""
+        gl, gr, pad = self.grey_pair(left, right)
         raw = self._matcher.compute(gl, gr)  # int16, 16 x disparity; minDisparity-1 marks invalid
         invalid = raw < self.min_disparity * 16
         if self._wls is not None:
@@ -155,13 +175,8 @@ class SGBMDepth:
             raw = filtered
         raw, invalid = raw[:, pad:], invalid[:, pad:]
         disp = raw.astype(np.float32) / 16.0
-        d_lo = self.camera.focal_baseline / self.config.z_max_m - self.camera.doffs
-        d_hi = self.camera.focal_baseline / self.config.z_min_m - self.camera.doffs
-        outside = (
-            np.arange(disp.shape[1], dtype=np.float32)[None, :] - disp < 0
-        )  # match left of the right image
-        disp[invalid | (disp < d_lo) | (disp > d_hi) | outside] = np.nan
-        return disp
+        disp[invalid] = np.nan
+        return self.finish(disp)
 
     def depth(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
         """(H, W) float32 metric depth of the left camera, NaN where unknown."""

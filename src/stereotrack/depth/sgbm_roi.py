@@ -1,0 +1,453 @@
+"""Object-focused stereo: SGBM only where tracked objects will be, over a narrow disparity band.
+
+Full-frame SGBM spends almost all its time on pixels nobody asked about and on disparities no object
+has. This backend computes, for each tracked object, the box its last mask moves to (constant
+velocity and scale from the last two frames, plus a margin) and searches only a band around the
+disparities that box held last frame. Each box is matched with SGBM's context: ``context_px`` rows and
+columns of real image around it (SGBM's paths, its block and speckle filter read beyond the pixel),
+the right image shifted by the band's low end (so minDisparity is 0 and numDisparities a multiple of
+16 covers only the band) and ``numDisparities`` extra columns on the left (the matcher leaves its
+leftmost numDisparities columns empty), all cut from the same mirror-padded images full-frame SGBM
+uses. Pixels whose match sits on the band's edge may truly lie outside it: they are dropped, and an
+object whose predicted mask has many of them is matched again with the band widened.
+
+Depth inside the masks then matches full-frame SGBM's within a tolerance, not bit for bit: SGBM's
+path costs carry information along whole scanlines and columns, so cropping changes some pixels
+however much context is kept (apple scene, 720p: 24 px context 89 % of mask pixels bit-equal, 99.5 %
+within 1 px, median |dz| 0; 400 px 99 % bit-equal). tests/depth/test_sgbm_roi.py pins the tolerance
+against full-frame ``SGBMDepth``: >= 99 % of mask pixels within 1 px where both are valid, the valid
+sets differ on <= 4 % of them, median |dz| inside the masks <= 0.5 mm. A full-frame pass runs on the first frame, when the set
+of objects changes or one is lost, and every ``full_every`` frames. Depth outside the computed boxes
+is NaN and :attr:`SGBMRoiDepth.computed` says which pixels were computed.
+
+The pipeline tells it where objects are with :meth:`SGBMRoiDepth.observe` after each frame and may
+call :meth:`SGBMRoiDepth.complete` after tracking so that every pixel of the final masks has depth.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from stereotrack.camera import StereoCamera
+from stereotrack.depth.sgbm import SGBMConfig, SGBMDepth
+from stereotrack.frame import FrameResult, StereoFrame
+from stereotrack.registry import register
+
+
+@dataclass(frozen=True)
+class SGBMRoiConfig:
+    """Where and how widely to search; the matcher's own settings are ``SGBMConfig``'s."""
+
+    margin_frac: float = 0.3
+    """Margin added around each predicted box, as a fraction of the box's size (prediction error)."""
+    margin_px: int = 12
+    """Margin added around each predicted box, px (small objects, sub-pixel flow error)."""
+    context_px: int = 24
+    """Image matched around each box and then discarded: SGBM's paths, block and speckle filter read
+    beyond a pixel (apple, 720p: 24 px 89 % bit-equal mask pixels, 99.5 % within 1 px; 128 px 93 %)."""
+    band_margin_px: float = 4.0
+    """Disparity margin (px) added on both sides of the band the box held last frame."""
+    band_percentile: float = 1.0
+    """The band spans these percentiles (p, 100 - p) of the box's last valid disparities (outliers)."""
+    clip_fraction: float = 0.03
+    """Widen and retry when more than this fraction of an object's predicted mask matched on the
+    band's edge (the object moved in depth faster than predicted) ..."""
+    valid_drop: float = 0.25
+    """... or when its valid fraction fell this much below last frame's (no match inside the band)."""
+    retries: int = 2
+    """Band widenings (each doubles the clipped side) before falling back to the full range."""
+    full_every: int = 30
+    """Full-frame pass every N frames (scene statistics: the tracker's support plane); 0 = never."""
+    full_while_lost: bool = True
+    """Full-frame pass while any object is lost (re-identification searches the whole frame)."""
+    max_area_fraction: float = 0.5
+    """When the boxes cover more than this fraction of the frame, one full-frame pass is cheaper."""
+
+
+@dataclass
+class _Object:
+    """What the last frames said about one object."""
+
+    box: tuple[float, float, float, float]
+    """Last mask's box (x0, y0, x1, y1), exclusive end, full-resolution px."""
+    previous_box: tuple[float, float, float, float] | None
+    """The box one frame earlier (velocity and scale), None for a new object."""
+    band: tuple[float, float] | None
+    """(low, high) disparities the object's box held, None when unknown."""
+    d_change: float = 0.0
+    """Last frame-to-frame change of the object's median disparity, px."""
+    median_d: float = float("nan")
+    """Median disparity inside the last mask."""
+    valid: float = 0.0
+    """Fraction of the last mask with valid disparity (a drop means the band missed the object)."""
+
+
+@dataclass(frozen=True)
+class Region:
+    """One box to match: pixels ``[y0:y1, x0:x1]``, disparities ``low .. low + count - 1``."""
+
+    x0: int
+    y0: int
+    x1: int
+    y1: int
+    low: int
+    """Smallest disparity searched (px)."""
+    count: int
+    """Disparities searched, a multiple of 16."""
+    obj_ids: tuple[int, ...] = ()
+    """Objects inside (the clipping check reads their predicted masks)."""
+
+    @property
+    def area(self) -> int:
+        return (self.x1 - self.x0) * (self.y1 - self.y0)
+
+
+@dataclass
+class RoiStats:
+    """What the last :meth:`SGBMRoiDepth.estimate` did (benchmarks and tests read it)."""
+
+    full: bool = False
+    """A full-frame pass ran."""
+    reason: str = ""
+    """Why a full pass ran: first, objects, lost, periodic, area, none."""
+    regions: list[Region] = field(default_factory=list)
+    """Boxes matched (after merging and widening)."""
+    retries: int = 0
+    """Band widenings this frame."""
+    computed_fraction: float = 0.0
+    """Fraction of the frame's pixels matched."""
+
+
+class SGBMRoiDepth:
+    """Object-focused SGBM for one camera (see the module docstring); reuse the instance.
+
+    ``estimate(frame)`` returns (H, W) float32 depth, NaN outside the computed boxes; ``computed``
+    is the (H, W) bool map of matched pixels of that frame and ``stats`` what was done.
+    """
+
+    def __init__(
+        self,
+        camera: StereoCamera,
+        z_min_m: float = 0.15,
+        z_max_m: float = 2.0,
+        config: SGBMRoiConfig | None = None,
+        sgbm: SGBMConfig | None = None,
+        **overrides: object,
+    ) -> None:
+        self.config = config or SGBMRoiConfig()
+        if self.config.context_px < 0 or self.config.margin_px < 0 or self.config.full_every < 0:
+            raise ValueError("SGBMRoiConfig: context_px, margin_px and full_every must be >= 0")
+        self.full = SGBMDepth(camera, z_min_m=z_min_m, z_max_m=z_max_m, config=sgbm, **overrides)
+        if self.full.config.post_filter != "none":
+            raise ValueError(
+                "sgbm-roi matches boxes, which the WLS post-filter cannot: use post_filter='none' "
+                "or --depth sgbm"
+            )
+        self.camera = camera
+        self._matchers: dict[int, cv2.StereoSGBM] = {}
+        self._objects: dict[int, _Object] = {}
+        self._masks: dict[int, np.ndarray] = {}
+        self._force_full: str | None = "first"
+        self._seen_ids: set[int] | None = None
+        self._since_full = 0
+        self._last_disp: np.ndarray | None = None
+        self.computed = np.zeros((camera.height, camera.width), bool)
+        self._last_regions: list[Region] = []
+        self.stats = RoiStats()
+
+    # ---- what the pipeline tells it -------------------------------------------------------------
+    def request_full(self, reason: str = "requested") -> None:
+        """Make the next ``estimate`` a full-frame pass (objects were prompted, the scene changed)."""
+        self._force_full = self._force_full or reason
+
+    def reset(self) -> None:
+        self._objects.clear()
+        self._masks.clear()
+        self._seen_ids = None
+        self._force_full = "first"
+
+    def observe(self, result: FrameResult) -> None:
+        """Learn where each object is from a frame's result (masks at full resolution)."""
+        masks = result.masks if result.masks is not None else np.zeros((0, 1, 1), bool)
+        present = result.present if result.present is not None else masks.any(axis=(1, 2))
+        ids = [int(i) for i in result.ids]
+        if self._seen_ids is not None and set(ids) != self._seen_ids:
+            self.request_full("objects")
+        self._seen_ids = set(ids)
+        if self.config.full_while_lost and not all(bool(p) for p in present):
+            self.request_full("lost")
+        disp = self._last_disp
+        new: dict[int, _Object] = {}
+        self._masks = {}
+        for obj_id, m, p in zip(ids, masks, present, strict=True):
+            if not p or not m.any():
+                continue
+            ys, xs = np.nonzero(m.any(axis=1))[0], np.nonzero(m.any(axis=0))[0]
+            box = (float(xs[0]), float(ys[0]), float(xs[-1] + 1), float(ys[-1] + 1))
+            old = self._objects.get(obj_id)
+            band, median_d, d_change, valid = None, float("nan"), 0.0, 0.0
+            if disp is not None:
+                x0, y0, x1, y1 = (int(v) for v in box)
+                crop = disp[y0:y1, x0:x1]
+                vals = crop[np.isfinite(crop)]
+                inside = disp[m]
+                valid = float(np.isfinite(inside).mean())
+                inside = inside[np.isfinite(inside)]
+                if len(vals) >= 20:
+                    q = self.config.band_percentile
+                    band = (float(np.percentile(vals, q)), float(np.percentile(vals, 100 - q)))
+                if len(inside) >= 20:
+                    median_d = float(np.median(inside))
+                if old is not None and math.isfinite(old.median_d) and math.isfinite(median_d):
+                    d_change = median_d - old.median_d
+            if band is None and old is not None:
+                band = old.band
+            new[obj_id] = _Object(box, old.box if old else None, band, d_change, median_d, valid)
+            self._masks[obj_id] = m
+        self._objects = new
+
+    # ---- prediction ---------------------------------------------------------------------------
+    def _predict(self, obj: _Object) -> tuple[tuple[float, float, float, float], tuple[float, float]]:
+        """Predicted box (constant velocity and scale, plus margins) and disparity band."""
+        x0, y0, x1, y1 = obj.box
+        cx, cy, w, h = (x0 + x1) / 2, (y0 + y1) / 2, x1 - x0, y1 - y0
+        vx = vy = 0.0
+        scale = 1.0
+        if obj.previous_box is not None:
+            px0, py0, px1, py1 = obj.previous_box
+            vx, vy = cx - (px0 + px1) / 2, cy - (py0 + py1) / 2
+            scale = float(np.clip(math.sqrt(max(w * h, 1.0) / max((px1 - px0) * (py1 - py0), 1.0)), 0.5, 2.5))
+        cfg = self.config
+        pw, ph = w * max(scale, 1.0), h * max(scale, 1.0)
+        mx = cfg.margin_frac * pw + cfg.margin_px + 0.5 * abs(vx)
+        my = cfg.margin_frac * ph + cfg.margin_px + 0.5 * abs(vy)
+        # The predicted box always includes the last one: a wrong velocity must not lose the object.
+        box = (
+            min(x0, cx + vx - pw / 2) - mx,
+            min(y0, cy + vy - ph / 2) - my,
+            max(x1, cx + vx + pw / 2) + mx,
+            max(y1, cy + vy + ph / 2) + my,
+        )
+        lo, hi = obj.band if obj.band is not None else (self.full.min_disparity, self._d_max())
+        dc = obj.d_change
+        lo = min(lo, lo + dc) - cfg.band_margin_px - 0.5 * abs(dc)
+        hi = max(hi, hi + dc) + cfg.band_margin_px + 0.5 * abs(dc)
+        return box, (lo, hi)
+
+    def _d_max(self) -> int:
+        return self.full.min_disparity + self.full.num_disparities - 1
+
+    def _region(self, box: tuple[float, ...], band: tuple[float, float], ids: tuple[int, ...]) -> Region:
+        W, H = self.camera.width, self.camera.height
+        x0, y0 = max(0, math.floor(box[0])), max(0, math.floor(box[1]))
+        x1, y1 = min(W, math.ceil(box[2])), min(H, math.ceil(box[3]))
+        lo = max(self.full.min_disparity, math.floor(band[0]))
+        hi = min(self._d_max(), math.ceil(band[1]))
+        count = max(16, math.ceil((hi - lo + 1) / 16) * 16)
+        lo = max(0, min(lo, self._d_max() + 1 - count))
+        return Region(x0, y0, x1, y1, lo, count, ids)
+
+    @staticmethod
+    def _merge(regions: list[Region], gap: int) -> list[Region]:
+        """Union boxes that overlap (or nearly: shared context) into one with the union band."""
+        out = list(regions)
+        merged = True
+        while merged:
+            merged = False
+            for i in range(len(out)):
+                for j in range(i + 1, len(out)):
+                    a, b = out[i], out[j]
+                    if a.x0 - gap < b.x1 and b.x0 - gap < a.x1 and a.y0 - gap < b.y1 and b.y0 - gap < a.y1:
+                        lo = min(a.low, b.low)
+                        hi = max(a.low + a.count, b.low + b.count)
+                        out[i] = Region(
+                            min(a.x0, b.x0),
+                            min(a.y0, b.y0),
+                            max(a.x1, b.x1),
+                            max(a.y1, b.y1),
+                            lo,
+                            math.ceil((hi - lo) / 16) * 16,
+                            a.obj_ids + b.obj_ids,
+                        )
+                        del out[j]
+                        merged = True
+                        break
+                if merged:
+                    break
+        return out
+
+    # ---- matching -----------------------------------------------------------------------------
+    def _matcher(self, count: int) -> cv2.StereoSGBM:
+        if count not in self._matchers:
+            self._matchers[count] = self.full.matcher(0, count)
+        return self._matchers[count]
+
+    def match_region(
+        self, gl: np.ndarray, gr: np.ndarray, pad: int, region: Region
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Disparity of one region from the padded grey pair: (h, w) float32, NaN where invalid or on
+        the band's edge (the true match may lie outside the band), and the (h, w) bool maps of
+        matches on the band's low and high edge."""
+        H, Wp = gl.shape
+        ctx, n, lo = self.config.context_px, region.count, region.low
+        ya, yb = max(0, region.y0 - ctx), min(H, region.y1 + ctx)
+        # Left crop: context plus n columns the matcher leaves empty; right crop shifted by `lo` so
+        # the band becomes 0..n-1 (padded column c of the right image pairs with left column c + lo).
+        xa = max(0, region.x0 + pad - ctx - n, lo)
+        xb = min(Wp, region.x1 + pad + ctx)
+        left = np.ascontiguousarray(gl[ya:yb, xa:xb])
+        right = np.ascontiguousarray(gr[ya:yb, xa - lo : xb - lo])
+        raw = self._matcher(n).compute(left, right)
+        raw = raw[region.y0 - ya : region.y1 - ya, region.x0 + pad - xa : region.x1 + pad - xa]
+        rel = raw.astype(np.float32) / 16.0  # 0..n-1 in band coordinates; -1 marks invalid
+        low_edge = (rel >= 0) & (rel < 1.0)
+        high_edge = rel > n - 2
+        disp = rel + np.float32(lo)
+        disp[(rel < 0) | low_edge | high_edge] = np.nan
+        return disp, low_edge, high_edge
+
+    def _full_reason(self) -> str | None:
+        cfg = self.config
+        if self._force_full:
+            return self._force_full
+        if not self._objects:
+            return "no objects"
+        if cfg.full_every and self._since_full >= cfg.full_every:
+            return "periodic"
+        return None
+
+    def estimate(self, frame: StereoFrame) -> np.ndarray:
+        if frame.camera != self.camera:
+            raise ValueError(
+                f"frame {frame.index} camera {frame.camera.size} differs from this SGBMRoiDepth's camera "
+                f"{self.camera.size}; build one per camera"
+            )
+        H, W = self.camera.height, self.camera.width
+        reason = self._full_reason()
+        regions: list[Region] = []
+        if reason is None:
+            for obj_id, obj in self._objects.items():
+                box, band = self._predict(obj)
+                regions.append(self._region(box, band, (obj_id,)))
+            regions = self._merge(regions, 2 * self.config.context_px)
+            if sum(r.area for r in regions) > self.config.max_area_fraction * W * H:
+                reason = "area"
+        if reason is not None:
+            disp = self.full.disparity(frame.left, frame.right)
+            self.computed = np.ones((H, W), bool)
+            self.stats = RoiStats(full=True, reason=reason, computed_fraction=1.0)
+            self._force_full, self._since_full = None, 0
+        else:
+            disp, retries = self._match_regions(frame, regions)
+            self._since_full += 1
+            self.stats = RoiStats(
+                full=False,
+                reason="none",
+                regions=self._last_regions,
+                retries=retries,
+                computed_fraction=float(self.computed.mean()),
+            )
+        self._last_disp = disp
+        return self.camera.depth_from_disparity(disp)
+
+    def _match_regions(self, frame: StereoFrame, regions: list[Region]) -> tuple[np.ndarray, int]:
+        H, W = self.camera.height, self.camera.width
+        gl, gr, pad = self.full.grey_pair(frame.left, frame.right)
+        disp = np.full((H, W), np.nan, np.float32)
+        computed = np.zeros((H, W), bool)
+        retries = 0
+        done: list[Region] = []
+        for region in regions:
+            for attempt in range(self.config.retries + 2):
+                d, low_edge, high_edge = self.match_region(gl, gr, pad, region)
+                side = self._clipped_side(region, d, low_edge, high_edge)
+                if side == 0 or region.count >= self.full.num_disparities:
+                    break
+                retries += 1
+                region = self._widen(region, side, full=attempt >= self.config.retries)
+            sl = np.s_[region.y0 : region.y1, region.x0 : region.x1]
+            disp[sl] = self.full.finish(d, region.x0)
+            computed[sl] = True
+            done.append(region)
+        self.computed = computed
+        self._last_regions = done
+        return disp, retries
+
+    def _clipped_side(
+        self, region: Region, disp: np.ndarray, low_edge: np.ndarray, high_edge: np.ndarray
+    ) -> int:
+        """-1 / +1 when the objects' predicted masks matched on the band's low / high edge, 2 when
+        they lost their matches (widen both sides), else 0."""
+        pred = np.zeros(low_edge.shape, bool)
+        valid_before = 0.0
+        for obj_id in region.obj_ids:
+            m = self._masks.get(obj_id)
+            if m is not None:
+                pred |= m[region.y0 : region.y1, region.x0 : region.x1]
+                valid_before = max(valid_before, self._objects[obj_id].valid)
+        n = int(pred.sum())
+        if n == 0:
+            return 0
+        lim = self.config.clip_fraction * n
+        n_low, n_high = int((low_edge & pred).sum()), int((high_edge & pred).sum())
+        if n_low > lim and n_low >= n_high:
+            return -1
+        if n_high > lim:
+            return 1
+        if np.isfinite(disp[pred]).mean() < valid_before - self.config.valid_drop:
+            return 2
+        return 0
+
+    def _widen(self, region: Region, side: int, full: bool) -> Region:
+        lo, n = region.low, region.count
+        if full:
+            lo, n = self.full.min_disparity, self.full.num_disparities
+        else:
+            if side in (-1, 2):
+                lo = max(self.full.min_disparity, lo - n)
+            if side in (1, 2):
+                n = 2 * n
+            n = n + (region.low - lo)
+        n = min(n, self._d_max() + 1 - lo)
+        n = max(16, math.ceil(n / 16) * 16)
+        lo = max(0, min(lo, self._d_max() + 1 - n))
+        return Region(region.x0, region.y0, region.x1, region.y1, lo, n, region.obj_ids)
+
+    # ---- after tracking -------------------------------------------------------------------------
+    def complete(self, frame: StereoFrame, depth: np.ndarray, masks: np.ndarray) -> np.ndarray:
+        """Match the parts of ``masks`` that this frame's boxes missed (a mask that outgrew its
+        prediction) at the full disparity range; returns ``depth`` filled in place."""
+        if not len(masks):
+            return depth
+        missing = np.any(masks, axis=0) & ~self.computed
+        if not missing.any():
+            return depth
+        gl, gr, pad = self.full.grey_pair(frame.left, frame.right)
+        for m in masks:
+            miss = m & ~self.computed
+            if not miss.any():
+                continue
+            ys, xs = np.nonzero(miss.any(axis=1))[0], np.nonzero(miss.any(axis=0))[0]
+            x, y, x1, y1 = int(xs[0]), int(ys[0]), int(xs[-1]) + 1, int(ys[-1]) + 1
+            region = Region(x, y, x1, y1, self.full.min_disparity, self.full.num_disparities)
+            d = self.full.finish(self.match_region(gl, gr, pad, region)[0], x)
+            sl = np.s_[y:y1, x:x1]
+            fill = ~self.computed[sl]
+            depth[sl][fill] = self.camera.depth_from_disparity(d)[fill]
+            if self._last_disp is not None:
+                self._last_disp[sl][fill] = d[fill]
+            self.computed[sl] = True
+        return depth
+
+
+register(
+    "depth",
+    "sgbm-roi",
+    SGBMRoiDepth,
+    help="SGBM only in tracked objects' predicted boxes over a narrow disparity band (CPU real time)",
+    config=SGBMRoiConfig,
+)

@@ -1,0 +1,168 @@
+"""Object-focused SGBM against full-frame SGBMDepth: same depth inside the masks, far fewer pixels."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stereotrack import StereoCamera, StereoFrame
+from stereotrack.depth import SGBMConfig, SGBMDepth
+from stereotrack.depth.sgbm_roi import SGBMRoiConfig, SGBMRoiDepth
+from stereotrack.frame import FrameResult
+from stereotrack.registry import create, names
+
+
+def _result(index: int, ids: list[int], masks: np.ndarray, present: list[bool] | None = None) -> FrameResult:
+    pres = np.asarray(present if present is not None else masks.any(axis=(1, 2)), bool)
+    return FrameResult(index=index, timestamp=0.0, ids=np.asarray(ids, np.int64), masks=masks, present=pres)
+
+
+@pytest.fixture(scope="module")
+def fruit_frames() -> list[StereoFrame]:
+    from stereotrack.sources.synthetic.source import SyntheticSource
+
+    with SyntheticSource.from_spec("fruit-1", frames=12, resolution=(640, 360)) as src:
+        return [src[i] for i in (0, 1, 2, 3)]
+
+
+def _gt_masks(frame: StereoFrame) -> tuple[list[int], np.ndarray]:
+    assert frame.gt is not None and frame.gt.masks is not None
+    ids = [int(i) for i in np.unique(frame.gt.masks) if i != 0]
+    return ids, np.stack([frame.gt.masks == i for i in ids])
+
+
+def test_depth_inside_masks_matches_full_frame_sgbm(fruit_frames: list[StereoFrame]) -> None:
+    cam = fruit_frames[0].camera
+    full, roi = SGBMDepth(cam), SGBMRoiDepth(cam)
+    partial = 0
+    for k, frame in enumerate(fruit_frames):
+        z = roi.estimate(frame)
+        zf = full.estimate(frame)
+        ids, masks = _gt_masks(frame)
+        assert len(ids) >= 3
+        inside = masks.any(axis=0)
+        if k == 0:
+            assert roi.stats.full and roi.stats.reason == "first"
+            np.testing.assert_array_equal(z, zf)  # the first frame is the full-frame pass itself
+        else:
+            assert not roi.stats.full
+            partial += 1
+            assert roi.stats.computed_fraction < 0.5
+            assert roi.computed[inside].all()  # every GT mask pixel lies in a computed box
+            assert np.isnan(z[~roi.computed]).all()  # outside the boxes: NaN
+            both = np.isfinite(z) & np.isfinite(zf) & inside
+            dr, df = cam.disparity_from_depth(z), cam.disparity_from_depth(zf)
+            within_1px = np.mean(np.abs(dr[both] - df[both]) <= 1.0)
+            valid_differs = np.mean(np.isfinite(z[inside]) != np.isfinite(zf[inside]))
+            assert within_1px >= 0.99, within_1px
+            assert valid_differs <= 0.04, valid_differs
+            assert np.median(np.abs(z[both] - zf[both])) <= 0.5e-3
+            gt = frame.gt.depth  # type: ignore[union-attr]
+            err_roi = np.nanmedian(np.abs(z - gt)[inside])
+            err_full = np.nanmedian(np.abs(zf - gt)[inside])
+            assert abs(err_roi - err_full) <= 0.5e-3
+        roi.observe(_result(frame.index, ids, masks))
+    assert partial == len(fruit_frames) - 1
+
+
+def _plane_frame(cam: StereoCamera, d_obj: int, index: int, box: tuple[int, int, int, int]) -> StereoFrame:
+    """Random-textured background at disparity 12 and a fronto-parallel square at ``d_obj`` inside
+    ``box`` (left-image pixels), rendered into both views (x_right = x_left - d, the square in front)."""
+    h, w = cam.height, cam.width
+    rng = np.random.default_rng(index)
+    bg = rng.integers(0, 256, (h, w + 64), dtype=np.uint8)
+    obj = rng.integers(0, 256, (h, w + 128), dtype=np.uint8)
+    x0, y0, x1, y1 = box
+    xs = np.arange(w)
+    left = bg[:, xs].copy()
+    left[y0:y1, x0:x1] = obj[y0:y1, x0:x1]
+    right = bg[:, xs + 12].copy()  # right pixel x_r sees what the left sees at x_r + d
+    hit = (xs + d_obj >= x0) & (xs + d_obj < x1)
+    right[y0:y1, hit] = obj[y0:y1][:, xs[hit] + d_obj]
+    rgb = [np.ascontiguousarray(np.repeat(im[..., None], 3, axis=2)) for im in (left, right)]
+    return StereoFrame(rgb[0], rgb[1], cam, index=index)
+
+
+def test_band_clipping_widens_and_recovers_the_object_depth() -> None:
+    cam = StereoCamera.from_fov(320, 200, 100.0, 0.1)  # fx*B = 10 px*m: d=20 -> 0.5 m, d=60 -> 0.167 m
+    roi = SGBMRoiDepth(cam, z_min_m=0.15, z_max_m=2.0, config=SGBMRoiConfig(full_every=0))
+    box = (150, 60, 230, 140)
+    mask = np.zeros((1, cam.height, cam.width), bool)
+    mask[0, box[1] : box[3], box[0] : box[2]] = True
+    roi.estimate(_plane_frame(cam, 20, 0, box))  # full pass: learns d ~ 12..20 in the box
+    roi.observe(_result(0, [1], mask))
+    z = roi.estimate(_plane_frame(cam, 56, 1, box))  # the object jumped towards the camera
+    assert not roi.stats.full and roi.stats.retries >= 1
+    d = cam.disparity_from_depth(z)[box[1] + 8 : box[3] - 8, box[0] + 8 : box[2] - 8]
+    assert np.mean(np.abs(d - 56) <= 1.0) > 0.9
+    region = roi.stats.regions[0]
+    assert region.low <= 56 < region.low + region.count
+
+
+def test_full_passes_on_new_lost_and_periodic_frames() -> None:
+    cam = StereoCamera.from_fov(320, 200, 100.0, 0.1)
+    box = (150, 60, 230, 140)
+    mask = np.zeros((1, cam.height, cam.width), bool)
+    mask[0, box[1] : box[3], box[0] : box[2]] = True
+    roi = SGBMRoiDepth(cam, config=SGBMRoiConfig(full_every=3, max_area_fraction=1.0))
+    frames = [_plane_frame(cam, 20, i, box) for i in range(8)]
+    two = np.concatenate([mask, np.roll(mask, -100, axis=2)])
+    reasons = []
+    for i, frame in enumerate(frames):
+        roi.estimate(frame)
+        reasons.append(roi.stats.reason)
+        if i == 3:  # a second object appears
+            roi.observe(_result(i, [1, 2], two))
+        elif i == 5:  # the second one is lost
+            roi.observe(_result(i, [1, 2], two, present=[True, False]))
+        else:
+            roi.observe(_result(i, [1, 2] if i > 3 else [1], two if i > 3 else mask))
+    # 0 first; 1-3 boxes; 4 the set of objects changed (periodic would also be due); 5 boxes;
+    # 6 lost; 7 boxes.
+    assert reasons == ["first", "none", "none", "none", "objects", "none", "lost", "none"]
+
+
+def test_periodic_full_pass() -> None:
+    cam = StereoCamera.from_fov(320, 200, 100.0, 0.1)
+    box = (150, 60, 230, 140)
+    mask = np.zeros((1, cam.height, cam.width), bool)
+    mask[0, box[1] : box[3], box[0] : box[2]] = True
+    roi = SGBMRoiDepth(cam, config=SGBMRoiConfig(full_every=2))
+    reasons = []
+    for i in range(6):
+        roi.estimate(_plane_frame(cam, 20, i, box))
+        reasons.append(roi.stats.reason)
+        roi.observe(_result(i, [1], mask))
+    assert reasons == ["first", "none", "none", "periodic", "none", "none"]
+
+
+def test_complete_fills_mask_pixels_outside_the_boxes(fruit_frames: list[StereoFrame]) -> None:
+    cam = fruit_frames[0].camera
+    full, roi = SGBMDepth(cam), SGBMRoiDepth(cam)
+    ids, masks = _gt_masks(fruit_frames[0])
+    roi.estimate(fruit_frames[0])
+    roi.observe(_result(0, ids[:1], masks[:1]))  # only the first object is known to the depth stage
+    z = roi.estimate(fruit_frames[1])
+    _, masks1 = _gt_masks(fruit_frames[1])
+    assert not roi.computed[masks1[1:].any(axis=0)].all()  # the others were not predicted
+    z = roi.complete(fruit_frames[1], z, masks1)
+    inside = masks1.any(axis=0)
+    assert roi.computed[inside].all()
+    zf = full.estimate(fruit_frames[1])
+    both = np.isfinite(z) & np.isfinite(zf) & inside
+    assert both.sum() > 0.8 * inside.sum()
+    assert np.median(np.abs(z[both] - zf[both])) <= 0.5e-3
+
+
+def test_registered_and_rejects_wls() -> None:
+    assert "sgbm-roi" in names("depth")
+    cam = StereoCamera.from_fov(320, 200, 100.0, 0.1)
+    assert isinstance(create("depth", "sgbm-roi", cam), SGBMRoiDepth)
+    with pytest.raises(ValueError, match="sgbm-roi"):
+        SGBMRoiDepth(cam, sgbm=SGBMConfig(post_filter="wls"))
+
+
+def test_wrong_camera_is_one_clear_error(fruit_frames: list[StereoFrame]) -> None:
+    roi = SGBMRoiDepth(StereoCamera.from_fov(320, 200, 100.0, 0.1))
+    with pytest.raises(ValueError, match="camera"):
+        roi.estimate(fruit_frames[0])
