@@ -1,0 +1,385 @@
+"""Real time without a GPU: today's path (full-frame SGBM) against object-focused stereo (sgbm-roi).
+
+    python benchmarks/realtime_cpu.py                                  # 1280x720 + 640x360, 1 and 3 objects
+    python benchmarks/realtime_cpu.py --resolutions 640x360 --objects 1 --frames 10
+    python benchmarks/realtime_cpu.py --accuracy                       # every demo scenario, both paths
+    python benchmarks/realtime_cpu.py --json
+
+Speed table: the same in-memory frames (synth:fruit-1, 4 objects; the ``n`` largest prompted with
+their GT boxes on frame 0) go through one pipeline per variant, classical tracker, run-folder sink on
+(masks and results.jsonl written to a temporary folder). The variants are interleaved frame by frame
+(variant A's frame k, B's frame k, ...) so that load on a shared machine hits them alike. Per variant:
+FPS = timed frames / their wall time (each frame's wall time is the time ``next(pipeline)`` took:
+capture queue, depth, tracking, 3-D, sinks); per-stage ms (``FrameResult.timings_ms``); CPU cores
+busy = process CPU time / wall time over the timed frames; IoU vs GT (mean over prompted objects and
+frames); depth error = median |z - z_gt| over the pixels of the prompted objects' GT masks where both
+are known, with density = fraction of those pixels that have depth.
+
+Variants: ``sgbm`` (today: full-frame SGBM), ``sgbm-roi`` (object-focused; full pass on frame 0,
+when objects change or one is lost, every 30 frames), ``gt`` (the camera's own depth as a ZED or
+RealSense would give it; here the synthetic GT depth, so depth costs nothing).
+
+Accuracy table (``--accuracy``): every demo scenario (``stereotrack demo``'s prompting: each object
+gets its GT box when it comes into view) at 640x360, 20 frames, full-frame SGBM vs sgbm-roi: mean IoU
+(stereotrack.demo.ScenarioScore) and the median depth error inside the GT masks.
+
+Until the pipeline calls ``depth.observe(result)`` itself (#16 pipeline hook), a sink here does; the
+scene prompter is asked before depth so that a frame that brings a new object gets a full pass, as
+the pipeline hook will do.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stereotrack.camera import StereoCamera
+from stereotrack.frame import FrameResult, StereoFrame
+
+
+class MemorySource:
+    """Frames already in memory, every one delivered (a recording)."""
+
+    is_live = False
+
+    def __init__(self, frames: Sequence[StereoFrame]) -> None:
+        self.frames = list(frames)
+        self.camera: StereoCamera = self.frames[0].camera
+
+    def __iter__(self) -> Iterator[StereoFrame]:
+        return iter(self.frames)
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def close(self) -> None:
+        pass
+
+
+class ObserveSink:
+    """Hands each result back to the depth stage (where the next frame's objects will be)."""
+
+    def __init__(self, depth: Any) -> None:
+        self.depth = depth
+
+    def write(self, result: FrameResult) -> None:
+        self.depth.observe(result)
+
+    def close(self) -> None:
+        pass
+
+
+class PromptAwareDepth:
+    """Asks the scene prompter, before depth, whether this frame brings a new object (then the
+    object-focused backend runs a full pass), as the pipeline hook will."""
+
+    def __init__(self, depth: Any, prompter: Any) -> None:
+        self.depth, self.prompter = depth, prompter
+
+    def estimate(self, frame: StereoFrame) -> np.ndarray:
+        if hasattr(self.depth, "request_full") and _will_prompt(self.prompter, frame):
+            self.depth.request_full("objects")
+        return self.depth.estimate(frame)  # type: ignore[no-any-return]
+
+    def observe(self, result: FrameResult) -> None:
+        if hasattr(self.depth, "observe"):
+            self.depth.observe(result)
+
+
+def _will_prompt(prompter: Any, frame: StereoFrame) -> bool:
+    import copy
+
+    return bool(copy.deepcopy(prompter).prompts(frame, None))
+
+
+def make_depth(name: str, camera: StereoCamera) -> Any:
+    from stereotrack.depth import GroundTruthDepth, SGBMDepth
+    from stereotrack.depth.sgbm_roi import SGBMRoiDepth
+
+    return {"sgbm": SGBMDepth, "sgbm-roi": SGBMRoiDepth, "gt": GroundTruthDepth}[name](camera)
+
+
+@dataclass
+class Tally:
+    """Per-variant measurements over the timed frames."""
+
+    name: str
+    walls: list[float] = field(default_factory=list)
+    cpu: list[float] = field(default_factory=list)
+    stages: dict[str, list[float]] = field(default_factory=dict)
+    ious: list[float] = field(default_factory=list)
+    depth_err: list[np.ndarray] = field(default_factory=list)
+    depth_px: int = 0
+    depth_valid: int = 0
+    full_passes: int = 0
+
+    def add(self, result: FrameResult, wall_ms: float, cpu_ms: float, objects: Sequence[int]) -> None:
+        from stereotrack.eval.metrics import iou
+
+        self.walls.append(wall_ms)
+        self.cpu.append(cpu_ms)
+        for k, v in result.timings_ms.items():
+            self.stages.setdefault(k, []).append(v)
+        frame = result.frame
+        assert frame is not None and frame.gt is not None and frame.gt.masks is not None
+        pred = {int(i): m for i, m in zip(result.ids, result.masks, strict=True)} if len(result) else {}
+        gt_depth = frame.gt.depth
+        for obj in objects:
+            gt = frame.gt.masks == obj
+            if not gt.any() and obj not in pred:
+                continue
+            self.ious.append(iou(pred.get(obj, np.zeros_like(gt)), gt))
+            if result.depth is not None and gt_depth is not None:
+                known = gt & np.isfinite(gt_depth)
+                ok = known & np.isfinite(result.depth)
+                self.depth_px += int(known.sum())
+                self.depth_valid += int(ok.sum())
+                self.depth_err.append(np.abs(result.depth[ok] - gt_depth[ok]))
+
+    def row(self) -> dict[str, Any]:
+        wall_s = sum(self.walls) / 1e3
+        err = np.concatenate(self.depth_err) if self.depth_err else np.zeros(0)
+        return {
+            "variant": self.name,
+            "frames": len(self.walls),
+            "fps": round(len(self.walls) / wall_s, 2) if wall_s else None,
+            "frame_ms": round(float(np.mean(self.walls)), 1),
+            "cores": round(sum(self.cpu) / sum(self.walls), 2) if self.walls else None,
+            "stage_ms": {k: round(float(np.mean(v)), 1) for k, v in self.stages.items()},
+            "iou": round(float(np.mean(self.ious)), 4) if self.ious else None,
+            "depth_err_mm": round(1e3 * float(np.median(err)), 3) if len(err) else None,
+            "density": round(self.depth_valid / self.depth_px, 4) if self.depth_px else None,
+            "full_passes": self.full_passes,
+        }
+
+
+def render(scenario: str, frames: int, resolution: tuple[int, int], seed: int = 0) -> list[StereoFrame]:
+    from stereotrack.sources.synthetic.source import SyntheticSource
+
+    with SyntheticSource.from_spec(scenario, frames=frames, resolution=resolution, seed=seed) as src:
+        return [src[i] for i in range(frames)]
+
+
+def _pipeline(
+    frames: Sequence[StereoFrame],
+    depth: Any,
+    out: Path,
+    prompts: Sequence[tuple[int, tuple[float, float, float, float]]] = (),
+    prompter: Any = None,
+) -> Any:
+    from stereotrack.pipeline import Pipeline, PipelineConfig, PromptSpec
+    from stereotrack.sinks.recorder import RunRecorder
+
+    cfg = PipelineConfig(
+        source="bench:memory",
+        tracker="classical",
+        prompts=tuple(PromptSpec(obj_id=i, box=b) for i, b in prompts),
+    )
+    sinks: list[Any] = [RunRecorder(out, {"benchmark": "realtime_cpu"}, overwrite=True)]
+    if hasattr(depth, "observe"):
+        sinks.insert(0, ObserveSink(depth))
+    pipe = Pipeline(cfg, source=MemorySource(frames), depth=depth, sinks=sinks)
+    if prompter is not None:
+        pipe.prompter = prompter
+    return pipe
+
+
+def interleave(
+    pipes: dict[str, Any],
+    warmup: int,
+    on_result: Callable[[str, FrameResult, float, float], None],
+) -> None:
+    """Advance every pipeline one frame in turn until all end; time each ``next``."""
+    its = {name: iter(p) for name, p in pipes.items()}
+    k = 0
+    try:
+        while its:
+            for name in list(its):
+                t0, c0 = time.perf_counter(), time.process_time()
+                try:
+                    result = next(its[name])
+                except StopIteration:
+                    del its[name]
+                    continue
+                wall, cpu = (time.perf_counter() - t0) * 1e3, (time.process_time() - c0) * 1e3
+                if k >= warmup:
+                    on_result(name, result, wall, cpu)
+            k += 1
+    finally:
+        for p in pipes.values():
+            p.close()
+
+
+def speed_cell(
+    frames: Sequence[StereoFrame], objects: int, variants: Sequence[str], warmup: int, tmp: Path
+) -> list[dict[str, Any]]:
+    from stereotrack.eval.bench import prompt_boxes
+
+    prompts = prompt_boxes(frames[0], objects)
+    ids = [i for i, _ in prompts]
+    depths = {v: make_depth(v, frames[0].camera) for v in variants}
+    pipes = {v: _pipeline(frames, depths[v], tmp / f"{v}-{objects}", prompts) for v in variants}
+    tallies = {v: Tally(v) for v in variants}
+
+    def on_result(name: str, result: FrameResult, wall: float, cpu: float) -> None:
+        tallies[name].add(result, wall, cpu, ids)
+        stats = getattr(depths[name], "stats", None)
+        tallies[name].full_passes += int(bool(stats and stats.full))
+
+    interleave(pipes, warmup, on_result)
+    w, h = frames[0].camera.size
+    return [{"resolution": f"{w}x{h}", "objects": objects, **t.row()} for t in tallies.values()]
+
+
+def accuracy_rows(
+    scenarios: Sequence[str], frames: int, resolution: tuple[int, int], tmp: Path
+) -> list[dict]:
+    from stereotrack.demo import ScenarioScore, ScenePrompter
+
+    rows = []
+    for name in scenarios:
+        seq = render(name, frames, resolution)
+        scores: dict[str, ScenarioScore] = {}
+        pipes = {}
+        for v in ("sgbm", "sgbm-roi"):
+            prompter = ScenePrompter()
+            depth = PromptAwareDepth(make_depth(v, seq[0].camera), prompter)
+            pipes[v] = _pipeline(seq, depth, tmp / f"acc-{name}-{v}", prompter=prompter)
+            scores[v] = ScenarioScore(name, "classical")
+        interleave(pipes, 0, lambda v, r, _w, _c, s=scores: s[v].add(r))
+        for v, s in scores.items():
+            row = s.row()
+            rows.append(
+                {
+                    "scenario": name,
+                    "variant": v,
+                    "frames": row["frames"],
+                    "iou": row["iou"],
+                    "depth_err_mm": round(1e3 * float(np.median(s.depth_abs_m)), 3)
+                    if s.depth_abs_m
+                    else None,
+                }
+            )
+    return rows
+
+
+def _fmt(v: Any, digits: int = 1) -> str:
+    if v is None:
+        return "-"
+    return f"{v:.{digits}f}" if isinstance(v, float) else str(v)
+
+
+def speed_markdown(rows: Sequence[dict[str, Any]]) -> str:
+    head = (
+        "| resolution | objects | depth | FPS | frame ms | depth / track / 3d / sinks ms | cores | IoU | "
+        "depth err mm (density) | full passes |"
+    )
+    lines = [head, "|" + "|".join(["---"] * 10) + "|"]
+    for r in rows:
+        ms = r["stage_ms"]
+        stages = " / ".join(_fmt(ms.get(k), 0) for k in ("depth", "track", "3d", "sinks"))
+        err = f"{_fmt(r['depth_err_mm'], 2)} ({_fmt(r['density'], 3)})"
+        lines.append(
+            f"| {r['resolution']} | {r['objects']} | {r['variant']} | {_fmt(r['fps'])} | {_fmt(r['frame_ms'], 0)} | "
+            f"{stages} | {_fmt(r['cores'], 2)} | {_fmt(r['iou'], 3)} | {err} | {r['full_passes']}/{r['frames']} |"
+        )
+    return "\n".join(lines)
+
+
+def accuracy_markdown(rows: Sequence[dict[str, Any]]) -> str:
+    by = {(r["scenario"], r["variant"]): r for r in rows}
+    lines = [
+        "| scenario | IoU sgbm | IoU sgbm-roi | ΔIoU | depth err mm sgbm | sgbm-roi | Δ mm |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name in dict.fromkeys(r["scenario"] for r in rows):
+        a, b = by[(name, "sgbm")], by[(name, "sgbm-roi")]
+        d_iou = None if a["iou"] is None or b["iou"] is None else b["iou"] - a["iou"]
+        ea, eb = a["depth_err_mm"], b["depth_err_mm"]
+        d_err = None if ea is None or eb is None else eb - ea
+        lines.append(
+            f"| {name} | {_fmt(a['iou'], 3)} | {_fmt(b['iou'], 3)} | {_fmt(d_iou, 3)} | {_fmt(ea, 2)} | "
+            f"{_fmt(eb, 2)} | {_fmt(d_err, 2)} |"
+        )
+    return "\n".join(lines)
+
+
+def _sizes(text: str) -> list[tuple[int, int]]:
+    out = []
+    for part in text.split(","):
+        w, _, h = part.partition("x")
+        if not (w.isdigit() and h.isdigit()):
+            raise argparse.ArgumentTypeError(f"--resolutions {text!r}: expected WxH[,WxH...], e.g. 1280x720")
+        out.append((int(w), int(h)))
+    return out
+
+
+def _ints(text: str) -> list[int]:
+    try:
+        return [int(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--resolutions", type=_sizes, default=[(1280, 720), (640, 360)])
+    p.add_argument("--objects", type=_ints, default=[1, 3])
+    p.add_argument("--variants", default="sgbm,sgbm-roi,gt", help="depth variants, comma-separated")
+    p.add_argument("--frames", type=int, default=40, help="timed frames per cell")
+    p.add_argument("--warmup", type=int, default=2, help="frames run before timing (start-up segmentation)")
+    p.add_argument("--scenario", default="fruit-1")
+    p.add_argument("--accuracy", action="store_true", help="accuracy table over every demo scenario instead")
+    p.add_argument("--accuracy-frames", type=int, default=20)
+    p.add_argument("--scenarios", default=None, help="accuracy: comma-separated scenarios (default: all)")
+    p.add_argument("--json", action="store_true")
+    args = p.parse_args(argv)
+    variants = [v.strip() for v in args.variants.split(",")]
+    bad = [v for v in variants if v not in ("sgbm", "sgbm-roi", "gt")]
+    if bad or args.frames < 1 or args.warmup < 0:
+        print(f"realtime_cpu: variants must be sgbm, sgbm-roi, gt (got {bad}); frames >= 1, warmup >= 0")
+        return 2
+    import cv2
+
+    with tempfile.TemporaryDirectory(prefix="realtime_cpu-") as tmp_name:
+        tmp = Path(tmp_name)
+        if args.accuracy:
+            from stereotrack.sources.synthetic import list_scenarios
+            from stereotrack.sources.synthetic.aruco_scene import SCENARIOS as FIDUCIAL
+
+            names = (
+                args.scenarios.split(",")
+                if args.scenarios
+                else [n for n, _ in list_scenarios() if n not in FIDUCIAL]
+            )
+            rows = accuracy_rows(names, args.accuracy_frames, (640, 360), tmp)
+            print(json.dumps(rows, indent=1) if args.json else accuracy_markdown(rows))
+            return 0
+        rows = []
+        for res in args.resolutions:
+            seq = render(args.scenario, args.warmup + args.frames, res)
+            for n in args.objects:
+                rows.extend(speed_cell(seq, n, variants, args.warmup, tmp))
+                print(f"done {res[0]}x{res[1]} objects={n}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(rows, indent=1))
+    else:
+        print(speed_markdown(rows))
+        print(
+            f"\nsynth:{args.scenario}, classical tracker, run-folder sink on, {args.frames} timed frames after "
+            f"{args.warmup} warm-up, variants interleaved frame by frame; OpenCV threads {cv2.getNumThreads()}."
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
