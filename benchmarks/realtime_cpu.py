@@ -21,7 +21,9 @@ RealSense would give it; here the synthetic GT depth, so depth costs nothing).
 
 Accuracy table (``--accuracy``): every demo scenario (``stereotrack demo``'s prompting: each object
 gets its GT box when it comes into view) at 640x360, 20 frames, full-frame SGBM vs sgbm-roi: mean IoU
-(stereotrack.demo.ScenarioScore) and the median depth error inside the GT masks.
+(stereotrack.demo.ScenarioScore) and the median depth error inside the GT masks, averaged over
+``--seeds`` OpenCV RNG seeds (GrabCut's k-means draws): on dark scenes the classical tracker's IoU
+moves by 0.1 between seeds, which a single run would read as a depth effect.
 
 Until the pipeline calls ``depth.observe(result)`` itself (#16 pipeline hook), a sink here does; the
 scene prompter is asked before depth so that a frame that brings a new object gets a full pass, as
@@ -197,13 +199,21 @@ def interleave(
     pipes: dict[str, Any],
     warmup: int,
     on_result: Callable[[str, FrameResult, float, float], None],
+    seed: int = 0,
 ) -> None:
-    """Advance every pipeline one frame in turn until all end; time each ``next``."""
+    """Advance every pipeline one frame in turn until all end; time each ``next``.
+
+    OpenCV's RNG (GrabCut's k-means) is per thread and every pipeline tracks on this one: it is
+    reseeded before each frame so that each variant sees the same random draws as if it ran alone.
+    """
+    import cv2
+
     its = {name: iter(p) for name, p in pipes.items()}
     k = 0
     try:
         while its:
             for name in list(its):
+                cv2.setRNGSeed(seed * 100_003 + k)
                 t0, c0 = time.perf_counter(), time.process_time()
                 try:
                     result = next(its[name])
@@ -241,34 +251,38 @@ def speed_cell(
 
 
 def accuracy_rows(
-    scenarios: Sequence[str], frames: int, resolution: tuple[int, int], tmp: Path
-) -> list[dict]:
+    scenarios: Sequence[str], frames: int, resolution: tuple[int, int], tmp: Path, seeds: int = 1
+) -> list[dict[str, Any]]:
+    """Per scenario and variant: IoU and median depth error per OpenCV RNG seed (GrabCut's k-means
+    draws; the classical tracker is chaotic on some scenes, so one seed can mislead)."""
     from stereotrack.demo import ScenarioScore, ScenePrompter
 
     rows = []
     for name in scenarios:
         seq = render(name, frames, resolution)
-        scores: dict[str, ScenarioScore] = {}
-        pipes = {}
-        for v in ("sgbm", "sgbm-roi"):
-            prompter = ScenePrompter()
-            depth = PromptAwareDepth(make_depth(v, seq[0].camera), prompter)
-            pipes[v] = _pipeline(seq, depth, tmp / f"acc-{name}-{v}", prompter=prompter)
-            scores[v] = ScenarioScore(name, "classical")
-        interleave(pipes, 0, lambda v, r, _w, _c, s=scores: s[v].add(r))
-        for v, s in scores.items():
-            row = s.row()
-            rows.append(
-                {
-                    "scenario": name,
-                    "variant": v,
-                    "frames": row["frames"],
-                    "iou": row["iou"],
-                    "depth_err_mm": round(1e3 * float(np.median(s.depth_abs_m)), 3)
-                    if s.depth_abs_m
-                    else None,
-                }
-            )
+        for seed in range(seeds):
+            scores: dict[str, ScenarioScore] = {}
+            pipes = {}
+            for v in ("sgbm", "sgbm-roi"):
+                prompter = ScenePrompter()
+                depth = PromptAwareDepth(make_depth(v, seq[0].camera), prompter)
+                pipes[v] = _pipeline(seq, depth, tmp / f"acc-{name}-{v}", prompter=prompter)
+                scores[v] = ScenarioScore(name, "classical")
+            interleave(pipes, 0, lambda v, r, _w, _c, s=scores: s[v].add(r), seed=seed)
+            for v, sc in scores.items():
+                row = sc.row()
+                err = sc.depth_abs_m
+                rows.append(
+                    {
+                        "scenario": name,
+                        "variant": v,
+                        "seed": seed,
+                        "frames": row["frames"],
+                        "iou": row["iou"],
+                        "depth_err_mm": round(1e3 * float(np.median(err)), 3) if err else None,
+                    }
+                )
+        print(f"done {name}", file=sys.stderr)
     return rows
 
 
@@ -296,20 +310,30 @@ def speed_markdown(rows: Sequence[dict[str, Any]]) -> str:
 
 
 def accuracy_markdown(rows: Sequence[dict[str, Any]]) -> str:
-    by = {(r["scenario"], r["variant"]): r for r in rows}
+    """Means over seeds; the IoU range over seeds in brackets when there are several."""
     lines = [
         "| scenario | IoU sgbm | IoU sgbm-roi | ΔIoU | depth err mm sgbm | sgbm-roi | Δ mm |",
         "|---|---|---|---|---|---|---|",
     ]
+
+    def agg(name: str, variant: str, key: str) -> tuple[float | None, str]:
+        vals = [
+            r[key] for r in rows if r["scenario"] == name and r["variant"] == variant and r[key] is not None
+        ]
+        if not vals:
+            return None, "-"
+        m = float(np.mean(vals))
+        spread = f" [{min(vals):.3f}-{max(vals):.3f}]" if len(vals) > 1 and key == "iou" else ""
+        return m, f"{m:.3f}{spread}" if key == "iou" else f"{m:.2f}"
+
     for name in dict.fromkeys(r["scenario"] for r in rows):
-        a, b = by[(name, "sgbm")], by[(name, "sgbm-roi")]
-        d_iou = None if a["iou"] is None or b["iou"] is None else b["iou"] - a["iou"]
-        ea, eb = a["depth_err_mm"], b["depth_err_mm"]
+        ia, sa = agg(name, "sgbm", "iou")
+        ib, sb = agg(name, "sgbm-roi", "iou")
+        ea, sea = agg(name, "sgbm", "depth_err_mm")
+        eb, seb = agg(name, "sgbm-roi", "depth_err_mm")
+        d_iou = None if ia is None or ib is None else ib - ia
         d_err = None if ea is None or eb is None else eb - ea
-        lines.append(
-            f"| {name} | {_fmt(a['iou'], 3)} | {_fmt(b['iou'], 3)} | {_fmt(d_iou, 3)} | {_fmt(ea, 2)} | "
-            f"{_fmt(eb, 2)} | {_fmt(d_err, 2)} |"
-        )
+        lines.append(f"| {name} | {sa} | {sb} | {_fmt(d_iou, 3)} | {sea} | {seb} | {_fmt(d_err, 2)} |")
     return "\n".join(lines)
 
 
@@ -340,6 +364,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--scenario", default="fruit-1")
     p.add_argument("--accuracy", action="store_true", help="accuracy table over every demo scenario instead")
     p.add_argument("--accuracy-frames", type=int, default=20)
+    p.add_argument("--seeds", type=int, default=3, help="accuracy: OpenCV RNG seeds per scenario")
     p.add_argument("--scenarios", default=None, help="accuracy: comma-separated scenarios (default: all)")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
@@ -361,7 +386,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 if args.scenarios
                 else [n for n, _ in list_scenarios() if n not in FIDUCIAL]
             )
-            rows = accuracy_rows(names, args.accuracy_frames, (640, 360), tmp)
+            rows = accuracy_rows(names, args.accuracy_frames, (640, 360), tmp, args.seeds)
             print(json.dumps(rows, indent=1) if args.json else accuracy_markdown(rows))
             return 0
         rows = []
