@@ -159,7 +159,7 @@ def test_registered_and_rejects_wls() -> None:
     cam = StereoCamera.from_fov(320, 200, 100.0, 0.1)
     assert isinstance(create("depth", "sgbm-roi", cam), SGBMRoiDepth)
     with pytest.raises(ValueError, match="sgbm-roi"):
-        SGBMRoiDepth(cam, sgbm=SGBMConfig(post_filter="wls"))
+        SGBMRoiDepth(cam, config=SGBMRoiConfig(sgbm=SGBMConfig(post_filter="wls")))
 
 
 def test_wrong_camera_is_one_clear_error(fruit_frames: list[StereoFrame]) -> None:

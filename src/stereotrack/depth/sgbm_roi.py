@@ -27,7 +27,7 @@ call :meth:`SGBMRoiDepth.complete` after tracking so that every pixel of the fin
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -40,7 +40,10 @@ from stereotrack.registry import register
 
 @dataclass(frozen=True)
 class SGBMRoiConfig:
-    """Where and how widely to search; the matcher's own settings are ``SGBMConfig``'s."""
+    """Where and how widely to search, and the matcher's settings (``sgbm``, as for ``--depth sgbm``)."""
+
+    sgbm: SGBMConfig = field(default_factory=SGBMConfig)
+    """Matcher settings and working depth range, shared with the full-frame passes."""
 
     margin_frac: float = 0.3
     """Margin added around each predicted box, as a fraction of the box's size (prediction error)."""
@@ -132,16 +135,18 @@ class SGBMRoiDepth:
     def __init__(
         self,
         camera: StereoCamera,
-        z_min_m: float = 0.15,
-        z_max_m: float = 2.0,
+        z_min_m: float | None = None,
+        z_max_m: float | None = None,
         config: SGBMRoiConfig | None = None,
-        sgbm: SGBMConfig | None = None,
-        **overrides: object,
     ) -> None:
-        self.config = config or SGBMRoiConfig()
-        if self.config.context_px < 0 or self.config.margin_px < 0 or self.config.full_every < 0:
-            raise ValueError("SGBMRoiConfig: context_px, margin_px and full_every must be >= 0")
-        self.full = SGBMDepth(camera, z_min_m=z_min_m, z_max_m=z_max_m, config=sgbm, **overrides)
+        cfg = config or SGBMRoiConfig()
+        if cfg.context_px < 0 or cfg.margin_px < 0 or cfg.full_every < 0:
+            raise ValueError("sgbm-roi: context_px, margin_px and full_every must be >= 0")
+        zr = {k: v for k, v in (("z_min_m", z_min_m), ("z_max_m", z_max_m)) if v is not None}
+        cfg = replace(cfg, sgbm=replace(cfg.sgbm, **zr))  # type: ignore[arg-type]
+        self.config = cfg
+        sg = cfg.sgbm
+        self.full = SGBMDepth(camera, z_min_m=sg.z_min_m, z_max_m=sg.z_max_m, config=sg)
         if self.full.config.post_filter != "none":
             raise ValueError(
                 "sgbm-roi matches boxes, which the WLS post-filter cannot: use post_filter='none' "
@@ -173,7 +178,7 @@ class SGBMRoiDepth:
     def observe(self, result: FrameResult) -> None:
         """Learn where each object is from a frame's result (masks at full resolution)."""
         masks = result.masks if result.masks is not None else np.zeros((0, 1, 1), bool)
-        present = result.present if result.present is not None else masks.any(axis=(1, 2))
+        present = np.asarray(result.present if result.present is not None else masks.any(axis=(1, 2)), bool)
         ids = [int(i) for i in result.ids]
         if self._seen_ids is not None and set(ids) != self._seen_ids:
             self.request_full("objects")
