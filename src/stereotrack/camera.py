@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
 import yaml
+
+MAX_SIDE = 16384
+"""Largest image side accepted, pixels (bounds every allocation made from a camera's size)."""
+MAX_FOCAL_FACTOR = 100.0
+"""Largest focal length accepted, in multiples of the image side (a 0.6 degree field of view)."""
+MAX_BASELINE_M = 10.0
+"""Largest stereo baseline accepted, metres."""
 
 
 @dataclass(frozen=True)
@@ -37,12 +45,50 @@ class StereoCamera:
     """Disparity offset, pixels: cx_right - cx_left (Middlebury's ``doffs``); 0 for a common principal point."""
 
     def __post_init__(self) -> None:
+        for name in ("fx", "fy", "cx", "cy", "baseline_m", "doffs", "width", "height"):
+            v = getattr(self, name)
+            try:
+                ok = not isinstance(v, (bool, str)) and math.isfinite(float(v))
+                ok = ok and (name not in ("width", "height") or int(v) == v)
+            except (TypeError, ValueError, OverflowError):
+                ok = False
+            if not ok:
+                kind = "a whole number of pixels" if name in ("width", "height") else "a finite number"
+                raise ValueError(f"StereoCamera: {name} must be {kind}, got {v!r}")
         if self.fx <= 0 or self.fy <= 0:
-            raise ValueError(f"StereoCamera: focal lengths must be positive, got fx={self.fx}, fy={self.fy}")
+            raise ValueError(
+                f"StereoCamera: focal lengths must be positive, got fx={self.fx}, fy={self.fy} "
+                "(a negative focal length means a mirrored image: fix the calibration)"
+            )
         if self.baseline_m <= 0:
             raise ValueError(f"StereoCamera: baseline_m must be positive (metres), got {self.baseline_m}")
-        if self.width <= 0 or self.height <= 0:
-            raise ValueError(f"StereoCamera: width/height must be positive, got {self.width}x{self.height}")
+        if not (0 < self.width <= MAX_SIDE and 0 < self.height <= MAX_SIDE):
+            raise ValueError(
+                f"StereoCamera: width/height must be 1..{MAX_SIDE} pixels, got {self.width}x{self.height}"
+            )
+
+    def check_plausible(self, source: str = "camera") -> StereoCamera:
+        """Range checks for a camera read from a file (a crop made in code may legitimately fail them):
+        focal length at most MAX_FOCAL_FACTOR x the image side, baseline at most MAX_BASELINE_M,
+        principal point inside the image, |doffs| below the image width. Returns self."""
+        problems = []
+        if self.fx > MAX_FOCAL_FACTOR * self.width or self.fy > MAX_FOCAL_FACTOR * self.height:
+            problems.append(
+                f"focal length fx={self.fx}, fy={self.fy} is over {MAX_FOCAL_FACTOR:g}x the image size"
+            )
+        if self.baseline_m > MAX_BASELINE_M:
+            problems.append(
+                f"baseline_m={self.baseline_m} is over {MAX_BASELINE_M:g} m (millimetres given as metres?)"
+            )
+        if not (-0.5 <= self.cx <= self.width - 0.5 and -0.5 <= self.cy <= self.height - 0.5):
+            problems.append(
+                f"principal point ({self.cx}, {self.cy}) is outside the {self.width}x{self.height} image"
+            )
+        if not abs(self.doffs) < self.width:
+            problems.append(f"|doffs|={abs(self.doffs)} is not below the image width {self.width} px")
+        if problems:
+            raise ValueError(f"{source}: " + "; ".join(problems))
+        return self
 
     # ---- construction -------------------------------------------------------------------------
     @classmethod
@@ -137,9 +183,22 @@ class StereoCamera:
         missing = sorted(required - data.keys())
         if missing:
             raise ValueError(f"{source}: missing camera field(s) {missing}; expected {sorted(names)}")
-        kwargs = {k: data[k] for k in names if k in data}
-        kwargs["width"], kwargs["height"] = int(kwargs["width"]), int(kwargs["height"])
-        return cls(**{k: (v if k in ("width", "height") else float(v)) for k, v in kwargs.items()})
+        kwargs: dict[str, float | int] = {}
+        for k in names & data.keys():
+            v = data[k]
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError(f"{source}: camera field {k} must be a number, got {v!r}")
+            if k in ("width", "height"):
+                if not (math.isfinite(v) and float(v).is_integer()):
+                    raise ValueError(f"{source}: {k} must be a whole number of pixels, got {v!r}")
+                kwargs[k] = int(v)
+            else:
+                kwargs[k] = float(v)
+        try:
+            camera = cls(**kwargs)  # type: ignore[arg-type]
+        except ValueError as err:
+            raise ValueError(f"{source}: {str(err).removeprefix('StereoCamera: ')}") from None
+        return camera.check_plausible(source)
 
     def save(self, path: str | Path, **extra: float) -> None:
         """Write camera.yaml; ``extra`` keys (e.g. ``depth_scale``) are stored beside the camera fields."""
@@ -152,7 +211,12 @@ class StereoCamera:
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"camera file not found: {path} (a recording folder needs camera.yaml)")
-        data = yaml.safe_load(path.read_text()) or {}
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+        except (yaml.YAMLError, UnicodeDecodeError) as err:
+            raise ValueError(
+                f"{path}: not valid YAML ({str(err).splitlines()[0]}); rewrite the file"
+            ) from None
         if not isinstance(data, dict):
             raise ValueError(f"{path}: expected a YAML mapping of camera fields, got {type(data).__name__}")
         return cls.from_dict(data, source=str(path))

@@ -7,15 +7,18 @@ run.json         config, versions, summary (frames, mean FPS, per-stage ms)
 depth/           optional: depth used for 3-D (refined when enabled), uint16 mm
 objects/         optional: PLY point cloud per object and frame (000000_<id>.ply)
 ```
-Order per frame: mask PNG (atomic rename), optional depth/PLY, then the results line; so every
-line that parses has its mask on disk, whatever moment the process dies.
+Order per frame: mask PNG, optional depth/PLY (each written to a temporary name and renamed), then
+the results line; so every line has its mask on disk, whatever moment the process dies. A failed
+write (full disk) leaves no torn line and no temporary file, and run.json says how the run ended:
+``complete`` is false until ``close`` after a full run, with ``stop_reason``. Per-stage timings are
+running statistics (bounded memory however long the run).
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import math
-import os
 import platform
 import time
 from pathlib import Path
@@ -25,7 +28,18 @@ import cv2
 import numpy as np
 
 from stereotrack.frame import FrameResult
-from stereotrack.sources.recording import encode_depth
+from stereotrack.safe_io import (
+    AppendLog,
+    OutputError,
+    atomic_imwrite,
+    atomic_path,
+    atomic_write_json,
+    clear_outputs,
+    describe_os_error,
+    make_dirs,
+)
+from stereotrack.sinks.stats import RunningStat
+from stereotrack.sources.recording import check_object_id, encode_depth
 
 
 def mask_to_rle(mask: np.ndarray) -> dict[str, Any]:
@@ -71,17 +85,10 @@ def result_to_record(result: FrameResult) -> dict[str, Any]:
         )
     return {
         "index": int(result.index),
-        "timestamp": float(result.timestamp),
+        "timestamp": _num(result.timestamp),
         "timings_ms": {k: round(float(v), 3) for k, v in result.timings_ms.items()},
         "objects": objects,
     }
-
-
-def _atomic_imwrite(path: Path, img: np.ndarray) -> None:
-    tmp = path.with_name(path.stem + ".tmp" + path.suffix)
-    if not cv2.imwrite(str(tmp), img):
-        raise OSError(f"could not write {tmp}")
-    os.replace(tmp, path)
 
 
 def versions() -> dict[str, str]:
@@ -100,8 +107,17 @@ def versions() -> dict[str, str]:
     return out
 
 
+RUN_FILES = ("results.jsonl", "run.json", "masks", "depth", "objects")
+"""What a RunRecorder writes (and ``overwrite`` removes first, so no stale mask is scored later)."""
+_RUN_JSON_EVERY_S = 2.0
+
+
 class RunRecorder:
-    """Writes a run folder incrementally; ``close`` writes the summary into run.json."""
+    """Writes a run folder incrementally; ``close`` writes the summary into run.json.
+
+    ``finish(stop_reason, complete=...)`` (called by whoever knows why the run ended) records how it
+    ended; without it a closed run counts as complete. A failed write marks the run incomplete.
+    """
 
     def __init__(
         self,
@@ -112,30 +128,52 @@ class RunRecorder:
         overwrite: bool = False,
     ) -> None:
         self.root = Path(root)
-        if (self.root / "results.jsonl").exists() and not overwrite:
-            raise FileExistsError(
-                f"{self.root} already holds a run; choose another --out or pass --overwrite"
-            )
-        (self.root / "masks").mkdir(parents=True, exist_ok=True)
+        results = self.root / "results.jsonl"
+        if results.exists() or results.is_symlink():
+            if not overwrite:
+                raise FileExistsError(
+                    f"{self.root} already holds a run; choose another --out or pass --overwrite"
+                )
+            clear_outputs(self.root, RUN_FILES)
         self.save_depth, self.save_ply = save_depth, save_ply
-        if save_depth:
-            (self.root / "depth").mkdir(exist_ok=True)
-        if save_ply:
-            (self.root / "objects").mkdir(exist_ok=True)
+        make_dirs(self.root, "masks", *(["depth"] if save_depth else []), *(["objects"] if save_ply else []))
         self.config = config or {}
-        self._lines = (self.root / "results.jsonl").open("w")
-        self._timings: dict[str, list[float]] = {}
-        self._stamps: list[float] = []
         self._started = time.time()
         self.frames = 0
         self.summary_extra: dict[str, Any] = {}
+        self._stats: dict[str, RunningStat] = {}
+        self._first_stamp: float | None = None
+        self._last_stamp: float | None = None
+        self._stop_reason: str | None = None
+        self._complete: bool | None = None
+        self._failure: str | None = None
+        self._last_json = 0.0
         self._write_run_json(final=False)
+        self._lines = AppendLog(results, self.root)
+
+    def finish(self, stop_reason: str | None, complete: bool, **extra: Any) -> None:
+        """Why the run ended (``complete``: every frame the user asked for was processed)."""
+        self._stop_reason, self._complete = stop_reason, complete
+        self.summary_extra.update(extra)
 
     def write(self, result: FrameResult) -> None:
+        try:
+            self._write(result)
+        except OSError as err:
+            self._failure = describe_os_error(err, self.root)
+            raise OutputError(
+                err.errno or errno.EIO,
+                f"run folder {self.root}: writing frame {result.index} failed ({self._failure}); "
+                f"the {self.frames} frames before it are saved",
+            ) from err
+
+    def _write(self, result: FrameResult) -> None:
+        for obj_id in np.asarray(result.ids).tolist():
+            check_object_id(obj_id, f"frame {result.index}")
         name = f"{result.index:06d}"
-        _atomic_imwrite(self.root / "masks" / f"{name}.png", result.instance_map())
+        atomic_imwrite(self.root / "masks" / f"{name}.png", result.instance_map(), self.root)
         if self.save_depth and result.depth is not None:
-            _atomic_imwrite(self.root / "depth" / f"{name}.png", encode_depth(result.depth))
+            atomic_imwrite(self.root / "depth" / f"{name}.png", encode_depth(result.depth), self.root)
         if (
             self.save_ply
             and result.depth is not None
@@ -148,31 +186,50 @@ class RunRecorder:
                 points = result.frame.camera.backproject(result.depth, mask)
                 if len(points):
                     colours = result.frame.left[mask & np.isfinite(result.depth) & (result.depth > 0)]
-                    write_ply(self.root / "objects" / f"{name}_{int(obj_id)}.ply", points, colours)
-        self._lines.write(json.dumps(result_to_record(result)) + "\n")
-        self._lines.flush()
+                    path = self.root / "objects" / f"{name}_{int(obj_id)}.ply"
+                    with atomic_path(path, self.root) as tmp:
+                        write_ply(tmp, points, colours)
+        self._lines.append(result_to_record(result))
         self.frames += 1
-        self._stamps.append(time.perf_counter())
+        now = time.perf_counter()
+        self._first_stamp = now if self._first_stamp is None else self._first_stamp
+        self._last_stamp = now
         for k, v in result.timings_ms.items():
-            self._timings.setdefault(k, []).append(float(v))
+            self._stats.setdefault(k, RunningStat()).add(v)
+        if now - self._last_json > _RUN_JSON_EVERY_S:  # progress for a run that gets killed
+            self._write_run_json(final=False)
 
     def summary(self) -> dict[str, Any]:
         fps = float("nan")
-        if len(self._stamps) > 1:
-            fps = (len(self._stamps) - 1) / max(self._stamps[-1] - self._stamps[0], 1e-9)
+        if self.frames > 1 and self._first_stamp is not None and self._last_stamp is not None:
+            fps = (self.frames - 1) / max(self._last_stamp - self._first_stamp, 1e-9)
         return {
             "frames": self.frames,
             "mean_fps": _num(fps),
-            "stage_ms": {k: _num(float(np.mean(v))) for k, v in self._timings.items()},
+            "stage_ms": {k: _num(s.mean) for k, s in self._stats.items()},
+            "stage_stats_ms": {k: s.as_dict() for k, s in self._stats.items()},
             "wall_s": round(time.time() - self._started, 3),
             **self.summary_extra,
         }
 
     def _write_run_json(self, final: bool) -> None:
-        data = {"config": self.config, "versions": versions(), "complete": final, "summary": self.summary()}
-        tmp = self.root / "run.json.tmp"
-        tmp.write_text(json.dumps(data, indent=1, default=str))
-        os.replace(tmp, self.root / "run.json")
+        if final:
+            complete = self._failure is None and self._complete is not False
+            reason = f"writing failed: {self._failure}" if self._failure else self._stop_reason
+        else:
+            complete, reason = (
+                False,
+                "running (the process has not finished: still running, killed or crashed)",
+            )
+        data = {
+            "config": self.config,
+            "versions": versions(),
+            "complete": complete,
+            "stop_reason": reason,
+            "summary": self.summary(),
+        }
+        self._last_json = time.perf_counter()
+        atomic_write_json(self.root / "run.json", data, self.root)
 
     def close(self) -> None:
         if not self._lines.closed:

@@ -8,12 +8,15 @@ Why it stopped, and the source's drop/corrupt counters, go to meta.json under ``
 from __future__ import annotations
 
 import dataclasses
+import errno
 import logging
+import math
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
+from stereotrack.safe_io import OutputError, describe_os_error
 from stereotrack.sources.base import Source
 from stereotrack.sources.recording import DEFAULT_DEPTH_SCALE, RecordingWriter
 
@@ -48,10 +51,10 @@ def record(
     frames written so far form a valid recording. The source is not closed (the caller owns it).
     ``progress``: a tqdm bar for finite sources, a status line on stderr for live ones.
     """
-    if frames is not None and frames < 1:
-        raise ValueError(f"record: frames must be >= 1, got {frames}")
-    if seconds is not None and seconds <= 0:
-        raise ValueError(f"record: seconds must be > 0, got {seconds}")
+    if frames is not None and (isinstance(frames, bool) or not isinstance(frames, int) or frames < 1):
+        raise ValueError(f"record: frames must be >= 1, got {frames}; pass a positive --frames")
+    if seconds is not None and not (isinstance(seconds, (int, float)) and 0 < seconds < math.inf):
+        raise ValueError(f"record: seconds must be > 0 and finite, got {seconds}; pass a positive --seconds")
     live = bool(getattr(source, "is_live", False))
     total: int | None = frames
     if not live:
@@ -70,6 +73,7 @@ def record(
     )
     written, last_index = 0, -1
     reason = "end of source"
+    write_error: BaseException | None = None
     start_wall = time.monotonic()
     start_ts: float | None = None
     last_status = 0.0
@@ -86,7 +90,11 @@ def record(
                 frame.index <= last_index
             ):  # a source that restarted its counter (reconnect): keep files unique
                 frame = dataclasses.replace(frame, index=last_index + 1)
-            writer.write(frame)
+            try:
+                writer.write(frame)
+            except Exception as err:  # our fault (disk full, read-only, a frame we refuse), not the source's
+                write_error = err
+                raise
             written += 1
             last_index = frame.index
             if bar is not None:
@@ -101,8 +109,11 @@ def record(
         reason = "interrupted (Ctrl-C)"
         log.warning("record: %s after %d frames; all written frames kept", reason, written)
     except Exception as err:  # a failing source must not lose what was recorded
-        reason = f"source failed: {type(err).__name__}: {err}"
-        log.warning("record: %s after %d frames; all written frames kept", reason, written)
+        if write_error is not None:
+            reason = f"writing failed: {type(err).__name__}: {err}"
+        else:
+            reason = f"source failed: {type(err).__name__}: {err}"
+            log.warning("record: %s after %d frames; all written frames kept", reason, written)
     finally:
         stop = getattr(source, "stop_reason", None)
         stats = _stats_dict(source)
@@ -110,17 +121,32 @@ def record(
             reason = f"end of source ({stop or stats.get('stop_reason')})"
         writer.scene["record"] = {
             "frames": written,
+            "complete": write_error is None and not reason.startswith(("source failed", "interrupted")),
             "stop_reason": reason,
             "seconds": round(time.monotonic() - start_wall, 3),
             "source": type(source).__name__,
             "source_stats": stats,
         }
-        writer.close()
+        try:
+            writer.close()
+        except OSError as err:  # meta.json on a full disk: frames.jsonl still lists every frame
+            if write_error is None:
+                write_error = err
+            log.warning("record: could not write %s/meta.json: %s", out_dir, err)
         if bar is not None:
             bar.close()
         elif progress and live:
             _status_line(source, written, time.monotonic() - start_wall)
             sys.stderr.write("\n")
+    if write_error is not None:
+        msg = (
+            describe_os_error(write_error, out_dir) if isinstance(write_error, OSError) else str(write_error)
+        )
+        raise OutputError(
+            getattr(write_error, "errno", None) or errno.EIO,
+            f"record: writing to {out_dir} failed after {written} frames ({msg}); the {written} frames "
+            "before it form a valid recording",
+        ) from write_error
     if progress:
         log.info("record: %d frames to %s (%s)", written, out_dir, reason)
     return written

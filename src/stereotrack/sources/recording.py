@@ -15,7 +15,8 @@ frames.jsonl         one line per frame: {"index": 0, "timestamp": 0.0, ...}
 from __future__ import annotations
 
 import json
-import os
+import logging
+import math
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -26,10 +27,62 @@ import yaml
 
 from stereotrack.camera import StereoCamera
 from stereotrack.frame import GroundTruth, StereoFrame
+from stereotrack.safe_io import (
+    AppendLog,
+    atomic_imwrite,
+    atomic_write_bytes,
+    atomic_write_json,
+    clear_outputs,
+    make_dirs,
+)
+
+log = logging.getLogger(__name__)
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 DEFAULT_DEPTH_SCALE = 0.001
-_META_FLUSH_EVERY = 30
+MAX_OBJECT_ID = 65535
+"""Instance ids live in uint16 mask PNGs: 1..65535 (0 is background)."""
+RECORDING_FILES = ("left", "right", "depth", "gt", "frames.jsonl", "meta.json", "camera.yaml")
+"""What a RecordingWriter writes (and ``overwrite`` removes first)."""
+
+
+def check_depth_scale(value: Any, source: str) -> float:
+    """depth_scale (metres per depth unit) must be a finite number in (0, 1]."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value <= 1:
+        raise ValueError(
+            f"{source}: depth_scale must be a number in (0, 1] metres per unit (0.001 = millimetres), "
+            f"got {value!r}"
+        )
+    return float(value)
+
+
+def check_object_id(value: Any, source: str) -> int:
+    """An object id that fits the uint16 instance masks: an integer 1..65535."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        try:
+            ok = isinstance(value, str) and str(int(value)) == value.strip()
+        except ValueError:
+            ok = False
+        if not ok:
+            raise ValueError(f"{source}: object id {value!r} is not an integer 1..{MAX_OBJECT_ID}")
+        value = int(value)
+    if not 1 <= int(value) <= MAX_OBJECT_ID:
+        raise ValueError(
+            f"{source}: object id {value} is outside 1..{MAX_OBJECT_ID} (ids are stored in uint16 masks, "
+            "0 = background)"
+        )
+    return int(value)
+
+
+def check_pose(value: Any, source: str) -> np.ndarray:
+    """A 4x4 finite rigid transform (T_world_cam)."""
+    try:
+        pose = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        pose = np.zeros(0)
+    if pose.shape != (4, 4) or not np.isfinite(pose).all():
+        raise ValueError(f"{source}: a pose must be a 4x4 matrix of finite numbers, got {value!r:.80}")
+    return pose
 
 
 def encode_depth(depth: np.ndarray, depth_scale: float = DEFAULT_DEPTH_SCALE) -> np.ndarray:
@@ -57,34 +110,33 @@ def read_uint16(path: Path) -> np.ndarray:
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise OSError(f"could not read image {path} (missing, truncated or not a PNG)")
-    if img.ndim != 2:
-        raise ValueError(f"{path}: expected a single-channel 16-bit PNG, got shape {img.shape}")
-    return img.astype(np.uint16)
+    if img.ndim != 2 or img.dtype != np.uint16:
+        raise ValueError(
+            f"{path}: expected a single-channel 16-bit PNG, got {img.dtype} with shape {img.shape} "
+            "(an 8-bit or colour image would be read as wrong depths/ids)"
+        )
+    return img
 
 
-def write_rgb(path: Path, rgb: np.ndarray, jpeg_quality: int = 95) -> None:
+def write_rgb(path: Path, rgb: np.ndarray, jpeg_quality: int = 95, root: Path | None = None) -> None:
+    """Atomic: the image appears complete under its name or not at all."""
     bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
     params = [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality] if path.suffix in (".jpg", ".jpeg") else []
-    if not cv2.imwrite(str(path), bgr, params):
-        raise OSError(f"could not write {path}")
+    atomic_imwrite(path, bgr, root, params)
 
 
-def write_uint16(path: Path, img: np.ndarray) -> None:
-    if not cv2.imwrite(str(path), np.ascontiguousarray(img, dtype=np.uint16)):
-        raise OSError(f"could not write {path}")
-
-
-def _atomic_write_json(path: Path, data: Any) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=1))
-    os.replace(tmp, path)
+def write_uint16(path: Path, img: np.ndarray, root: Path | None = None) -> None:
+    atomic_imwrite(path, np.ascontiguousarray(img, dtype=np.uint16), root)
 
 
 class RecordingWriter:
     """Writes StereoFrames into a recording folder, frame by frame.
 
-    Every frame's files and its frames.jsonl line are on disk when ``write`` returns, so a crash
-    keeps all finished frames readable; meta.json and gt/objects.json are rewritten atomically.
+    Per frame, every image is written to a temporary name and renamed into place, then the frame's
+    frames.jsonl line (with its pose) is appended last: a frame exists once its line does, so a
+    crash at any moment leaves a recording whose every listed frame is complete. meta.json and
+    gt/objects.json are rewritten atomically. ``overwrite`` first removes what a previous recording
+    in ``root`` left (its left/, right/, depth/, gt/ and files), so no stale frame survives.
     """
 
     def __init__(
@@ -100,23 +152,28 @@ class RecordingWriter:
         self.root = Path(root)
         if image_format not in ("png", "jpg"):
             raise ValueError(f"image_format must be 'png' or 'jpg', got {image_format!r}")
-        if (self.root / "frames.jsonl").exists() and not overwrite:
-            raise FileExistsError(
-                f"{self.root} already holds a recording; pick another --out or pass overwrite=True (--overwrite)"
-            )
+        self.depth_scale = check_depth_scale(depth_scale, "RecordingWriter")
+        if (self.root / "frames.jsonl").exists() or (self.root / "frames.jsonl").is_symlink():
+            if not overwrite:
+                raise FileExistsError(
+                    f"{self.root} already holds a recording; pick another --out or pass overwrite=True (--overwrite)"
+                )
+            clear_outputs(self.root, RECORDING_FILES)
         self.camera = camera
-        self.depth_scale = depth_scale
         self.suffix = "." + image_format
         self.jpeg_quality = jpeg_quality
         self.labels: dict[int, str] = {}
         self.scene = dict(scene or {})
         self.poses: dict[str, list[list[float]]] = {}
-        for sub in ("left", "right"):
-            (self.root / sub).mkdir(parents=True, exist_ok=True)
-        camera.save(self.root / "camera.yaml", depth_scale=depth_scale)
-        self._frames = (self.root / "frames.jsonl").open("w")
-        self.count = 0
+        make_dirs(self.root, "left", "right")
+        cam = {**camera.to_dict(), "depth_scale": self.depth_scale}
+        atomic_write_bytes(
+            self.root / "camera.yaml", yaml.safe_dump(cam, sort_keys=False).encode(), self.root
+        )
         self._write_meta()
+        self._frames = AppendLog(self.root / "frames.jsonl", self.root)
+        self.count = 0
+        self._indices: set[int] = set()
 
     def __enter__(self) -> RecordingWriter:
         return self
@@ -125,46 +182,55 @@ class RecordingWriter:
         self.close()
 
     def write(self, frame: StereoFrame, **extra: Any) -> None:
-        """Write one frame (images, optional depth, ground truth, pose) and its frames.jsonl line."""
+        """Write one frame (images, optional depth, ground truth, pose), then its frames.jsonl line."""
         if frame.camera.size != self.camera.size:
             raise ValueError(
                 f"frame {frame.index} is {frame.camera.width}x{frame.camera.height}, the recording is "
                 f"{self.camera.width}x{self.camera.height}"
             )
-        name = f"{frame.index:06d}"
-        write_rgb(self.root / "left" / (name + self.suffix), frame.left, self.jpeg_quality)
-        write_rgb(self.root / "right" / (name + self.suffix), frame.right, self.jpeg_quality)
+        index = int(frame.index)
+        if index < 0 or index in self._indices:
+            raise ValueError(f"frame index {index} is negative or already recorded in {self.root}")
+        if not math.isfinite(float(frame.timestamp)):
+            raise ValueError(f"frame {index}: timestamp {frame.timestamp} is not finite")
+        name = f"{index:06d}"
+        write_rgb(self.root / "left" / (name + self.suffix), frame.left, self.jpeg_quality, self.root)
+        write_rgb(self.root / "right" / (name + self.suffix), frame.right, self.jpeg_quality, self.root)
         if frame.depth is not None:
             self._write_depth("depth", name, frame.depth)
         if frame.gt is not None:
             if frame.gt.depth is not None:
                 self._write_depth("gt/depth", name, frame.gt.depth)
             if frame.gt.masks is not None:
-                (self.root / "gt/masks").mkdir(parents=True, exist_ok=True)
-                write_uint16(self.root / "gt/masks" / (name + ".png"), frame.gt.masks)
+                make_dirs(self.root, "gt/masks")
+                write_uint16(self.root / "gt/masks" / (name + ".png"), frame.gt.masks, self.root)
             if any(self.labels.get(k) != v for k, v in frame.gt.labels.items()):
+                for k in frame.gt.labels:
+                    check_object_id(k, f"frame {index} ground-truth labels")
                 self.labels.update(frame.gt.labels)
                 self._write_labels()
+        line: dict[str, Any] = {"index": index, "timestamp": float(frame.timestamp), **extra}
         if frame.pose is not None:
-            self.poses[str(frame.index)] = np.asarray(frame.pose, dtype=float).tolist()
-        line = {"index": int(frame.index), "timestamp": float(frame.timestamp), **extra}
-        self._frames.write(json.dumps(line) + "\n")
-        self._frames.flush()
+            pose = check_pose(frame.pose, f"frame {index}").tolist()
+            self.poses[str(index)] = pose
+            line["T_world_cam"] = pose  # with the frame's line: a killed recording keeps every pose
+        self._frames.append(line)
+        self._indices.add(index)
         self.count += 1
-        if self.poses and self.count % _META_FLUSH_EVERY == 0:
-            self._write_meta()
 
     def _write_depth(self, sub: str, name: str, depth: np.ndarray) -> None:
-        (self.root / sub).mkdir(parents=True, exist_ok=True)
-        write_uint16(self.root / sub / (name + ".png"), encode_depth(depth, self.depth_scale))
+        make_dirs(self.root, sub)
+        write_uint16(self.root / sub / (name + ".png"), encode_depth(depth, self.depth_scale), self.root)
 
     def _write_labels(self) -> None:
-        (self.root / "gt").mkdir(exist_ok=True)
+        make_dirs(self.root, "gt")
         data = {str(k): {"label": v} for k, v in sorted(self.labels.items())}
-        _atomic_write_json(self.root / "gt/objects.json", data)
+        atomic_write_json(self.root / "gt/objects.json", data, self.root)
 
     def _write_meta(self) -> None:
-        _atomic_write_json(self.root / "meta.json", {"scene": self.scene, "T_world_cam": self.poses})
+        atomic_write_json(
+            self.root / "meta.json", {"scene": self.scene, "T_world_cam": self.poses}, self.root
+        )
 
     def close(self) -> None:
         if not self._frames.closed:
@@ -175,7 +241,12 @@ class RecordingWriter:
 class RecordingSource:
     """Reads a recording folder as a stream of StereoFrames (with ground truth when present).
 
-    Delivers every frame in order (``is_live`` is False); supports ``len()`` and indexing.
+    frames.jsonl is the list of frames: a frame is listed once all its files were written, so
+    images it does not list (a frame in flight when a recording was killed) are ignored, with a
+    warning. Every listed frame must have its left and right image; indices must be unique; a
+    truncated last line (a crash mid-write) is dropped with a warning. A folder without
+    frames.jsonl (made by hand) lists every numbered left image. Delivers every frame in order
+    (``is_live`` is False); supports ``len()`` and indexing.
     """
 
     is_live = False
@@ -192,60 +263,140 @@ class RecordingSource:
             )
         self.camera = StereoCamera.load(cam_path)
         raw = yaml.safe_load(cam_path.read_text()) or {}
-        self.depth_scale = float(raw.get("depth_scale", DEFAULT_DEPTH_SCALE))
+        self.depth_scale = check_depth_scale(raw.get("depth_scale", DEFAULT_DEPTH_SCALE), str(cam_path))
         self._left = self._images("left")
-        if not self._left:
-            raise FileNotFoundError(f"{self.root / 'left'} holds no PNG/JPEG images")
-        right = self._images("right")
-        for stem, path in self._left.items():
-            if stem not in right:
-                raise FileNotFoundError(
-                    f"{path} has no right twin: expected {self.root / 'right' / path.name}"
-                )
-        self._right = right
+        self._right = self._images("right")
         self._records = self._read_frames_jsonl()
         self.labels = self._read_labels()
-        meta_path = self.root / "meta.json"
-        self.meta: dict[str, Any] = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+        self._meta_poses: dict[int, np.ndarray] = {}
+        self.meta = self._read_meta()
+        self._poses = {r["index"]: r["_pose"] for r in self._records if "_pose" in r}
         self._check_size(self._left[self._records[0]["_stem"]])
 
     def _images(self, sub: str) -> dict[str, Path]:
         folder = self.root / sub
         if not folder.is_dir():
             return {}
-        return {p.stem: p for p in sorted(folder.iterdir()) if p.suffix.lower() in IMAGE_SUFFIXES}
+        return {
+            p.stem: p
+            for p in sorted(folder.iterdir())
+            if p.suffix.lower() in IMAGE_SUFFIXES and not p.name.startswith(".")
+        }
 
     def _read_frames_jsonl(self) -> list[dict[str, Any]]:
         path = self.root / "frames.jsonl"
-        records: list[dict[str, Any]] = []
-        if path.is_file():
-            for lineno, line in enumerate(path.read_text().splitlines(), 1):
-                if not line.strip():
-                    continue
-                try:
-                    rec = json.loads(line)
-                except json.JSONDecodeError as err:
-                    # A crash mid-write leaves at most a truncated last line: keep what precedes it.
-                    if lineno == len(path.read_text().splitlines()):
-                        break
-                    raise ValueError(f"{path}:{lineno}: not valid JSON ({err})") from err
-                rec["_stem"] = f"{int(rec['index']):06d}"
-                if rec["_stem"] in self._left:
-                    records.append(rec)
-        if not records:  # no frames.jsonl: every left image is a frame, timestamps unknown (0)
+        if not path.is_file():  # a hand-made folder: every numbered left image is a frame
             records = [{"index": int(s), "timestamp": 0.0, "_stem": s} for s in self._left if s.isdigit()]
+            if not records:
+                raise FileNotFoundError(
+                    f"{self.root}: no frames.jsonl and no numbered PNG/JPEG images in {self.root / 'left'}"
+                )
+            for rec in records:
+                self._require_pair(rec["_stem"], f"{self.root / 'left'}")
+            return records
+        try:
+            lines = path.read_text().splitlines()
+        except UnicodeDecodeError:
+            raise ValueError(f"{path}: not a text file (one JSON object per line expected)") from None
+        records: list[dict[str, Any]] = []
+        seen: dict[int, int] = {}
+        for lineno, line in enumerate(lines, 1):
+            if not line.strip():
+                continue
+            where = f"{path}:{lineno}"
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError as err:
+                if lineno == len(lines):  # a crash mid-write leaves at most a truncated last line
+                    log.warning("%s: truncated last line ignored (the recording was interrupted)", where)
+                    break
+                raise ValueError(f"{where}: not valid JSON ({err}); fix or delete the line") from None
+            records.append(self._check_record(rec, where, seen, lineno))
         if not records:
-            raise ValueError(
-                f"{self.root}: no frames (frames.jsonl is empty and left/ has no numbered images)"
+            raise ValueError(f"{path} lists no frames: the recording holds nothing to replay")
+        unlisted = sorted(set(self._left) - {r["_stem"] for r in records})
+        if unlisted:
+            log.warning(
+                "%s: %d image(s) in left/ not listed in frames.jsonl are ignored (e.g. %s; a frame that "
+                "was being written when the recording stopped)",
+                self.root,
+                len(unlisted),
+                unlisted[0],
             )
         return records
+
+    def _check_record(self, rec: Any, where: str, seen: dict[int, int], lineno: int) -> dict[str, Any]:
+        if not isinstance(rec, dict):
+            raise ValueError(
+                f'{where}: expected a JSON object like {{"index": 0, "timestamp": 0.0}}, got {rec!r:.60}'
+            )
+        index = rec.get("index")
+        if isinstance(index, bool) or not isinstance(index, int) or index < 0:
+            raise ValueError(f"{where}: 'index' must be a non-negative integer, got {index!r}")
+        if index in seen:
+            raise ValueError(f"{where}: frame index {index} is listed twice (first on line {seen[index]})")
+        seen[index] = lineno
+        ts = rec.get("timestamp", 0.0)
+        if isinstance(ts, bool) or not isinstance(ts, (int, float)) or not math.isfinite(ts):
+            raise ValueError(f"{where}: 'timestamp' must be a finite number of seconds, got {ts!r}")
+        if "T_world_cam" in rec:
+            rec["_pose"] = check_pose(rec["T_world_cam"], f"{where}: T_world_cam")
+        stem = f"{index:06d}"
+        self._require_pair(stem, where)
+        rec["_stem"] = stem
+        return rec
+
+    def _require_pair(self, stem: str, where: str) -> None:
+        if stem not in self._left:
+            raise FileNotFoundError(
+                f"{where}: frame {stem} has no left image {self.root / 'left' / stem}.png (or .jpg); "
+                "restore it or delete the frame's line from frames.jsonl"
+            )
+        if stem not in self._right:
+            path = self._left[stem]
+            raise FileNotFoundError(f"{path} has no right twin: expected {self.root / 'right' / path.name}")
+
+    def _read_json(self, path: Path) -> Any:
+        try:
+            return json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            raise ValueError(f"{path}: not valid JSON ({err}); rewrite or delete it") from None
 
     def _read_labels(self) -> dict[int, str]:
         path = self.root / "gt/objects.json"
         if not path.is_file():
             return {}
-        data = json.loads(path.read_text())
-        return {int(k): (v["label"] if isinstance(v, dict) else str(v)) for k, v in data.items()}
+        data = self._read_json(path)
+        if not isinstance(data, dict):
+            raise ValueError(
+                f'{path}: expected {{"<id>": {{"label": "apple"}}, ...}}, got a {type(data).__name__}'
+            )
+        labels = {}
+        for k, v in data.items():
+            obj_id = check_object_id(k, str(path))
+            label = v.get("label", "") if isinstance(v, dict) else v
+            if not isinstance(label, str):
+                raise ValueError(f"{path}: object {k}: the label must be a string, got {label!r}")
+            labels[obj_id] = label
+        return labels
+
+    def _read_meta(self) -> dict[str, Any]:
+        path = self.root / "meta.json"
+        if not path.is_file():
+            return {}
+        meta = self._read_json(path)
+        if not isinstance(meta, dict):
+            raise ValueError(
+                f"{path}: expected a JSON object with 'scene' and 'T_world_cam', got {meta!r:.60}"
+            )
+        poses = meta.get("T_world_cam", {})
+        if not isinstance(poses, dict):
+            raise ValueError(f'{path}: T_world_cam must map frame indices to 4x4 matrices ({{"0": [[...]]}})')
+        for k, v in poses.items():
+            if not (isinstance(k, str) and k.isdigit()):
+                raise ValueError(f"{path}: T_world_cam key {k!r} is not a frame index")
+            self._meta_poses[int(k)] = check_pose(v, f"{path}: T_world_cam[{k}]")
+        return meta
 
     def _check_size(self, path: Path, img: np.ndarray | None = None) -> None:
         if img is None:
@@ -270,8 +421,9 @@ class RecordingSource:
         return (self.root / "gt").is_dir()
 
     def pose(self, index: int) -> np.ndarray | None:
-        pose = self.meta.get("T_world_cam", {}).get(str(index))
-        return None if pose is None else np.asarray(pose, dtype=np.float64)
+        """T_world_cam of frame ``index``: its frames.jsonl line, else meta.json, else None."""
+        pose = self._poses.get(int(index), self._meta_poses.get(int(index)))
+        return None if pose is None else np.array(pose)
 
     def record(self, i: int) -> dict[str, Any]:
         """The frames.jsonl line of the i-th frame (without internal keys)."""
@@ -288,9 +440,14 @@ class RecordingSource:
         gt = None
         if self.has_gt:
             gt_masks = self.root / "gt/masks" / (stem + ".png")
+            masks = read_uint16(gt_masks) if gt_masks.is_file() else None
+            if masks is not None and masks.shape != (self.camera.height, self.camera.width):
+                raise ValueError(
+                    f"{gt_masks} is {masks.shape[1]}x{masks.shape[0]}, camera.yaml says {self.camera.size}"
+                )
             gt = GroundTruth(
                 depth=self._optional_depth("gt/depth", stem),
-                masks=read_uint16(gt_masks) if gt_masks.is_file() else None,
+                masks=masks,
                 labels=dict(self.labels),
             )
         return StereoFrame(
