@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-MAX_SIDE = 16384
+MAX_SIDE = 8192
 """Largest image side accepted, pixels (bounds every allocation made from a camera's size)."""
 MAX_FOCAL_FACTOR = 100.0
 """Largest focal length accepted, in multiples of the image side (a 0.6 degree field of view)."""

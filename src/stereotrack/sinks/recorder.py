@@ -234,7 +234,16 @@ class RunRecorder:
     def close(self) -> None:
         if not self._lines.closed:
             self._lines.close()
-            self._write_run_json(final=True)
+            try:
+                self._write_run_json(final=True)
+            except OSError as err:
+                if self._failure is None:  # the run itself went fine: the user must hear of it
+                    raise OutputError(
+                        err.errno or errno.EIO,
+                        f"run folder {self.root}: could not write run.json ({describe_os_error(err, self.root)}); "
+                        f"results.jsonl holds all {self.frames} frames",
+                    ) from err
+                # else: the write failure was already raised; run.json keeps saying complete=false
 
 
 def read_results(root: str | Path) -> list[dict[str, Any]]:

@@ -3,6 +3,7 @@ playable when the process dies (PyAV: fragmented MP4, Matroska or MPEG-TS)."""
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import math
 import os
@@ -65,6 +66,7 @@ class VideoSink:
         self._file: Any = None
         self._size: tuple[int, int] | None = None
         self.frames = 0
+        self._failed = False
         self._last: float | None = None
         self._rate = float("nan")
         self._z_range: tuple[float, float] | None = None
@@ -143,8 +145,15 @@ class VideoSink:
         try:
             for packet in self._stream.encode():
                 container.mux(packet)
-        finally:
-            try:
+            container.close()
+        except OSError as err:
+            with contextlib.suppress(Exception):
                 container.close()
-            finally:
-                self._file.close()
+            if not self._failed:  # fragments already out stay playable; say the end is missing
+                raise OutputError(
+                    err.errno or errno.EIO,
+                    f"--video {self.path}: finishing the video failed ({describe_os_error(err, self.path)}); "
+                    f"the first {self.frames - 1} frames play",
+                ) from err
+        finally:
+            self._file.close()

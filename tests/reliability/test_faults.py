@@ -1,0 +1,157 @@
+"""SIGKILL `run` and `record` at random moments, and fill the disk under them: everything on disk
+stays readable, every recording replays, the video plays up to the last finished frame (fragmented
+MP4: the muxer holds the newest frame until the next one), run.json says how the run ended."""
+
+from __future__ import annotations
+
+import json
+import random
+import signal
+import subprocess
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from reliability_checks import check_recording_copy, check_run_folder, cli, decoded_frames
+
+from pipeline_helpers import write_recording
+
+pytestmark = pytest.mark.slow
+SEED = 1313
+KILLS = 10
+BOX = "1:50,40,80,70"  # the moving square of pipeline_helpers.textured_frame, frame 0
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_recording(tmp_path_factory.mktemp("src") / "rec", 120)
+
+
+def _kill_when_started(proc: subprocess.Popen[bytes], marker: Path, delay: float) -> bool:
+    """SIGKILL ``proc`` ``delay`` s after ``marker`` appears; False if it finished first."""
+    deadline = time.monotonic() + 60
+    while not marker.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+    time.sleep(delay)
+    finished = proc.poll() is not None
+    if not finished:
+        proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=60)
+    return not finished
+
+
+def _delays(n: int, hi: float) -> Iterator[float]:
+    rng = random.Random(SEED)
+    for _ in range(n):
+        yield rng.uniform(0.0, hi)
+
+
+def test_sigkill_record_always_leaves_a_replayable_recording(recording: Path, tmp_path: Path) -> None:
+    killed, counts = 0, []
+    for k, delay in enumerate(_delays(KILLS, 0.6)):
+        out = tmp_path / f"rec{k}"
+        proc = cli("record", "--source", str(recording), "--out", str(out))
+        killed += _kill_when_started(proc, out / "frames.jsonl", delay)
+        counts.append(check_recording_copy(out, recording))
+    assert killed >= KILLS - 2, f"only {killed} of {KILLS} runs were killed mid-stream"
+    assert len(set(counts)) > 3, counts  # the kills landed at different moments
+
+
+def test_sigkill_run_keeps_every_finished_frame(recording: Path, tmp_path: Path) -> None:
+    killed = 0
+    for k, delay in enumerate(_delays(KILLS, 1.5)):
+        run = tmp_path / f"run{k}"
+        video = run.parent / f"run{k}.mp4"
+        proc = cli(
+            "run",
+            "--source",
+            str(recording),
+            "--box",
+            BOX,
+            "--out",
+            str(run),
+            "--video",
+            str(video),
+            "--quiet",
+        )
+        killed += _kill_when_started(proc, run / "results.jsonl", delay)
+        n = check_run_folder(run)
+        assert decoded_frames(video) >= n - 1  # each frame's video fragment is out when the next is muxed
+        info = json.loads((run / "run.json").read_text())
+        if proc.returncode == -signal.SIGKILL:
+            assert info["complete"] is False and "running" in info["stop_reason"]
+    assert killed >= KILLS - 2
+
+
+def test_sigkill_run_mpegts_video_loses_nothing(recording: Path, tmp_path: Path) -> None:
+    for k, delay in enumerate(_delays(3, 1.5)):
+        run, video = tmp_path / f"run{k}", tmp_path / f"run{k}.ts"
+        proc = cli(
+            "run",
+            "--source",
+            str(recording),
+            "--box",
+            BOX,
+            "--out",
+            str(run),
+            "--video",
+            str(video),
+            "--quiet",
+        )
+        _kill_when_started(proc, run / "results.jsonl", delay)
+        assert decoded_frames(video) >= check_run_folder(run)
+
+
+@pytest.fixture
+def small_disk(tmp_path: Path) -> Iterator[Path]:
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    try:
+        subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", "size=400k", "tmpfs", str(mnt)], check=True, capture_output=True
+        )
+    except (OSError, subprocess.CalledProcessError) as err:
+        pytest.skip(f"cannot mount a small tmpfs to fill (needs root / CAP_SYS_ADMIN): {err}")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", str(mnt)], check=False)
+
+
+def test_full_disk_record_fails_loudly_and_stays_replayable(recording: Path, small_disk: Path) -> None:
+    out = small_disk / "rec"
+    proc = cli("record", "--source", str(recording), "--out", str(out))
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1, err
+    assert b"no space left" in err and b"Traceback" not in err
+    n = check_recording_copy(out, recording)
+    assert 0 < n < 120
+    assert not list(out.rglob("*.tmp")), "a temporary file was left behind"
+    meta = json.loads((out / "frames.jsonl").read_text().splitlines()[-1])  # strict, untorn last line
+    assert meta["index"] == n - 1
+
+
+def test_full_disk_run_fails_loudly_without_torn_lines(recording: Path, small_disk: Path) -> None:
+    run = small_disk / "run"
+    proc = cli(
+        "run",
+        "--source",
+        str(recording),
+        "--box",
+        BOX,
+        "--out",
+        str(run),
+        "--video",
+        str(small_disk / "v.mp4"),
+        "--quiet",
+    )
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1, err
+    assert b"no space left" in err and b"Traceback" not in err
+    n = check_run_folder(run)
+    assert 0 < n < 120
+    assert decoded_frames(small_disk / "v.mp4") >= n - 1
+    assert not list(run.rglob("*.tmp"))
+    info = json.loads((run / "run.json").read_text())
+    assert info["complete"] is False
