@@ -219,6 +219,8 @@ def evaluate_segmentation(
     ``gt/masks/`` (preferred) or ``masks/``, with labels from ``gt_dir/gt/objects.json``. See the
     module docstring for the frame selection, the averaging and the returned (JSON-able) dict.
     """
+    if gt_dir is None:
+        raise ValueError("eval seg: --pred needs --gt REC (the recording with gt/masks/)")
     pred_masks = find_mask_dir(pred_dir, prefer="masks", what="prediction")
     gt_masks = find_mask_dir(gt_dir, prefer="gt/masks", what="ground-truth")
     pred_files, gt_files = frame_stems(pred_masks), frame_stems(gt_masks)
@@ -499,14 +501,16 @@ def evaluate_cases(
             )
             for k in ("iou", "biou", "j_and_f")
         }
-    return {"runs": names, "cases": rows, "mean": mean}
+    # "mean_per_run" repeats "mean" under a key the single-run JSON keys (merged in by `eval seg`
+    # with one --pred) do not overwrite; the tables read it.
+    return {"runs": names, "cases": rows, "mean": mean, "mean_per_run": mean}
 
 
 def _table_rows(result: dict[str, Any], digits: int = 3) -> tuple[list[str], list[list[str]]]:
     runs = result["runs"]
     header = ["case"] + [f"IoU {r}" for r in runs] + [f"BIoU {r}" for r in runs] + ["frames"]
     body = []
-    for row in [*result["cases"], {"case": "mean", "runs": result["mean"]}]:
+    for row in [*result["cases"], {"case": "mean", "runs": result.get("mean_per_run", result["mean"])}]:
         cells = [row["case"]]
         for metric in ("iou", "biou"):
             for r in runs:
