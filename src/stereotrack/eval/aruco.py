@@ -90,10 +90,18 @@ class ArucoConfig:
     """A board pose needs at least this many interpolated corners."""
 
     def __post_init__(self) -> None:
-        if self.marker_size_m <= 0:
-            raise ValueError(f"marker_size_m must be positive (metres, e.g. 0.06), got {self.marker_size_m}")
-        if self.bin_m <= 0:
-            raise ValueError(f"bin_m must be positive (metres, e.g. 0.02), got {self.bin_m}")
+        if not (math.isfinite(self.marker_size_m) and self.marker_size_m > 0):  # NaN fails every comparison
+            raise ValueError(f"--marker-size must be positive (metres, e.g. 0.06), got {self.marker_size_m}")
+        if not (math.isfinite(self.bin_m) and self.bin_m > 0):
+            raise ValueError(f"--bin must be positive (metres, e.g. 0.02), got {self.bin_m}")
+        for name in ("max_depth_m", "min_depth_m", "square_m"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0 (metres), got {v}")
+        if self.max_depth_m is not None and self.max_depth_m <= self.min_depth_m:
+            raise ValueError(
+                f"--max-depth {self.max_depth_m} must be above --min-depth {self.min_depth_m} (an empty range)"
+            )
         if self.charuco is not None:
             if self.square_m is None or self.square_m <= self.marker_size_m:
                 raise ValueError(

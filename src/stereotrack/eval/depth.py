@@ -34,7 +34,7 @@ import yaml
 
 from stereotrack.eval.metrics import DepthErrors, errors_from_residuals
 from stereotrack.eval.seg import FramesArg, _fmt, frame_stems, read_labels, select_frames
-from stereotrack.sources.recording import DEFAULT_DEPTH_SCALE, decode_depth, read_uint16
+from stereotrack.sources.recording import DEFAULT_DEPTH_SCALE, check_depth_scale, decode_depth, read_uint16
 
 __all__ = ["evaluate_depth", "format_depth_table"]
 
@@ -44,9 +44,9 @@ def _depth_scale(root: Path) -> float:
     if not path.is_file():
         return DEFAULT_DEPTH_SCALE
     data = yaml.safe_load(path.read_text()) or {}
-    return (
-        float(data.get("depth_scale", DEFAULT_DEPTH_SCALE)) if isinstance(data, dict) else DEFAULT_DEPTH_SCALE
-    )
+    if not isinstance(data, dict):
+        return DEFAULT_DEPTH_SCALE
+    return check_depth_scale(data.get("depth_scale", DEFAULT_DEPTH_SCALE), str(path))
 
 
 def _gt_depth_dir(gt_dir: Path) -> Path:
@@ -101,6 +101,17 @@ def evaluate_depth(
     ``z_range`` = (z_min, z_max) metres on the GT depth (None = every valid GT pixel); ``frames`` as in
     ``stereotrack.eval.seg.select_frames``. Returns the JSON-able dict of the module docstring.
     """
+    if z_range is not None:
+        z_range = tuple(z_range)  # type: ignore[assignment]
+        if (
+            len(z_range) != 2
+            or not all(math.isfinite(v) for v in z_range)
+            or not 0 <= z_range[0] < z_range[1]
+        ):
+            raise ValueError(
+                f"--z-range {','.join(str(v) for v in z_range)}: give two finite metres ZMIN,ZMAX with "
+                "0 <= ZMIN < ZMAX, e.g. 0.2,1.0"
+            )
     gt_dir = Path(gt_dir)
     gt_folder = _gt_depth_dir(gt_dir)
     gt_files = frame_stems(gt_folder)

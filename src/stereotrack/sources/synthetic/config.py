@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
@@ -13,6 +14,10 @@ ZED_MINI_FX_AT_1280 = 700.0
 """Focal length of the simulated ZED-Mini-like camera at 1280x720, pixels (scaled with the width)."""
 ZED_MINI_BASELINE_M = 0.063
 """Stereo baseline of the simulated camera, metres."""
+
+
+MAX_SIDE = 4096
+"""Largest synthetic image side, pixels."""
 
 
 @dataclass(frozen=True)
@@ -60,11 +65,13 @@ class SynthConfig:
             raise ValueError(f"supersample must be 1..4, got {self.supersample}")
         if not 0 <= self.jpeg_quality <= 100:
             raise ValueError(f"jpeg_quality must be 0 (off) or 1..100, got {self.jpeg_quality}")
-        if self.fps <= 0:
+        if w > MAX_SIDE or h > MAX_SIDE:  # pybullet's renderer crashes (segfault) on huge images
+            raise ValueError(f"resolution must be at most {MAX_SIDE}x{MAX_SIDE}, got {w}x{h}")
+        if not (math.isfinite(self.fps) and self.fps > 0):  # NaN fails every comparison
             raise ValueError(f"fps must be positive, got {self.fps}")
         for name in ("noise_sigma", "blur_sigma", "exposure_diff", "vignette"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {getattr(self, name)}")
 
     @classmethod
     def from_options(cls, scenario: str, **options: Any) -> SynthConfig:
