@@ -3,7 +3,8 @@ meta.json contents, numeric CLI flags and prompts go through the real entry poin
 (``stereotrack.cli.main``). Every input either works (checked against what was written) or is refused
 with a non-zero exit and one line naming it; nothing raises out of ``main`` (a traceback).
 
-Profiles: "ci" (default, well under a minute) and "slow" (``HYPOTHESIS_PROFILE=slow``, more examples).
+Settings: 30 fixed (derandomized) examples per test in CI, well under a minute in all;
+``STEREOTRACK_HYPOTHESIS=slow`` runs 300 random ones per test.
 """
 
 from __future__ import annotations
@@ -30,13 +31,14 @@ from pipeline_helpers import CAM, write_recording
 from stereotrack.cli import main
 from stereotrack.sources.recording import RecordingSource
 
-settings.register_profile(
-    "ci", max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True
+# Per-test settings (not a global profile: other modules' hypothesis tests keep theirs).
+_SLOW = os.environ.get("STEREOTRACK_HYPOTHESIS", "ci") == "slow"
+PROFILE = settings(
+    max_examples=300 if _SLOW else 30,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow],
+    derandomize=not _SLOW,  # CI: the same examples every run
 )
-settings.register_profile(
-    "slow", max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow]
-)
-settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 N_FRAMES = 3
 _BASE: Path | None = None
@@ -134,6 +136,7 @@ def camera_dicts(draw: st.DrawFn) -> dict[str, Any]:
     return cam
 
 
+@PROFILE
 @given(camera_dicts())
 def test_camera_yaml(cam: dict[str, Any]) -> None:
     with fresh_recording() as rec:
@@ -183,6 +186,7 @@ def lines_valid(lines: list[Any]) -> bool:
     return bool(lines)
 
 
+@PROFILE
 @given(st.lists(LINE, max_size=5), st.booleans())
 def test_frames_jsonl(lines: list[Any], torn_tail: bool) -> None:
     with fresh_recording() as rec:
@@ -232,6 +236,7 @@ def objects_valid(data: Any) -> bool:
     return True
 
 
+@PROFILE
 @given(OBJECTS)
 def test_objects_json(data: Any) -> None:
     with fresh_recording() as rec:
@@ -285,6 +290,7 @@ def meta_valid(meta: Any) -> bool:
     return True
 
 
+@PROFILE
 @given(META)
 def test_meta_json(meta: Any) -> None:
     with fresh_recording() as rec:
@@ -306,6 +312,7 @@ FLOAT_TEXT = st.one_of(
 )
 
 
+@PROFILE
 @given(FLOAT_TEXT)
 def test_record_seconds_flag(value: str) -> None:
     with fresh_recording() as rec:
@@ -320,6 +327,7 @@ def test_record_seconds_flag(value: str) -> None:
             assert_refused(rc, err, "seconds")
 
 
+@PROFILE
 @given(st.integers(-5, 5))
 def test_record_frames_flag(n: int) -> None:
     with fresh_recording() as rec:
@@ -331,6 +339,7 @@ def test_record_frames_flag(n: int) -> None:
             assert_refused(rc, err, "frames")
 
 
+@PROFILE
 @given(st.lists(FLOAT_TEXT, min_size=1, max_size=3))
 def test_eval_depth_z_range(values: list[str]) -> None:
     z = ",".join(values)
@@ -349,6 +358,7 @@ def test_eval_depth_z_range(values: list[str]) -> None:
             assert_refused(rc, err, "z-range", "could not convert")
 
 
+@PROFILE
 @given(st.sampled_from(["--marker-size", "--bin"]), FLOAT_TEXT)
 def test_eval_aruco_sizes(flag: str, value: str) -> None:
     with fresh_recording() as rec:
