@@ -47,6 +47,9 @@ class StereoVideoConfig:
     """Devices: requested frame rate; files: override the container's rate for timestamps."""
     swap: bool = False
     """The left image is on the right (some rigs mount the cameras the other way round)."""
+    zed_section: str | None = None
+    """ZED .conf calibrations: the section (HD, FHD, 2K, VGA...) the stream was scaled from; None picks the
+    section the frame size derives from by a whole-number factor (see sources/calib/zed.py)."""
     live: LiveConfig = field(default_factory=LiveConfig)
     """Devices: reconnection and drop behaviour."""
 
@@ -86,6 +89,7 @@ def _load_rectifier(
     calib_right: str | Path | None,
     eye_size: tuple[int, int],
     alpha: float,
+    zed_section: str | None = None,
 ) -> tuple[StereoCamera, Rectifier | None]:
     if isinstance(calib, Rectifier):
         return calib.camera, calib
@@ -103,7 +107,8 @@ def _load_rectifier(
             if isinstance(raw, dict) and "baseline_m" in raw:  # a stereotrack camera.yaml: already rectified
                 cam = StereoCamera.load(path)
         if cam is None:
-            rect = load_calibration(path, right=calib_right, image_size=eye_size).rectify(alpha=alpha)
+            calib_ = load_calibration(path, right=calib_right, image_size=eye_size, zed_section=zed_section)
+            rect = calib_.rectify(alpha=alpha)
             return rect.camera, rect
     if cam.size != eye_size:
         cam = cam.resized(*eye_size)
@@ -145,7 +150,9 @@ class _Reader:
             )
         eye = (w, h) if pair else (w // 2, h)
         if self._eye is None:
-            self.camera, self.rectifier = _load_rectifier(self.calib, self.calib_right, eye, self.cfg.alpha)
+            self.camera, self.rectifier = _load_rectifier(
+                self.calib, self.calib_right, eye, self.cfg.alpha, self.cfg.zed_section
+            )
             self._eye = eye
         elif eye != self._eye:
             raise OSError(f"{self.video} came back at {eye} per eye, was {self._eye}")
