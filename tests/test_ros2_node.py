@@ -27,6 +27,7 @@ from stereotrack.pipeline import PipelineConfig
 pytest.importorskip("rosbags")
 mcap_ros2_decoder = pytest.importorskip("mcap_ros2.decoder")
 
+SENSOR_QOS = object()  # rclpy.qos.qos_profile_sensor_data stand-in
 SRV_DIR = Path(__file__).parents[1] / "ros2" / "stereotrack_interfaces" / "srv"
 
 
@@ -61,7 +62,10 @@ class FakeNode:
         self.pubs[topic] = FakePublisher(msg_type, topic)
         return self.pubs[topic]
 
-    def create_subscription(self, msg_type: type, topic: str, cb: Any, qos: int, raw: bool = False) -> object:
+    def create_subscription(
+        self, msg_type: type, topic: str, cb: Any, qos: object, raw: bool = False
+    ) -> object:
+        assert qos is SENSOR_QOS, "camera topics are subscribed best effort (matches reliable publishers too)"
         self.subs[topic] = (msg_type, cb, raw)
         return object()
 
@@ -113,6 +117,8 @@ def node_module(monkeypatch: pytest.MonkeyPatch) -> ModuleType:
     rclpy = types.ModuleType("rclpy")
     rclpy.init = lambda args=None: None  # type: ignore[attr-defined]
     rclpy.shutdown = lambda: None  # type: ignore[attr-defined]
+    rclpy_qos = types.ModuleType("rclpy.qos")
+    rclpy_qos.qos_profile_sensor_data = SENSOR_QOS  # type: ignore[attr-defined]
     rclpy_node = types.ModuleType("rclpy.node")
     rclpy_node.Node = FakeNode  # type: ignore[attr-defined]
     rosidl = types.ModuleType("rosidl_runtime_py")
@@ -127,6 +133,7 @@ def node_module(monkeypatch: pytest.MonkeyPatch) -> ModuleType:
     for name, mod in {
         "rclpy": rclpy,
         "rclpy.node": rclpy_node,
+        "rclpy.qos": rclpy_qos,
         "rosidl_runtime_py": rosidl,
         "rosidl_runtime_py.utilities": utilities,
         "rcl_interfaces": rcl,

@@ -25,6 +25,7 @@ import numpy as np
 try:
     import rclpy  # type: ignore[import-not-found]
     from rclpy.node import Node  # type: ignore[import-not-found]
+    from rclpy.qos import qos_profile_sensor_data  # type: ignore[import-not-found]
     from rosidl_runtime_py.utilities import get_message, get_service  # type: ignore[import-not-found]
 except ImportError as err:  # pragma: no cover - exercised only without ROS 2
     raise ImportError(
@@ -160,7 +161,12 @@ class StereotrackNode(Node):  # type: ignore[misc]  # rclpy is untyped here
                 else image_type
             )
             self.subscriptions_by_role[role] = self.create_subscription(
-                get_message(msgtype), topic, self._callback(role, msgtype), 10, raw=True
+                # best effort matches both reliable and best-effort camera drivers
+                get_message(msgtype),
+                topic,
+                self._callback(role, msgtype),
+                qos_profile_sensor_data,
+                raw=True,
             )
         self.create_service(get_service(ADD_SRV), "~/add_object", self._add_object)
         self.create_service(get_service(REMOVE_SRV), "~/remove_object", self._remove_object)
