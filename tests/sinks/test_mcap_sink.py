@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from pipeline_helpers import ReplayTracker, write_recording
+from pipeline_helpers import ReplayTracker, textured_frame, write_recording
 from stereotrack.depth import GroundTruthDepth
 from stereotrack.pipeline import Pipeline, PipelineConfig, PromptSpec
 from stereotrack.sinks.recorder import RunRecorder, read_results
@@ -144,3 +144,22 @@ def test_rosbags_reads_it_as_a_rosbag2_mcap(run: tuple[Path, Path, Path]) -> Non
         assert {c.topic: c.msgtype for c in reader.connections} == EXPECTED
         n = sum(1 for c, _t, raw in reader.messages() if reader.deserialize(raw, c.msgtype) is not None)
     assert n == N * len(EXPECTED)
+
+
+def test_cloud_points_are_the_cameras_backprojection() -> None:
+    """The cloud's per-object points equal StereoCamera.backproject of the mask (the cropped fast path)."""
+    from stereotrack.frame import FrameResult
+    from stereotrack.sinks import ros_msgs
+
+    f = textured_frame(3)
+    depth = f.gt.depth.copy()
+    depth[45:50, 60:70] = np.nan  # holes inside the mask are skipped
+    masks = np.stack([f.gt.masks == 1, np.zeros_like(f.gt.masks, bool)])
+    masks[1, 100:110, 5:9] = True
+    r = FrameResult(3, 0.1, ids=np.array([4, 9]), labels=["a", "b"], masks=masks, depth=depth, frame=f)
+    cloud = ros_msgs.point_cloud(r, "cam")
+    rec = np.frombuffer(bytes(cloud.data), ros_msgs._CLOUD_DTYPE)
+    for k, m in zip((4, 9), masks, strict=True):
+        want = f.camera.backproject(depth, m).astype(np.float32)
+        got = rec[rec["id"] == k]
+        assert np.array_equal(np.stack([got["x"], got["y"], got["z"]], 1), want)

@@ -27,13 +27,20 @@ class McapConfig:
     """Most points in the per-frame object cloud (random subsample beyond)."""
     overwrite: bool = False
     """Replace an existing file."""
+    compression: str = "zstd"
+    """Chunk compression: zstd (smallest), lz4 (faster), none."""
 
 
 class McapSink:
     """Writes FrameResults into an MCAP file; ``close`` writes the summary (index, statistics)."""
 
     def __init__(
-        self, path: str | Path, prefix: str = "/stereotrack", max_points: int = 20000, overwrite: bool = False
+        self,
+        path: str | Path,
+        prefix: str = "/stereotrack",
+        max_points: int = 20000,
+        overwrite: bool = False,
+        compression: str = "zstd",
     ) -> None:
         writer_mod = require_extra("mcap.writer", "ros", "the MCAP sink")
         self.path = Path(path)
@@ -50,8 +57,13 @@ class McapSink:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.topics = ros_msgs.Topics(prefix=prefix)
         self.max_points = max_points
+        codecs = {"zstd": "ZSTD", "lz4": "LZ4", "none": "NONE"}
+        if compression not in codecs:
+            raise ValueError(f"MCAP compression {compression!r} unknown; use one of {sorted(codecs)}")
         self._file = self.path.open("wb")
-        self._writer = writer_mod.Writer(self._file)
+        self._writer = writer_mod.Writer(
+            self._file, compression=writer_mod.CompressionType[codecs[compression]]
+        )
         self._writer.start(profile="ros2", library="stereotrack")
         schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from stereotrack.camera import StereoCamera
-from stereotrack.frame import FrameResult
+from stereotrack.frame import FrameResult, ObjectState
 from stereotrack.registry import require_extra
 
 # vision_msgs 4.1 (ROS 2 Humble, Iron, Jazzy), comments stripped.
@@ -187,11 +187,11 @@ def _hypothesis(label: str, score: float, position: np.ndarray) -> Any:
     return _t("vision_msgs/msg/ObjectHypothesisWithPose")(hypothesis=hyp, pose=pwc)
 
 
-def detections_2d(result: FrameResult, frame_id: str) -> Any:
+def detections_2d(result: FrameResult, frame_id: str, objects: list[ObjectState] | None = None) -> Any:
     """vision_msgs/Detection2DArray: one detection per object with a non-empty mask (id = object id)."""
     hdr = header(result.timestamp, frame_id)
     dets = []
-    for obj in result.objects():
+    for obj in objects if objects is not None else result.objects():
         x0, y0, x1, y1 = obj.bbox_xyxy
         if not np.isfinite(x0):
             continue
@@ -208,14 +208,14 @@ def detections_2d(result: FrameResult, frame_id: str) -> Any:
     return _t(DET2D)(header=hdr, detections=dets)
 
 
-def detections_3d(result: FrameResult, frame_id: str) -> Any:
+def detections_3d(result: FrameResult, frame_id: str, objects: list[ObjectState] | None = None) -> Any:
     """vision_msgs/Detection3DArray: objects with a finite centroid; box centre = centroid, size = extent.
 
     The box is axis-aligned in the camera frame (FrameResult keeps the extents, not the box rotation).
     """
     hdr = header(result.timestamp, frame_id)
     dets = []
-    for obj in result.objects():
+    for obj in objects if objects is not None else result.objects():
         if not np.isfinite(obj.centroid_m).all():
             continue
         ext = np.nan_to_num(obj.extent_m)
@@ -242,7 +242,21 @@ def _colour(obj_id: int) -> tuple[int, int, int]:
 _CLOUD_DTYPE = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("rgb", "<u4"), ("id", "<u4")])
 
 
-def point_cloud(result: FrameResult, frame_id: str, max_points: int = 20000) -> Any:
+def _object_points(cam: StereoCamera, depth: np.ndarray, mask: np.ndarray, box: np.ndarray) -> np.ndarray:
+    """``cam.backproject(depth, mask)`` computed inside the mask's box only (the full-image scans dominated)."""
+    if not np.isfinite(box[0]):
+        return np.zeros((0, 3))
+    x0, y0, x1, y1 = (int(v) for v in box)
+    z = depth[y0:y1, x0:x1]
+    with np.errstate(invalid="ignore"):
+        v, u = np.nonzero(mask[y0:y1, x0:x1] & np.isfinite(z) & (z > 0))
+    zz = z[v, u].astype(np.float64)
+    return np.stack([(u + x0 - cam.cx) * zz / cam.fx, (v + y0 - cam.cy) * zz / cam.fy, zz], axis=1)
+
+
+def point_cloud(
+    result: FrameResult, frame_id: str, max_points: int = 20000, objects: list[ObjectState] | None = None
+) -> Any:
     """sensor_msgs/PointCloud2 of every object's 3-D points: fields x y z (float32), rgb, id (uint32).
 
     ``rgb`` is packed 0x00RRGGBB as RViz and Foxglove read it; objects share ``max_points`` (random
@@ -251,8 +265,10 @@ def point_cloud(result: FrameResult, frame_id: str, max_points: int = 20000) -> 
     parts = []
     frame = result.frame
     if frame is not None and result.depth is not None and result.masks is not None:
-        for obj_id, mask in zip(result.ids, result.masks, strict=True):
-            pts = frame.camera.backproject(result.depth, mask)
+        objs = objects if objects is not None else list(result.objects())
+        for obj in objs:
+            obj_id = obj.id
+            pts = _object_points(frame.camera, result.depth, obj.mask, obj.bbox_xyxy)
             rec = np.zeros(len(pts), _CLOUD_DTYPE)
             rec["x"], rec["y"], rec["z"] = pts[:, 0], pts[:, 1], pts[:, 2]
             r, g, b = _colour(int(obj_id))
@@ -280,7 +296,9 @@ def point_cloud(result: FrameResult, frame_id: str, max_points: int = 20000) -> 
     )
 
 
-def markers(result: FrameResult, frame_id: str, ns: str = "stereotrack") -> Any:
+def markers(
+    result: FrameResult, frame_id: str, ns: str = "stereotrack", objects: list[ObjectState] | None = None
+) -> Any:
     """visualization_msgs/MarkerArray: DELETEALL, then per object a CUBE (centroid, extent) and a label."""
     m_t, hdr = _t("visualization_msgs/msg/Marker"), header(result.timestamp, frame_id)
     dur = _t("builtin_interfaces/msg/Duration")(sec=0, nanosec=0)
@@ -313,7 +331,7 @@ def markers(result: FrameResult, frame_id: str, ns: str = "stereotrack") -> Any:
         )
 
     out = [marker(0, 1, 3, np.zeros(3), np.ones(3), (0, 0, 0), "")]  # action 3 = DELETEALL
-    for obj in result.objects():
+    for obj in objects if objects is not None else result.objects():
         if not np.isfinite(obj.centroid_m).all():
             continue
         rgb = _colour(obj.id)
@@ -372,10 +390,11 @@ def result_messages(
         out.append((ch[1], camera_info(frame.camera, result.timestamp, fid)))
     if result.masks is not None or frame is not None:
         out.append((ch[2], image(result.instance_map(), result.timestamp, fid, "mono16")))
-    out.append((ch[3], detections_2d(result, fid)))
-    out.append((ch[4], detections_3d(result, fid)))
-    out.append((ch[5], point_cloud(result, fid, max_points)))
-    out.append((ch[6], markers(result, fid)))
+    objects = list(result.objects())  # row views computed once (boxes scan every mask)
+    out.append((ch[3], detections_2d(result, fid, objects)))
+    out.append((ch[4], detections_3d(result, fid, objects)))
+    out.append((ch[5], point_cloud(result, fid, max_points, objects)))
+    out.append((ch[6], markers(result, fid, objects=objects)))
     pose = frame.pose if frame is not None else None
     out.append((ch[7], tf(result.timestamp, topics.world_frame, fid, pose)))
     return out
