@@ -162,9 +162,37 @@ class _Target:
 
 # ---- detection and pose ---------------------------------------------------------------------------------
 def _dictionary(name: str) -> cv2.aruco.Dictionary:
+    """A predefined dictionary (``DICT_6X6_250``) or a custom one from a file in ``cv2.aruco``'s
+    ``readDictionary`` format (``nmarkers``, ``markersize``, ``maxCorrectionBits``, ``marker_0``...)."""
+    path = Path(name)
+    if not name.startswith("DICT_") and (
+        path.suffix.lower() in (".yml", ".yaml", ".json", ".xml") or path.is_file()
+    ):
+        if not path.is_file():
+            raise FileNotFoundError(f"ArUco dictionary file not found: {path}")
+        dictionary = cv2.aruco.Dictionary()
+        try:
+            fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+            ok = fs.isOpened() and dictionary.readDictionary(fs.root())
+            fs.release()
+        except (cv2.error, SystemError):
+            ok = False
+        if (
+            not ok
+            or dictionary.markerSize <= 0
+            or dictionary.bytesList is None
+            or not len(dictionary.bytesList)
+        ):
+            raise ValueError(
+                f"{path}: not an ArUco dictionary file; expected cv2.aruco's readDictionary format (nmarkers, "
+                'markersize, maxCorrectionBits, marker_0: "0101...", ...; write one with Dictionary.writeDictionary)'
+            )
+        return dictionary
     if not name.startswith("DICT_") or not hasattr(cv2.aruco, name):
         known = sorted(n for n in dir(cv2.aruco) if n.startswith("DICT_"))
-        raise ValueError(f"unknown ArUco dictionary {name!r}; use one of: {', '.join(known)}")
+        raise ValueError(
+            f"unknown ArUco dictionary {name!r}; use one of: {', '.join(known)}, or a dictionary file (FILE.yml)"
+        )
     return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name))
 
 
