@@ -153,3 +153,23 @@ def test_2k_section_scaled_to_640x360_is_16_percent_off(zed_video: dict) -> None
     median, _ = _table_error(depths, {**zed_video, "cam": frames[0].camera})
     print(f"2K section scaled: median table depth error {median:.4f}")
     assert median > 0.1
+
+
+def test_run_at_a_size_no_zed_section_fits_is_one_clear_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    from calib_helpers import FIXTURES
+    from stereotrack.cli import main
+
+    video = tmp_path / "odd.mkv"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"FFV1"), 10.0, (1600, 450))
+    for _ in range(2):
+        writer.write(np.random.default_rng(0).integers(0, 255, (450, 1600, 3), dtype=np.uint8))
+    writer.release()
+    conf = FIXTURES / "SN28000001.conf"
+    assert main(["run", "--source", str(video), "--calib", str(conf), "--box", "10,10,50,50", "--quiet"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Traceback" not in err[0]
+    assert (
+        str(conf) in err[0] and "800x450" in err[0] and "HD 1280x720" in err[0] and "--zed-section" in err[0]
+    )
