@@ -50,6 +50,19 @@ def test_opencv_yaml_round_trip(tmp_path: Path) -> None:
     _assert_same(load_calibration(tmp_path / "stereo.yaml"), c)
 
 
+@pytest.mark.parametrize("suffix", ["xml", "json"])
+def test_opencv_filestorage_xml_and_json_round_trip(tmp_path: Path, suffix: str) -> None:
+    c = _calib()
+    write_opencv_yaml(c, tmp_path / f"stereo.{suffix}")  # FileStorage picks XML / JSON by the suffix
+    _assert_same(load_calibration(tmp_path / f"stereo.{suffix}"), c)
+
+
+def test_zed_conf_with_utf8_bom(tmp_path: Path) -> None:
+    path = tmp_path / "SN1.conf"
+    path.write_text("\ufeff" + ZED_CONF, encoding="utf-8")
+    assert read_zed_conf(path, "HD").K1[0, 0] == 700.25
+
+
 def test_opencv_yaml_millimetres_and_aliases(tmp_path: Path) -> None:
     c = _calib()
     fs = cv2.FileStorage(str(tmp_path / "mm.yml"), cv2.FILE_STORAGE_WRITE)

@@ -123,7 +123,7 @@ def _read_ini(path: Path) -> dict[str, dict[str, str]]:
     ini = configparser.ConfigParser(strict=False, interpolation=None)
     ini.optionxform = str.lower  # type: ignore[assignment,method-assign]
     try:
-        ini.read_string(path.read_text(errors="replace"))
+        ini.read_string(path.read_text(errors="replace").lstrip("\ufeff"))  # SimpleIni skips a UTF-8 BOM too
     except configparser.Error as err:
         raise ValueError(f"{path}: not a ZED calibration INI file ({str(err).splitlines()[0]})") from err
     out: dict[str, dict[str, str]] = {}
