@@ -59,3 +59,28 @@ def test_bad_dictionary_files_name_the_fix(tmp_path: Path) -> None:
         _dictionary(str(FIXTURES / "opencv_mm_T.yml"))
     with pytest.raises(ValueError, match=r"DICT_4X4_5000.*or a dictionary file"):
         _dictionary("DICT_4X4_5000")
+
+
+def test_eval_aruco_cli_takes_a_dictionary_file(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    import json
+
+    from stereotrack.cli import main
+    from stereotrack.sources import RecordingWriter
+
+    with RecordingWriter(tmp_path / "rec", CAM) as writer:
+        writer.write(_frame())
+    argv = [
+        "eval",
+        "aruco",
+        str(tmp_path / "rec"),
+        "--dict",
+        str(DICT),
+        "--marker-size",
+        str(SIDE),
+        "--depth",
+        "gt",
+    ]
+    assert main([*argv, "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert sorted(t["target"] for t in result["targets"]) == [f"{DICT}:{i}" for i in range(4)]
+    assert result["overall"]["rmse_m"] < 0.01 * Z
