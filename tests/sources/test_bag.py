@@ -234,3 +234,33 @@ def test_raw_pair_is_rectified_with_the_infos_k_d_r_p(recording: Path, tmp_path:
             err_raw = np.abs(smooth(getattr(r, side)) - truth).mean()
             err = np.abs(smooth(getattr(g, side)) - truth).mean()
             assert err < 0.25 * err_raw, (side, err, err_raw)
+
+
+def test_librealsense_recording_goes_to_the_realsense_backend(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A .bag written by librealsense (topics under /device_0/) is not a camera-wrapper bag."""
+    from rosbags.rosbag1 import Writer as Writer1
+    from rosbags.typesys import Stores, get_typestore
+
+    import stereotrack.sources.realsense as rs
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    with Writer1(tmp_path / "rs.bag") as w:
+        c = w.add_connection("/device_0/sensor_0/Infrared_1/image/data", "std_msgs/msg/String", typestore=ts)
+        w.write(c, 1, ts.serialize_ros1(ts.types["std_msgs/msg/String"](data="x"), "std_msgs/msg/String"))
+    calls: list = []
+    monkeypatch.setattr(rs, "open_realsense", lambda arg, **o: calls.append((arg, o)) or "realsense source")
+    assert open_bag(str(tmp_path / "rs.bag"), stream="ir") == "realsense source"
+    assert calls == [(str(tmp_path / "rs.bag"), {"stream": "ir"})]
+
+
+def test_string_options_from_the_cli(recording: Path, tmp_path: Path) -> None:
+    frames = list(RecordingSource(recording))[:2]
+    bag = write_bag(tmp_path / "opts", frames, ZED, "sqlite3")
+    src = open_bag(str(bag), tolerance_s="0.002", use_depth="false", rectify="auto")
+    assert src.config.tolerance_s == 0.002 and "depth" not in src.roles and src.rectified_input
+    with pytest.raises(ValueError, match="unknown option"):
+        open_bag(str(bag), stream="ir")
+    with pytest.raises(ValueError, match="use true, false"):
+        open_bag(str(bag), rectify="maybe")

@@ -255,26 +255,47 @@ def is_bag(path: str | Path) -> bool:
     return p.suffix.lower() in (".mcap", ".bag", ".db3")
 
 
+def _as_bool(name: str, value: Any) -> bool | None:
+    if value is None or isinstance(value, bool):
+        return value
+    text = str(value).strip().lower()
+    if text in ("auto", "none", ""):
+        return None
+    if text in ("1", "true", "yes", "on"):
+        return True
+    if text in ("0", "false", "no", "off"):
+        return False
+    raise ValueError(f"bag source option {name}={value!r}: use true, false (or auto)")
+
+
 def open_bag(arg: str, **options: Any) -> Any:
     """Source factory: ``take.mcap``, ``bag_dir/``, ``take.bag`` (+ topics=, tolerance_s=, rectify=, use_depth=).
 
-    A librealsense recording (topics under ``/device_0/``) goes to the RealSense SDK backend instead.
+    A librealsense recording (topics under ``/device_0/``) goes to the RealSense SDK backend instead,
+    with the options that are not the bag source's.
     """
     known = {"topics", "tolerance_s", "rectify", "use_depth"}
     bag_opts = {k: v for k, v in options.items() if k in known}
-    unknown = sorted(set(options) - known)
-    if unknown:
-        raise ValueError(f"bag source {arg!r}: unknown option(s) {unknown}; valid: {sorted(known)}")
-    if isinstance(bag_opts.get("tolerance_s"), str):
+    other = {k: v for k, v in options.items() if k not in known}
+    if "tolerance_s" in bag_opts:
         bag_opts["tolerance_s"] = float(bag_opts["tolerance_s"])
+    for name in ("rectify", "use_depth"):
+        if name in bag_opts:
+            bag_opts[name] = _as_bool(name, bag_opts[name])
+    if bag_opts.get("use_depth") is None:
+        bag_opts.pop("use_depth", None)
     try:
-        return BagSource(BagConfig(path=arg, **bag_opts))
+        source = BagSource(BagConfig(path=arg, **bag_opts))
     except BagTopicError as err:
         if not _is_librealsense(err.available):
             raise
-    from stereotrack.sources.realsense import open_realsense
+        from stereotrack.sources.realsense import open_realsense
 
-    return open_realsense(arg)
+        return open_realsense(arg, **other)
+    if other:
+        source.close()
+        raise ValueError(f"bag source {arg!r}: unknown option(s) {sorted(other)}; valid: {sorted(known)}")
+    return source
 
 
 register(
