@@ -169,3 +169,14 @@ def test_shipped_layout_is_the_generated_one() -> None:
         "/clicked_point",
     ):
         assert topic in text
+
+
+def test_port_in_use_is_one_clear_error() -> None:
+    from stereotrack.sinks.foxglove_sink import FoxgloveSink
+
+    first = FoxgloveSink(port=0)
+    try:
+        with pytest.raises(OSError, match=rf"127.0.0.1:{first.port}.*--viewer-port"):
+            FoxgloveSink(port=first.port)
+    finally:
+        first.close()

@@ -76,15 +76,20 @@ class FoxgloveSink:
             )
             for topic, msgtype in self.topics.channels().items()
         }
-        self.server = fg.start_server(
-            name="stereotrack",
-            host=host,
-            port=port,
-            context=self._ctx,
-            capabilities=[fg.Capability.ClientPublish],
-            supported_encodings=["cdr", "json"],
-            server_listener=_Listener(self, fg.ServerListener),
-        )
+        try:
+            self.server = fg.start_server(
+                name="stereotrack",
+                host=host,
+                port=port,
+                context=self._ctx,
+                capabilities=[fg.Capability.ClientPublish],
+                supported_encodings=["cdr", "json"],
+                server_listener=_Listener(self, fg.ServerListener),
+            )
+        except RuntimeError as err:  # FoxgloveError: the port is taken or the host does not resolve
+            raise OSError(
+                f"Foxglove view: cannot serve on {host}:{port} ({err}); pick another --viewer-port or --viewer-host"
+            ) from err
         self.port = int(self.server.port)
         self.host = host
         self._closed = False
