@@ -180,3 +180,19 @@ def test_port_in_use_is_one_clear_error() -> None:
             FoxgloveSink(port=first.port)
     finally:
         first.close()
+
+
+def test_clicked_point_in_json_or_cdr() -> None:
+    """Foxglove publishes in the encoding the server lists: JSON or CDR; both give the same point."""
+    from stereotrack.sinks.foxglove_sink import _parse_point
+
+    p = np.array([0.1, -0.2, 0.7])
+    msg = {
+        "header": {"frame_id": "world", "stamp": {"sec": 1, "nanosec": 2}},
+        "point": {"x": 0.1, "y": -0.2, "z": 0.7},
+    }
+    for data, enc in ((json.dumps(msg).encode(), "json"), (_point_cdr(p, "world"), "cdr")):
+        point, frame_id = _parse_point(data, enc)
+        assert np.allclose(point, p) and frame_id == "world"
+    with pytest.raises(ValueError, match="cdr or json"):
+        _parse_point(b"", "protobuf")
