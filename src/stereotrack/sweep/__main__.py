@@ -1,0 +1,5 @@
+import sys
+
+from stereotrack.sweep.cli import main
+
+sys.exit(main())
