@@ -226,13 +226,14 @@ def write_tables(study: Study, records: Sequence[dict[str, Any]], folder: Path) 
     out = []
     for spec in study.tables:
         table = build_table(study, spec, records)
-        stem = folder / (study.name + (f"-{spec.name}" if spec.name else ""))
-        write_text(stem.with_suffix(".md"), format_markdown(table) + "\n")
-        write_text(stem.with_suffix(".csv"), to_csv(table))
-        write_text(stem.with_suffix(".json"), json_dumps(table))
+        stem = study.name + (f"-{spec.name}" if spec.name else "")
+        files = {ext: folder / f"{stem}.{ext}" for ext in ("md", "csv", "json", "png")}
+        write_text(files["md"], format_markdown(table) + "\n")
+        write_text(files["csv"], to_csv(table))
+        write_text(files["json"], json_dumps(table))
         if table["groups"] and table["metrics"]:
-            plot(table, stem.with_suffix(".png"))
-        table["files"] = [str(stem.with_suffix(s)) for s in (".md", ".csv", ".json", ".png")]
+            plot(table, files["png"])
+        table["files"] = [str(p) for p in files.values() if p.exists()]
         out.append(table)
     aruco = [(r, r.get("details", {}).get("aruco")) for r in records if r.get("status") == "ok"]
     aruco = [(r, d) for r, d in aruco if d and d.get("bins")]

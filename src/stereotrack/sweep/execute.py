@@ -64,6 +64,11 @@ def _run_pipeline(config: Any, recording: Path, run_dir: Path, save_depth: bool,
     from stereotrack.pipeline import Pipeline
     from stereotrack.sinks.recorder import RunRecorder
 
+    import cv2
+
+    # grabCut (classical tracker) draws from OpenCV's per-thread RNG: without a reseed a run's masks
+    # would depend on which runs this process did before (serial and Ray would disagree).
+    cv2.setRNGSeed(0)
     recorder = RunRecorder(run_dir, to_dict(config), save_depth=save_depth, overwrite=True)
     stages: dict[str, list[float]] = {}
     stamps: list[float] = []
@@ -176,6 +181,7 @@ def _evaluate(run: RunSpec, sweep_dir: Path, run_dir: Path) -> tuple[dict[str, A
         prompt_specs,
         resolve_device,
         split_run,
+        uses_model,
     )
     from stereotrack.sweep.recordings import ensure_recording
 
@@ -185,7 +191,8 @@ def _evaluate(run: RunSpec, sweep_dir: Path, run_dir: Path) -> tuple[dict[str, A
     else:
         recording = Path(plan.source)
     pipe = dict(plan.pipeline)
-    pipe["device"] = resolve_device(pipe.get("device", "cpu"))
+    if pipe.get("device") == "auto":  # torch is imported only for runs that use a model
+        pipe["device"] = resolve_device("auto") if uses_model(pipeline_config({**pipe, "device": "cpu"})) else "cpu"
     metrics: dict[str, Any] = {}
     details: dict[str, Any] = {}
     if any(e in run.eval for e in ("seg", "depth", "timing")):
