@@ -133,6 +133,7 @@ class RaySession:
         if self.owned:
             if address == "local":
                 self.ray.init(
+                    address="local",  # always a new local instance, never a cluster found on the machine
                     num_cpus=num_cpus,
                     include_dashboard=False,
                     _node_ip_address="127.0.0.1",

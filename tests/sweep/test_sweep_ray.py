@@ -1,0 +1,127 @@
+"""Sweeps on Ray: same metrics as serial, a crashed worker retried, a two-node cluster on this machine."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import secrets
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from sweep_helpers import quality, small_spec, worker_env
+
+from stereotrack.sweep.driver import run_sweep
+from stereotrack.sweep.spec import parse_spec
+
+ray = pytest.importorskip("ray", reason="Ray is not installed: pip install 'stereotrack[ray]'")
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture
+def ray_env(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Workers inherit the driver's environment: this worktree's src and the test hooks on PYTHONPATH."""
+    for k, v in worker_env().items():
+        if os.environ.get(k) != v:
+            monkeypatch.setenv(k, v)
+
+
+def test_local_ray_matches_serial_and_survives_a_killed_worker(tmp_path: Path, ray_env: None) -> None:
+    serial = run_sweep(parse_spec(small_spec()), tmp_path / "serial", ray="none", progress=False)
+    # the same runs on a local Ray; the apple/seed-1 run kills its own worker process on its first attempt
+    spec = parse_spec(small_spec(hook="sweep_hooks:crash_once"))
+    local = run_sweep(spec, tmp_path / "ray", ray="local", progress=False, num_cpus=2)
+    assert (tmp_path / "ray" / "crashed-once").is_file()  # the crash happened
+    assert [r["status"] for r in local["runs"]] == ["ok"] * 4, local["failed"]
+    assert [r["run_id"] for r in local["runs"]] == [r["run_id"] for r in serial["runs"]]
+    for a, b in zip(serial["runs"], local["runs"], strict=True):
+        assert quality(a["metrics"]) == quality(b["metrics"]), a["overrides"]
+        assert set(a["metrics"]) == set(b["metrics"])
+        crashed = b["overrides"] == {"scenario": "apple", "seed": 1}
+        assert b["attempt"] == (2 if crashed else 1), b["overrides"]
+    assert local["timing"]["ray_start_s"] > 0
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextlib.contextmanager
+def _ray_node(args: list[str], env: dict[str, str]) -> Iterator[subprocess.Popen]:
+    """`ray start ... --block` in its own process group; stopped (that group only) on exit."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ray.scripts.scripts", "start", "--block", *args],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    try:
+        yield proc
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+def _wait_for_nodes(address: str, env: dict[str, str], count: int, timeout: float = 90) -> None:
+    probe = (
+        "import ray, sys; ray.init(address=sys.argv[1], log_to_driver=False); "
+        "print(sum(n['Alive'] for n in ray.nodes()))"
+    )
+    deadline = time.monotonic() + timeout
+    seen = "0"
+    while time.monotonic() < deadline:
+        r = subprocess.run([sys.executable, "-c", probe, address], env=env, capture_output=True, text=True, timeout=60)
+        seen = r.stdout.strip().splitlines()[-1] if r.stdout.strip() else "0"
+        if seen == str(count):
+            return
+        time.sleep(1)
+    pytest.fail(f"the two-node Ray cluster at {address} showed {seen} nodes")
+
+
+def test_two_node_cluster_on_this_machine(tmp_path: Path) -> None:
+    port = _free_port()
+    address = f"127.0.0.1:{port}"
+    temp = Path("/tmp") / f"st-ray-{secrets.token_hex(3)}"  # short: Ray's socket paths have a length limit
+    env = {
+        **worker_env(),
+        "RAY_AUTH_MODE": "token",
+        "RAY_AUTH_TOKEN": secrets.token_hex(32),  # this cluster's own token, for its nodes and the driver
+        "SWEEP_TEST_SLEEP": "2.0",
+    }
+    head = ["--head", "--node-ip-address", "127.0.0.1", "--port", str(port), "--num-cpus", "1",
+            "--include-dashboard", "false", "--disable-usage-stats", "--temp-dir", str(temp)]
+    worker = ["--address", address, "--node-ip-address", "127.0.0.1", "--num-cpus", "1"]
+    spec = small_spec(hook="sweep_hooks:slow")
+    spec["base"]["frames"] = 2
+    spec["eval"] = ["seg"]
+    spec_path = tmp_path / "spec.yaml"
+    spec_path.write_text(json.dumps(spec))
+    with _ray_node(head, env):
+        _wait_for_nodes(address, env, 1)
+        with _ray_node(worker, env):
+            _wait_for_nodes(address, env, 2)
+            cmd = [sys.executable, "-m", "stereotrack.sweep", str(spec_path), "--out", str(tmp_path / "s"),
+                   "--ray", address, "--json", "--quiet"]
+            r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    data = json.loads(r.stdout)
+    assert [x["status"] for x in data["runs"]] == ["ok"] * 4
+    assert data["timing"]["nodes"] == 2
+    nodes = {x["node"] for x in data["runs"]}
+    assert len(nodes) == 2, f"runs ran on {nodes}"
