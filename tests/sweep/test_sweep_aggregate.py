@@ -24,7 +24,9 @@ def _records(study) -> list[dict]:
                 "study": run.study,
                 "overrides": run.overrides,
                 "status": "ok" if ok else "failed",
-                "metrics": {"iou": float(rng.uniform(0.5, 1.0)), "fps": float(rng.uniform(5, 30))} if ok else {},
+                "metrics": {"iou": float(rng.uniform(0.5, 1.0)), "fps": float(rng.uniform(5, 30))}
+                if ok
+                else {},
             }
         )
     return out
@@ -55,8 +57,10 @@ def test_groups_average_over_seeds_with_spread(tmp_path: Path) -> None:
     assert len(table["groups"]) == 4
     for g in table["groups"]:
         members = [
-            r for r in records
-            if r["overrides"]["scenario"] == g["key"]["scenario"] and r["overrides"]["resolution"] == g["key"]["resolution"]
+            r
+            for r in records
+            if r["overrides"]["scenario"] == g["key"]["scenario"]
+            and r["overrides"]["resolution"] == g["key"]["resolution"]
         ]
         good = [r["metrics"]["iou"] for r in members if r["status"] == "ok"]
         assert g["runs"] == 3 and g["failed"] == 3 - len(good)

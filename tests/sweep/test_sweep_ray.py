@@ -86,7 +86,9 @@ def _wait_for_nodes(address: str, env: dict[str, str], count: int, timeout: floa
     deadline = time.monotonic() + timeout
     seen = "0"
     while time.monotonic() < deadline:
-        r = subprocess.run([sys.executable, "-c", probe, address], env=env, capture_output=True, text=True, timeout=60)
+        r = subprocess.run(
+            [sys.executable, "-c", probe, address], env=env, capture_output=True, text=True, timeout=60
+        )
         seen = r.stdout.strip().splitlines()[-1] if r.stdout.strip() else "0"
         if seen == str(count):
             return
@@ -104,8 +106,20 @@ def test_two_node_cluster_on_this_machine(tmp_path: Path) -> None:
         "RAY_AUTH_TOKEN": secrets.token_hex(32),  # this cluster's own token, for its nodes and the driver
         "SWEEP_TEST_SLEEP": "2.0",
     }
-    head = ["--head", "--node-ip-address", "127.0.0.1", "--port", str(port), "--num-cpus", "1",
-            "--include-dashboard", "false", "--disable-usage-stats", "--temp-dir", str(temp)]
+    head = [
+        "--head",
+        "--node-ip-address",
+        "127.0.0.1",
+        "--port",
+        str(port),
+        "--num-cpus",
+        "1",
+        "--include-dashboard",
+        "false",
+        "--disable-usage-stats",
+        "--temp-dir",
+        str(temp),
+    ]
     worker = ["--address", address, "--node-ip-address", "127.0.0.1", "--num-cpus", "1"]
     spec = small_spec(hook="sweep_hooks:slow")
     spec["base"]["frames"] = 2
@@ -116,8 +130,18 @@ def test_two_node_cluster_on_this_machine(tmp_path: Path) -> None:
         _wait_for_nodes(address, env, 1)
         with _ray_node(worker, env):
             _wait_for_nodes(address, env, 2)
-            cmd = [sys.executable, "-m", "stereotrack.sweep", str(spec_path), "--out", str(tmp_path / "s"),
-                   "--ray", address, "--json", "--quiet"]
+            cmd = [
+                sys.executable,
+                "-m",
+                "stereotrack.sweep",
+                str(spec_path),
+                "--out",
+                str(tmp_path / "s"),
+                "--ray",
+                address,
+                "--json",
+                "--quiet",
+            ]
             r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     data = json.loads(r.stdout)

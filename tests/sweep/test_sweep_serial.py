@@ -34,7 +34,10 @@ def test_serial_sweep_writes_results_and_json(tmp_path: Path, capsys: pytest.Cap
     captured = capsys.readouterr()
     assert code == 1  # the bottle run failed
     data = json.loads(captured.out)
-    assert [r["overrides"] for r in data["runs"]] == [{"scenario": "apple", "seed": 0}, {"scenario": "bottle", "seed": 0}]
+    assert [r["overrides"] for r in data["runs"]] == [
+        {"scenario": "apple", "seed": 0},
+        {"scenario": "bottle", "seed": 0},
+    ]
     ok, bad = data["runs"]
     assert ok["status"] == "ok" and bad["status"] == "failed"
     assert "bottle runs fail on purpose" in bad["error"] and bad["metrics"] == {}
@@ -49,7 +52,9 @@ def test_serial_sweep_writes_results_and_json(tmp_path: Path, capsys: pytest.Cap
     assert apple["metrics"]["iou"]["mean"] == ok["metrics"]["iou"]
     assert (out / "tables" / "small.md").is_file() and (out / "summary.json").is_file()
     # each scene was rendered once into the sweep folder (before the runs, so the failed one's too)
-    assert sorted(p.name.split("-")[0] for p in (out / "recordings").iterdir() if not p.name.startswith(".")) == [
+    assert sorted(
+        p.name.split("-")[0] for p in (out / "recordings").iterdir() if not p.name.startswith(".")
+    ) == [
         "apple",
         "bottle",
     ]
@@ -76,7 +81,17 @@ def test_resume_after_killing_the_driver(tmp_path: Path) -> None:
     spec_path = _write(tmp_path, small_spec(hook="sweep_hooks:slow", seeds=(0, 1)))
     out = tmp_path / "sweep"
     env = {**worker_env(), "SWEEP_TEST_SLEEP": "1.5"}
-    cmd = [sys.executable, "-m", "stereotrack.sweep", str(spec_path), "--out", str(out), "--ray", "none", "--quiet"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "stereotrack.sweep",
+        str(spec_path),
+        "--out",
+        str(out),
+        "--ray",
+        "none",
+        "--quiet",
+    ]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and len(list(out.glob("runs/*/result.json"))) < 2:

@@ -43,8 +43,18 @@ def test_run_ids_are_stable_and_depend_on_the_overrides_only() -> None:
 
 
 def test_overrides_build_the_pipeline_config() -> None:
-    plan = split_run({"scenario": "apple", "frames": 4, "resolution": "320x180", "refine": "plane",
-                      "sam2.image_size": 512, "eval.seg.only": ["apple"], "prompts": "gt"}, ("seg",))
+    plan = split_run(
+        {
+            "scenario": "apple",
+            "frames": 4,
+            "resolution": "320x180",
+            "refine": "plane",
+            "sam2.image_size": 512,
+            "eval.seg.only": ["apple"],
+            "prompts": "gt",
+        },
+        ("seg",),
+    )
     assert plan.synth == {"scenario": "apple", "frames": 4, "resolution": (320, 180)}
     assert plan.evals == {"seg": {"only": ["apple"]}}
     cfg = pipeline_config(plan.pipeline)
@@ -60,7 +70,10 @@ def test_overrides_build_the_pipeline_config() -> None:
         ({"grid": {"scenario": "apple"}}, "grid.scenario: expected a non-empty list"),
         ({"base": {"scenario": "apple", "resolution": "big", "prompts": "gt"}}, "resolution 'big'"),
         ({"base": {"scenario": "apple"}}, "needs prompts: gt"),
-        ({"base": {"scenario": "apple", "prompts": "gt", "eval.seg.bogus": 1}}, "unknown option 'bogus' of eval seg"),
+        (
+            {"base": {"scenario": "apple", "prompts": "gt", "eval.seg.bogus": 1}},
+            "unknown option 'bogus' of eval seg",
+        ),
         ({"resources": {"cpus": 0}}, "resources.cpus must be > 0"),
         ({"colour": "red"}, "unknown key(s) ['colour']"),
     ],
@@ -86,7 +99,10 @@ def test_missing_or_invalid_spec_file(tmp_path: Path) -> None:
 
 def test_fix_keys_pins_a_key_in_every_run() -> None:
     raw = small_spec()
-    raw["studies"] = {"a": {}, "b": {"base": {"frames": 9}, "grid": {"scenario": ["apple"], "seed": [0, 1, 2]}}}
+    raw["studies"] = {
+        "a": {},
+        "b": {"base": {"frames": 9}, "grid": {"scenario": ["apple"], "seed": [0, 1, 2]}},
+    }
     spec = parse_spec(fix_keys(raw, {"seed": 7, "frames": 2}))
     runs = spec.expand()
     assert {r.config["seed"] for r in runs} == {7} and {r.config["frames"] for r in runs} == {2}
@@ -107,7 +123,13 @@ def test_thesis_spec_expands_to_its_three_studies() -> None:
         assert len(mine) == _grid_size(study["grid"], study.get("runs")), name
     t51 = [r for r in runs if r.study == "table-5.1"]
     assert {r.config["scenario"] for r in t51} == {
-        "apple", "bottle", "controller-dark", "cup-dark", "fruit-1", "fruit-2", "fruit-3"
+        "apple",
+        "bottle",
+        "controller-dark",
+        "cup-dark",
+        "fruit-1",
+        "fruit-2",
+        "fruit-3",
     }
     assert {r.config["resolution"] for r in runs} == {"1280x720", "1920x1080"}
     assert {r.config["tracker"] for r in runs} == {"classical"}

@@ -7,7 +7,16 @@ Ray is imported only when a sweep runs on it (``pip install 'stereotrack[ray]'``
 """
 
 from stereotrack.sweep.driver import run_sweep
-from stereotrack.sweep.spec import Resources, RunSpec, SpecError, Study, SweepSpec, TableSpec, load_spec, parse_spec
+from stereotrack.sweep.spec import (
+    Resources,
+    RunSpec,
+    SpecError,
+    Study,
+    SweepSpec,
+    TableSpec,
+    load_spec,
+    parse_spec,
+)
 
 __all__ = [
     "Resources",

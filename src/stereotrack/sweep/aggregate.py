@@ -53,7 +53,11 @@ def _numeric(v: Any) -> bool:
 def build_table(study: Study, table: TableSpec, records: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Group ``records`` (this study's run records) and compute the per-group statistics."""
     columns = list(table.columns)
-    rows = list(table.rows) if table.rows is not None else [a for a in study.axes if a not in (*SPREAD_AXES, *columns)]
+    rows = (
+        list(table.rows)
+        if table.rows is not None
+        else [a for a in study.axes if a not in (*SPREAD_AXES, *columns)]
+    )
     ok = [r for r in records if r.get("status") == "ok"]
     metrics = list(table.metrics) if table.metrics is not None else []
     if table.metrics is None:
@@ -72,7 +76,7 @@ def build_table(study: Study, table: TableSpec, records: Sequence[dict[str, Any]
         if k not in grouped:
             order.append(k)
         grouped.setdefault(k, []).append(r)
-    groups = []
+    groups: list[dict[str, Any]] = []
     for k in order:
         members = grouped[k]
         good = [r for r in members if r.get("status") == "ok"]
@@ -94,7 +98,11 @@ def build_table(study: Study, table: TableSpec, records: Sequence[dict[str, Any]
     for cv in column_values:
         sel = [g for g in groups if tuple(g["key"][c] for c in columns) == cv]
         mean[" ".join(cv) or "all"] = {
-            m: (float(np.mean(v)) if (v := [g["metrics"][m]["mean"] for g in sel if m in g["metrics"]]) else None)
+            m: (
+                float(np.mean(v))
+                if (v := [g["metrics"][m]["mean"] for g in sel if m in g["metrics"]])
+                else None
+            )
             for m in metrics
         }
     return {
@@ -121,7 +129,9 @@ def _cells(table: dict[str, Any], digits: bool) -> tuple[list[str], list[list[st
     rows, columns, metrics = table["rows"], table["columns"], table["metrics"]
     cvs = [tuple(cv) for cv in table["column_values"]]
     head = list(rows) + [f"{m} {' '.join(cv)}".strip() for m in metrics for cv in cvs] + ["runs"]
-    index = {tuple(g["key"][a] for a in rows): {} for g in table["groups"]}
+    index: dict[tuple[str, ...], dict[tuple[str, ...], dict[str, Any]]] = {
+        tuple(g["key"][a] for a in rows): {} for g in table["groups"]
+    }
     for g in table["groups"]:
         index[tuple(g["key"][a] for a in rows)][tuple(g["key"][c] for c in columns)] = g
     body = []
@@ -189,7 +199,9 @@ def plot(table: dict[str, Any], path: str | Path, max_metrics: int = 3) -> Path:
     rows, columns = table["rows"], table["columns"]
     row_keys = list(dict.fromkeys(tuple(g["key"][a] for a in rows) for g in table["groups"]))
     cvs = [tuple(cv) for cv in table["column_values"]]
-    fig, axes = plt.subplots(1, len(metrics), figsize=(max(5.0, 0.9 * len(row_keys) * max(1, len(cvs))) * len(metrics) / 1.5, 3.8))
+    fig, axes = plt.subplots(
+        1, len(metrics), figsize=(max(5.0, 0.9 * len(row_keys) * max(1, len(cvs))) * len(metrics) / 1.5, 3.8)
+    )
     axes = np.atleast_1d(axes)
     width = 0.8 / max(1, len(cvs))
     x = np.arange(len(row_keys))
@@ -198,13 +210,25 @@ def plot(table: dict[str, Any], path: str | Path, max_metrics: int = 3) -> Path:
             means, stds = [], []
             for rk in row_keys:
                 g = next(
-                    (g for g in table["groups"] if tuple(g["key"][a] for a in rows) == rk and tuple(g["key"][c] for c in columns) == cv),
+                    (
+                        g
+                        for g in table["groups"]
+                        if tuple(g["key"][a] for a in rows) == rk
+                        and tuple(g["key"][c] for c in columns) == cv
+                    ),
                     None,
                 )
                 st = (g or {}).get("metrics", {}).get(m)
                 means.append(st["mean"] if st else 0.0)
                 stds.append(st["std"] if st else 0.0)
-            ax.bar(x + (k - (len(cvs) - 1) / 2) * width, means, width, yerr=stds, capsize=2, label=" ".join(cv) or None)
+            ax.bar(
+                x + (k - (len(cvs) - 1) / 2) * width,
+                means,
+                width,
+                yerr=stds,
+                capsize=2,
+                label=" ".join(cv) or None,
+            )
         ax.set_xticks(x, [" ".join(rk) or "all" for rk in row_keys], rotation=25, ha="right", fontsize=8)
         ax.set_title(m)
         ax.grid(axis="y", alpha=0.3)

@@ -58,7 +58,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
         runs = [r for s in spec.studies if not args.study or s.name in args.study for r in expand_study(s)]
         for r in runs:
-            print(f"{r.study:12s} {r.run_id:48s} " + ", ".join(f"{k}={label(v)}" for k, v in r.overrides.items()))
+            print(
+                f"{r.study:12s} {r.run_id:48s} "
+                + ", ".join(f"{k}={label(v)}" for k, v in r.overrides.items())
+            )
         print(f"{len(runs)} runs", file=sys.stderr)
         return 0
     out = Path(args.out or spec.out or f"runs/sweeps/{spec.name}")

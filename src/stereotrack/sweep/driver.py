@@ -46,7 +46,9 @@ class Progress:
     def __init__(self, total: int, done: int, enabled: bool) -> None:
         from tqdm import tqdm
 
-        self.bar = tqdm(total=total, initial=done, desc="sweep", unit="run", file=sys.stderr, disable=not enabled)
+        self.bar = tqdm(
+            total=total, initial=done, desc="sweep", unit="run", file=sys.stderr, disable=not enabled
+        )
         self.running = 0
         self.failed = 0
         self._show()
@@ -86,7 +88,9 @@ def _jobs(runs: Sequence[RunSpec]) -> list[Any]:
     return jobs
 
 
-def _prepare(out: Path, spec: SweepSpec, runs: list[RunSpec], resume: bool, overwrite: bool) -> dict[str, dict]:
+def _prepare(
+    out: Path, spec: SweepSpec, runs: list[RunSpec], resume: bool, overwrite: bool
+) -> dict[str, dict]:
     if out.is_symlink() or out.is_file():
         raise FileExistsError(f"sweep folder {out} is a file or a link: choose another --out")
     finished = {}
@@ -202,7 +206,9 @@ def run_sweep(
         "out": str(out),
         "runs": [_public(r) for r in ordered],
         "table": tables,
-        "failed": [{"run_id": r["run_id"], "overrides": r["overrides"], "error": r.get("error")} for r in failed],
+        "failed": [
+            {"run_id": r["run_id"], "overrides": r["overrides"], "error": r.get("error")} for r in failed
+        ],
         "timing": timing,
     }
     _atomic_json(out / "summary.json", {**result, "records": ordered})
@@ -243,8 +249,21 @@ def _fail_unrendered(
 
 
 def _public(record: dict[str, Any]) -> dict[str, Any]:
-    keys = ("run_id", "study", "overrides", "status", "metrics", "error", "attempt", "node", "duration_s")
+    keys = (
+        "run_id",
+        "study",
+        "overrides",
+        "status",
+        "metrics",
+        "error",
+        "attempt",
+        "node",
+        "threads",
+        "duration_s",
+    )
     out = {k: record.get(k) for k in keys if k in record}
-    out["metrics"] = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in record.get("metrics", {}).items()}
+    out["metrics"] = {
+        k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+        for k, v in record.get("metrics", {}).items()
+    }
     return out
-

@@ -59,12 +59,14 @@ def _attempt(run_dir: Path) -> int:
     return len(log.read_text().splitlines())
 
 
-def _run_pipeline(config: Any, recording: Path, run_dir: Path, save_depth: bool, warmup: int) -> dict[str, Any]:
+def _run_pipeline(
+    config: Any, recording: Path, run_dir: Path, save_depth: bool, warmup: int
+) -> dict[str, Any]:
+    import cv2
+
     from stereotrack.config import to_dict
     from stereotrack.pipeline import Pipeline
     from stereotrack.sinks.recorder import RunRecorder
-
-    import cv2
 
     # grabCut (classical tracker) draws from OpenCV's per-thread RNG: without a reseed a run's masks
     # would depend on which runs this process did before (serial and Ray would disagree).
@@ -84,9 +86,9 @@ def _run_pipeline(config: Any, recording: Path, run_dir: Path, save_depth: bool,
     if len(timed):
         out["fps"] = float(1e3 / np.mean(timed))
         out["ms_frame"] = float(np.mean(timed))
-    for k, v in stages.items():
+    for k, series in stages.items():
         if k != "capture":
-            out[f"ms_{k}"] = float(np.mean(v[warmup:] if len(v) > warmup else v))
+            out[f"ms_{k}"] = float(np.mean(series[warmup:] if len(series) > warmup else series))
     return out
 
 
@@ -110,7 +112,9 @@ def _depth(run_dir: Path, recording: Path, opts: dict[str, Any]) -> tuple[dict[s
     from stereotrack.eval.depth import evaluate_depth
 
     z_range = opts.get("z_range", (0.2, 1.0))
-    r = evaluate_depth(run_dir, recording, z_range=tuple(z_range) if z_range else None, frames=opts.get("frames"))
+    r = evaluate_depth(
+        run_dir, recording, z_range=tuple(z_range) if z_range else None, frames=opts.get("frames")
+    )
 
     def mm(v: float | None) -> float | None:
         return None if v is None else 1e3 * float(v)
@@ -137,7 +141,20 @@ def _aruco(recording: Path, depth: str, opts: dict[str, Any]) -> tuple[dict[str,
         "aruco_points": r["overall"]["n"],
         "aruco_frames_detected": r["frames_with_detections"],
     }
-    keep = {k: r[k] for k in ("bins", "fits", "overall", "frames", "frames_with_detections", "depth", "camera", "config", "warnings")}
+    keep = {
+        k: r[k]
+        for k in (
+            "bins",
+            "fits",
+            "overall",
+            "frames",
+            "frames_with_detections",
+            "depth",
+            "camera",
+            "config",
+            "warnings",
+        )
+    }
     return metrics, keep
 
 
@@ -163,6 +180,7 @@ def execute_run(
     try:
         if threads:
             set_threads(threads)
+            record["threads"] = threads
         _call_hook(hook, run, sweep_dir)
         record["metrics"], record["details"], record["recording"] = _evaluate(run, sweep_dir, run_dir)
         record["status"] = "ok"
@@ -192,13 +210,20 @@ def _evaluate(run: RunSpec, sweep_dir: Path, run_dir: Path) -> tuple[dict[str, A
         recording = Path(plan.source)
     pipe = dict(plan.pipeline)
     if pipe.get("device") == "auto":  # torch is imported only for runs that use a model
-        pipe["device"] = resolve_device("auto") if uses_model(pipeline_config({**pipe, "device": "cpu"})) else "cpu"
+        pipe["device"] = (
+            resolve_device("auto") if uses_model(pipeline_config({**pipe, "device": "cpu"})) else "cpu"
+        )
     metrics: dict[str, Any] = {}
     details: dict[str, Any] = {}
     if any(e in run.eval for e in ("seg", "depth", "timing")):
         first = RecordingSource(recording)[0] if plan.prompts == "gt" else None
         config = pipeline_config(
-            {**pipe, "source": str(recording), "source_options": plan.source_options, "max_frames": plan.max_frames}
+            {
+                **pipe,
+                "source": str(recording),
+                "source_options": plan.source_options,
+                "max_frames": plan.max_frames,
+            }
         )
         from dataclasses import replace
 

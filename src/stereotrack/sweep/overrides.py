@@ -91,7 +91,9 @@ def split_run(config: dict[str, Any], evals: tuple[str, ...] = ()) -> RunPlan:
     source = config.get("source")
     if "scenario" in config:
         if source is not None and source != f"synth:{config['scenario']}":
-            raise ValueError(f"give either scenario ({config['scenario']!r}) or source ({source!r}), not both")
+            raise ValueError(
+                f"give either scenario ({config['scenario']!r}) or source ({source!r}), not both"
+            )
         source = f"synth:{config['scenario']}"
     if not source:
         raise ValueError("no source: set scenario: NAME (synthetic) or source: FOLDER in base, grid or runs")
@@ -112,8 +114,8 @@ def split_run(config: dict[str, Any], evals: tuple[str, ...] = ()) -> RunPlan:
         elif key in synth_keys or key == "calib":
             (synth if source.startswith("synth:") and key != "calib" else other)[key] = value
         else:
-            known = sorted({*SWEEP_KEYS, *pipe_keys, *synth_keys, "eval.<name>.<option>"})
-            raise ValueError(f"unknown run key {key!r}; known: {known}")
+            names = sorted({*SWEEP_KEYS, *pipe_keys, *synth_keys, "eval.<name>.<option>"})
+            raise ValueError(f"unknown run key {key!r}; known: {names}")
     max_frames = None
     if source.startswith("synth:"):
         synth["scenario"] = source[len("synth:") :]
@@ -197,7 +199,8 @@ def prompt_specs(prompts: Any, objects: int | None, first_frame: Any) -> tuple[A
                     p[key] = tuple(tuple(v) if isinstance(v, list) else v for v in p[key])
             out.append(PromptSpec(**p))
         elif isinstance(p, (list, tuple)) and len(p) == 4:
-            out.append(PromptSpec(obj_id=k + 1, box=tuple(float(v) for v in p)))
+            x0, y0, x1, y1 = (float(v) for v in p)
+            out.append(PromptSpec(obj_id=k + 1, box=(x0, y0, x1, y1)))
         else:
             raise ValueError(f"prompts[{k}]: expected [x0, y0, x1, y1] or a prompt mapping, got {p!r}")
     return tuple(out)
@@ -221,7 +224,6 @@ def uses_model(config: Any) -> bool:
 
 def check_run(run: RunSpec) -> RunPlan:
     """Validate a run's keys without rendering or running anything; returns its plan."""
-    from stereotrack.eval.aruco import ArucoConfig
     from stereotrack.sources.synthetic import SynthConfig
 
     plan = split_run(run.config, run.eval)
@@ -238,7 +240,9 @@ def check_run(run: RunSpec) -> RunPlan:
         aruco_config(opts)
     needs_pipeline = any(e in run.eval for e in ("seg", "depth", "timing"))
     if needs_pipeline and plan.prompts is None and "text" not in plan.pipeline:
-        raise ValueError(f"evaluations {list(run.eval)} run the pipeline, which needs prompts: gt (or a list) or text")
+        raise ValueError(
+            f"evaluations {list(run.eval)} run the pipeline, which needs prompts: gt (or a list) or text"
+        )
     return plan
 
 

@@ -30,7 +30,19 @@ import yaml
 EVALS = ("seg", "depth", "aruco", "timing")
 """Evaluations a run can apply (the ``eval`` list)."""
 
-_SPEC_KEYS = {"name", "base", "grid", "runs", "eval", "resources", "table", "tables", "studies", "hook", "out"}
+_SPEC_KEYS = {
+    "name",
+    "base",
+    "grid",
+    "runs",
+    "eval",
+    "resources",
+    "table",
+    "tables",
+    "studies",
+    "hook",
+    "out",
+}
 _STUDY_KEYS = _SPEC_KEYS - {"name", "studies", "hook", "out"}
 
 
@@ -232,7 +244,9 @@ def _study(name: str, raw: dict[str, Any], where: str) -> Study:
     res = _mapping(raw.get("resources"), f"{where}.resources")
     known = {f.name for f in fields(Resources)}
     if set(res) - known:
-        raise SpecError(f"{where}.resources: unknown key(s) {sorted(set(res) - known)}; known: {sorted(known)}")
+        raise SpecError(
+            f"{where}.resources: unknown key(s) {sorted(set(res) - known)}; known: {sorted(known)}"
+        )
     try:
         resources = Resources(**res)
     except (TypeError, ValueError) as err:
