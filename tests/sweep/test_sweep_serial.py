@@ -114,3 +114,27 @@ def test_resume_after_killing_the_driver(tmp_path: Path) -> None:
         assert (out / "runs" / run_id / "result.json").read_bytes() == content
         assert len((out / "runs" / run_id / "attempts.log").read_text().splitlines()) == 1
     assert len(list(out.glob("runs/*/result.json"))) == 4
+
+
+def test_serial_path_never_imports_ray(tmp_path: Path) -> None:
+    spec_path = _write(tmp_path, small_spec(seeds=(0,)) | {"eval": ["seg"]})
+    code = (
+        "import sys; from stereotrack.sweep.cli import main; "
+        f"rc = main([{str(spec_path)!r}, '--out', {str(tmp_path / 's')!r}, '--ray', 'none', '--quiet']); "
+        "print('RAY_IMPORTED' if 'ray' in sys.modules else 'NO_RAY'); sys.exit(rc)"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code], env=worker_env(), capture_output=True, text=True, timeout=300
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.strip().splitlines()[-1] == "NO_RAY"
+
+
+def test_ray_backend_without_ray_names_the_extra(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if ray were not installed
+    spec_path = _write(tmp_path, small_spec(seeds=(0,)))
+    assert main([str(spec_path), "--out", str(tmp_path / "s"), "--ray", "local", "--quiet"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "pip install 'stereotrack[ray]'" in err[0], err
