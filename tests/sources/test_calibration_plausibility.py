@@ -89,3 +89,9 @@ def test_stored_rectification_inconsistent_with_R_T(tmp_path: Path) -> None:
         match=r"p2\.yaml: the right projection P2 gives a baseline of 0\.1440 m but R/T give 0\.1200 m",
     ):
         load_calibration(_write(tmp_path, "p2.yaml", calib, R1=R1, R2=R2, P1=P1, P2=longer))
+
+
+def test_ros_files_in_the_wrong_order_are_refused() -> None:
+    left, right = FIXTURES / "ros_zed_left.yaml", FIXTURES / "ros_zed_right.yaml"
+    with pytest.raises(ValueError, match=r"ros_zed_right\.yaml carries the baseline .* the other way round"):
+        load_calibration(right, right=left)
