@@ -21,6 +21,11 @@ TABLE_TILE_M = 0.6
 """Table textures repeat every 0.6 m: the repeat (>= 190 px at 0.9 m) is far beyond any disparity range."""
 HIDDEN = np.array([0.0, 0.0, -50.0])
 """Where an object that is out of the scene is parked (under the table, never rendered in view)."""
+NOMINAL_FPS = 30.0
+"""Frame rate the moving scenarios' speeds are stated at (paths are per frame; meta.json's GT velocities
+use the recording's real fps)."""
+SLIDE_SPEED_MPS = 0.10
+"""Speed of the sliding cup in the ``moving`` scenario at NOMINAL_FPS, m/s."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -261,6 +266,34 @@ def _place(
     return ObjectSpec(obj.label, obj.parts, pos, rng.uniform(0, 2 * np.pi) if yaw is None else yaw)
 
 
+def object_poses(scene: Scene, fps: float) -> dict[str, dict[str, dict[str, Any]]]:
+    """Ground-truth pose of every object in every frame it is in the scene (world frame, z up).
+
+    ``{"<frame>": {"<object id>": {"position_m": [x, y, z], "yaw_rad": a, "velocity_mps": [vx, vy, vz]}}}``
+    with object ids 1.. in scene order (the GT instance ids). ``position_m`` is the centre of the object's
+    bounding box (so its bottom is at ``z - size_z / 2``); velocities are central differences of the
+    per-frame path times ``fps`` (exact for the constant-speed paths), one-sided where a neighbour frame has
+    the object out of the scene, zero for objects at rest.
+    """
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    n = len(scene.poses)
+    for k, obj in enumerate(scene.objects):
+        c, s = np.cos(obj.yaw), np.sin(obj.yaw)
+        offset = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]]) @ obj.centre_offset
+        pos = np.array([obj.position_at(i) for i in range(n)], dtype=np.float64)
+        inside = ~np.all(pos == HIDDEN, axis=1)
+        for i in np.flatnonzero(inside):
+            lo = i - 1 if i > 0 and inside[i - 1] else i
+            hi = i + 1 if i + 1 < n and inside[i + 1] else i
+            vel = (pos[hi] - pos[lo]) * fps / (hi - lo) if hi > lo else np.zeros(3)
+            out.setdefault(str(i), {})[str(k + 1)] = {
+                "position_m": (pos[i] + offset).round(6).tolist(),
+                "yaw_rad": round(float(obj.yaw), 6),
+                "velocity_mps": vel.round(6).tolist(),
+            }
+    return out
+
+
 # ---- camera ---------------------------------------------------------------------------------------------
 def approach_poses(
     rng: np.random.Generator,
@@ -297,6 +330,45 @@ def approach_poses(
         poses[i, :3, 3] = look + dist[i] * back
         poses[i, 3, 3] = 1.0
     return poses
+
+
+def look_at_pose(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """4x4 T_world_cam of a camera at ``eye`` looking at ``target``, image rows pointing down the
+    table's slope towards the camera (OpenCV optical frame: x right, y down, z forward)."""
+    eye, target = np.asarray(eye, dtype=np.float64), np.asarray(target, dtype=np.float64)
+    z_cam = (target - eye) / np.linalg.norm(target - eye)
+    down = np.array([-z_cam[0], -z_cam[1], 0.0])  # horizontal, from the target back to the camera
+    if np.linalg.norm(down) < 1e-6:
+        down = np.array([0.0, -1.0, 0.0])
+    y_cam = down - (down @ z_cam) * z_cam
+    y_cam /= np.linalg.norm(y_cam)
+    pose = np.eye(4)
+    pose[:3, :3] = np.stack([np.cross(y_cam, z_cam), y_cam, z_cam], 1)
+    pose[:3, 3] = eye
+    return pose
+
+
+def orbit_poses(
+    frames: int,
+    target: tuple[float, float] = (0.0, 0.0),
+    distance_m: float = 0.6,
+    tilt_deg: float = 45.0,
+    azimuth_deg: tuple[float, float] = (-135.0, -45.0),
+) -> np.ndarray:
+    """(F, 4, 4) T_world_cam of a camera circling ``target`` at a constant distance and tilt off vertical,
+    its azimuth sweeping linearly over ``azimuth_deg`` (an arm looking at the table from several sides)."""
+    az = np.deg2rad(np.linspace(azimuth_deg[0], azimuth_deg[1], max(frames, 1)))
+    tilt = np.deg2rad(tilt_deg)
+    look = np.array([target[0], target[1], 0.0])
+    return np.stack(
+        [
+            look_at_pose(
+                look + distance_m * np.array([np.sin(tilt) * np.cos(a), np.sin(tilt) * np.sin(a), np.cos(tilt)]),
+                look,
+            )
+            for a in az
+        ]
+    )
 
 
 # ---- scenarios ------------------------------------------------------------------------------------------
@@ -394,6 +466,31 @@ def _occlusion(rng: np.random.Generator, frames: int) -> Scene:
     return Scene("wood", (apple, box, banana), poses)
 
 
+def _moving(rng: np.random.Generator, frames: int) -> Scene:
+    # A cup slides at constant speed along +x in front of a box and an apple at rest; the camera is
+    # fixed (an arm waiting over a conveyor), so all apparent motion is the cup's.
+    box = _place(make_box(rng, (0.16, 0.06, 0.2)), rng, (-0.02, 0.1), yaw=rng.uniform(-0.3, 0.3))
+    apple = _place(make_apple(rng, "green"), rng, (0.12, 0.08))
+    cup = make_cup(rng)
+    step = SLIDE_SPEED_MPS / NOMINAL_FPS
+    xs = (np.arange(frames) - (frames - 1) / 2) * step
+    path = np.stack([xs, np.full(frames, -0.05), np.zeros(frames)], 1)
+    cup = ObjectSpec(cup.label, cup.parts, path[0], rng.uniform(0, 2 * np.pi), path)
+    pose = look_at_pose(np.array([0.0, -0.42, 0.42]), np.array([0.0, 0.02, 0.0]))
+    return Scene("wood", (cup, box, apple), np.repeat(pose[None], frames, axis=0))
+
+
+def _orbit(rng: np.random.Generator, frames: int) -> Scene:
+    # Objects at rest; the camera circles them a quarter turn: camera motion only, nothing moves.
+    objs = (
+        _place(make_box(rng, (0.14, 0.06, 0.18)), rng, (-0.1, 0.05), yaw=rng.uniform(-0.4, 0.4)),
+        _place(make_cup(rng), rng, (0.09, 0.07)),
+        _place(make_bottle(rng), rng, (0.0, -0.08), yaw=rng.uniform(-0.4, 0.4)),
+        _place(make_apple(rng, "red"), rng, (0.12, -0.06)),
+    )
+    return Scene("wood", objs, orbit_poses(frames, target=(0.0, 0.0), distance_m=0.62, tilt_deg=42.0))
+
+
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (
@@ -411,6 +508,13 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario(
             "occlusion", "an apple rolls behind a tall box (hidden mid-sequence) and out again", _occlusion
         ),
+        Scenario(
+            "moving",
+            f"a cup slides across the table at {SLIDE_SPEED_MPS * 100:.0f} cm/s past a box and an apple; "
+            "fixed camera",
+            _moving,
+        ),
+        Scenario("orbit", "the camera circles a box, a cup, a bottle and an apple at rest", _orbit),
     )
 }
 """All scenarios by name."""

@@ -14,7 +14,7 @@ from stereotrack.frame import GroundTruth, StereoFrame
 from stereotrack.sources.synthetic.config import SynthConfig
 from stereotrack.sources.synthetic.realism import finish_image
 from stereotrack.sources.synthetic.render import SceneRenderer, resolve_renderer, right_pose
-from stereotrack.sources.synthetic.scenes import HIDDEN, get_scenario
+from stereotrack.sources.synthetic.scenes import HIDDEN, get_scenario, object_poses
 
 
 class SyntheticSource:
@@ -121,7 +121,13 @@ class SyntheticSource:
                 "size_m": list(self.scene.table_size[:2]),
             },
             "objects": objects,
+            "object_poses": self.object_poses(),
         }
+
+    def object_poses(self) -> dict[str, dict[str, dict[str, Any]]]:
+        """Per-frame GT object poses in the world frame (see ``scenes.object_poses``; meta.json's
+        ``scene.object_poses``)."""
+        return object_poses(self.scene, self.config.fps)
 
     def close(self) -> None:
         if self._renderer is not None:
