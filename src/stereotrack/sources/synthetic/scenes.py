@@ -353,17 +353,20 @@ def orbit_poses(
     target: tuple[float, float] = (0.0, 0.0),
     distance_m: float = 0.6,
     tilt_deg: float = 45.0,
-    azimuth_deg: tuple[float, float] = (-135.0, -45.0),
+    azimuth_deg: float = -90.0,
+    deg_per_frame: float = 1.5,
 ) -> np.ndarray:
     """(F, 4, 4) T_world_cam of a camera circling ``target`` at a constant distance and tilt off vertical,
-    its azimuth sweeping linearly over ``azimuth_deg`` (an arm looking at the table from several sides)."""
-    az = np.deg2rad(np.linspace(azimuth_deg[0], azimuth_deg[1], max(frames, 1)))
+    its azimuth turning ``deg_per_frame`` per frame (45 deg/s at NOMINAL_FPS) centred on ``azimuth_deg``
+    (an arm looking at the table from several sides)."""
+    az = np.deg2rad(azimuth_deg + deg_per_frame * (np.arange(max(frames, 1)) - (max(frames, 1) - 1) / 2))
     tilt = np.deg2rad(tilt_deg)
     look = np.array([target[0], target[1], 0.0])
     return np.stack(
         [
             look_at_pose(
-                look + distance_m * np.array([np.sin(tilt) * np.cos(a), np.sin(tilt) * np.sin(a), np.cos(tilt)]),
+                look
+                + distance_m * np.array([np.sin(tilt) * np.cos(a), np.sin(tilt) * np.sin(a), np.cos(tilt)]),
                 look,
             )
             for a in az
@@ -514,7 +517,9 @@ SCENARIOS: dict[str, Scenario] = {
             "fixed camera",
             _moving,
         ),
-        Scenario("orbit", "the camera circles a box, a cup, a bottle and an apple at rest", _orbit),
+        Scenario(
+            "orbit", "the camera circles a box, a cup, a bottle and an apple at rest (45 deg/s)", _orbit
+        ),
     )
 }
 """All scenarios by name."""

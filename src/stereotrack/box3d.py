@@ -1,0 +1,189 @@
+"""Oriented 3-D boxes of objects: upright on the support plane when it is known, else PCA.
+
+A stereo camera sees an object's top and the sides facing it, never its back or bottom. On a known
+table plane the box is therefore built from what a single view does show reliably:
+
+- the footprint: the object's points projected on the plane, turned to the minimum-area rectangle of
+  their robust percentile spans (yaw about the plane normal);
+- the height: the highest points above the plane (the top is visible from above);
+- the bottom: on the plane itself, so a half-seen object is not given half its height above the table.
+
+Without a plane the box is geometry's PCA box (thinnest axis = least variance, min-area in the other
+two). Camera frame: OpenCV optical frame, metres; plane ``n . x + d = 0`` in that frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stereotrack.geometry import pca_box, robust_inliers
+
+__all__ = ["Box3D", "object_box", "plane_in_camera", "support_box", "trim_occlusion_edges"]
+
+
+@dataclass(frozen=True, eq=False)
+class Box3D:
+    """An oriented box in the left camera frame."""
+
+    center_m: np.ndarray
+    """(3,) box centre."""
+    size_m: np.ndarray
+    """(3,) side lengths along the rotation's columns. On a plane: (length, width, height) with length >=
+    width in the plane and height along the plane normal; PCA: longest extent first."""
+    rotation: np.ndarray
+    """(3, 3) right-handed; columns are the box axes (on a plane the third is the plane normal, up)."""
+    on_plane: bool
+    """True when built upright on a support plane (bottom on it), False for the PCA fallback."""
+
+    def corners(self) -> np.ndarray:
+        """(8, 3) corner points."""
+        signs = np.array(
+            [[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64
+        )
+        return self.center_m + (signs * self.size_m / 2) @ self.rotation.T
+
+    def yaw_about(self, up: np.ndarray) -> float:
+        """Angle (rad, in [0, pi): a box is symmetric under a half turn) of the length axis about ``up``,
+        measured from the x axis of the frame ``up`` lives in; e.g. ``box.rotated(R).yaw_about(z)``."""
+        u = self.rotation[:, 0] - (self.rotation[:, 0] @ up) * up
+        return float(np.arctan2(u[1], u[0]) % np.pi)
+
+    def transformed(self, T: np.ndarray) -> Box3D:
+        """The same box in another frame (``T`` maps camera to that frame, e.g. T_world_cam)."""
+        R, t = T[:3, :3], T[:3, 3]
+        return Box3D(R @ self.center_m + t, self.size_m.copy(), R @ self.rotation, self.on_plane)
+
+    def to_dict(self, decimals: int = 4) -> dict[str, object]:
+        """JSON form: centre, size, rotation (row-major 3x3), on_plane."""
+        return {
+            "center": np.round(self.center_m, decimals).tolist(),
+            "size": np.round(self.size_m, decimals).tolist(),
+            "rotation": np.round(self.rotation, 5).tolist(),
+            "on_plane": self.on_plane,
+        }
+
+
+def plane_in_camera(T_world_cam: np.ndarray, plane_world: tuple[float, float, float, float] = (0, 0, 1, 0)):
+    """(normal (3,), d) of a world plane ``n_w . x + d_w = 0`` in the camera frame of ``T_world_cam``."""
+    n_w, d_w = np.asarray(plane_world[:3], dtype=np.float64), float(plane_world[3])
+    R, t = np.asarray(T_world_cam)[:3, :3], np.asarray(T_world_cam)[:3, 3]
+    return R.T @ n_w, float(n_w @ t + d_w)
+
+
+def support_box(
+    points: np.ndarray,
+    normal: np.ndarray,
+    d: float,
+    percentile: float = 1.0,
+    height_percentile: float = 95.0,
+    min_height_m: float = 0.004,
+    sample: int = 1024,
+) -> Box3D | None:
+    """Box upright on the plane ``normal . x + d = 0`` (camera frame) from an object's (N, 3) points.
+
+        Points closer than ``min_height_m`` to the plane are dropped (table pixels that leak into a mask's
+        edge). The yaw is the angle whose ``percentile`` .. 100-``percentile`` spans of the projected points
+        have the least area (5 deg steps, then 0.5 deg); a span of the central 98 % of uniformly spread
+        points is 98 % of the side, so spans are divided by that fraction (never beyond the full min-max
+        span). Height is the ``height_percentile`` height above the plane (tops are flat faces or ridges,
+    where visible heights pile up, so a lower percentile loses little and ignores what a translucent or
+    mis-matched patch puts above); the bottom is the plane. None when
+        fewer than 10 points are above the plane.
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    n = np.asarray(normal, dtype=np.float64)
+    n_len = float(np.linalg.norm(n))
+    if not n_len > 0:
+        raise ValueError(f"support_box: plane normal must be non-zero, got {normal}")
+    n, d = n / n_len, float(d) / n_len
+    if d < 0:  # orient the normal up, towards the camera (the origin has positive height)
+        n, d = -n, -d
+    p = p[np.isfinite(p).all(axis=1)]
+    h = p @ n + d
+    keep = h > min_height_m
+    p, h = p[keep], h[keep]
+    if len(p) < 10:
+        return None
+    e1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(n, e1)
+    q = np.stack([p @ e1, p @ e2], axis=1)
+    sub = q[(np.arange(min(sample, len(q))) * len(q)) // min(sample, len(q))]
+    pct = [percentile, 100.0 - percentile]
+    best = 0.0
+    for ang in (np.deg2rad(np.arange(0.0, 90.0, 5.0)), None):
+        if ang is None:
+            ang = best + np.deg2rad(np.arange(-4.5, 5.0, 0.5))
+        c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
+        x = c * sub[None, :, 0] + s * sub[None, :, 1]
+        y = c * sub[None, :, 1] - s * sub[None, :, 0]
+        px, py = np.percentile(x, pct, axis=1), np.percentile(y, pct, axis=1)
+        best = float(ang[np.argmin((px[1] - px[0]) * (py[1] - py[0]))])
+    u = np.cos(best) * e1 + np.sin(best) * e2
+    v = np.cross(n, u)
+    local = np.stack([p @ u, p @ v], axis=1)
+    lo_hi = np.percentile(local, pct, axis=0)
+    full = np.ptp(local, axis=0)
+    frac = (100.0 - 2 * percentile) / 100.0
+    spans = np.minimum((lo_hi[1] - lo_hi[0]) / frac, full)
+    mids = (lo_hi[1] + lo_hi[0]) / 2
+    height = float(np.percentile(h, height_percentile))
+    center = mids[0] * u + mids[1] * v + (height / 2 - d) * n
+    size = np.array([spans[0], spans[1], height])
+    rot = np.stack([u, v, n], axis=1)
+    if size[1] > size[0]:  # length first; keep the frame right-handed
+        size[[0, 1]] = size[[1, 0]]
+        rot = np.stack([v, -u, n], axis=1)
+    return Box3D(center, size, rot, True)
+
+
+def object_box(
+    points: np.ndarray,
+    plane: tuple[np.ndarray, float] | None = None,
+    min_height_m: float = 0.004,
+    inlier_k: float | None = 4.0,
+) -> Box3D:
+    """The support box on ``plane`` (normal, d) when given and enough points stand on it, else PCA.
+
+    ``inlier_k``: first keep geometry's robust inliers (within k robust sigmas of the median per axis),
+    which drops the far surfaces a mask edge or a translucent object lets through; None keeps all.
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    points = points[np.isfinite(points).all(axis=1)]
+    if inlier_k is not None and len(points):
+        points = points[robust_inliers(points, inlier_k)]
+    if plane is not None:
+        box = support_box(points, plane[0], plane[1], min_height_m=min_height_m)
+        if box is not None:
+            return box
+    center, rot, ext = pca_box(np.asarray(points, dtype=np.float64).reshape(-1, 3))
+    return Box3D(center, ext, rot, False)
+
+
+def trim_occlusion_edges(
+    masks: np.ndarray, radius_px: int = 3, depths: np.ndarray | None = None
+) -> np.ndarray:
+    """(N, H, W) bool masks without the pixels within ``radius_px`` of a nearer object's mask.
+
+    Where one object hides part of another, stereo matching spreads the nearer surface's depth a few
+    pixels over the boundary (edge fattening), into the hidden object's mask: its box and centre are
+    dragged towards the occluder. Only the farther object is trimmed: ``depths`` (N,) (e.g. median depth
+    per object) says which is nearer; without it every object is trimmed at every shared boundary. Edges
+    against the table need no trimming (those pixels have table depth, below ``min_height_m``).
+    """
+    import cv2
+
+    m = np.asarray(masks, dtype=bool)
+    if m.ndim != 3 or len(m) < 2 or radius_px <= 0:
+        return m.copy()
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius_px + 1, 2 * radius_px + 1))
+    grown = np.stack([cv2.dilate(x.view(np.uint8), kernel) > 0 for x in m])
+    out = m.copy()
+    z = None if depths is None else np.asarray(depths, dtype=np.float64)
+    for i in range(len(m)):
+        others = [j for j in range(len(m)) if j != i and (z is None or z[j] < z[i])]
+        if others:
+            out[i] &= ~np.any(grown[others], axis=0)
+    return out

@@ -1,0 +1,188 @@
+"""Score 3-D tracks, boxes and latency compensation against a synthetic scene's GT object poses.
+
+``run_synthetic`` renders a scenario, computes SGBM depth, takes the GT masks as the 2-D tracker's
+output (so the score is that of the 3-D stage alone, not of a segmenter), runs ``Objects3DStage``
+frame by frame and records, per frame and object, the estimate beside the truth (world frame);
+``summarize`` reduces the records to the numbers the issue asks for:
+
+- ``velocity_err_mps``: median |v_est - v_gt| over the frames after ``warmup_s`` (moving objects), and
+  ``speed_at_rest_mps``: median |v_est| (objects at rest);
+- ``hidden_err_m``: max and median |p_est - p_gt| over the frames the object is wholly hidden, and
+  ``resumed``: the same track took the first measurement after it came back (no restart);
+- box ``size_rel_err``: median relative error per axis (length, width, height vs the GT extents sorted
+  the same way) and ``bottom_m``: median |height of the box bottom above the table|;
+- latency: median |predict(t + latency) - p_gt(t + latency)| against |raw measurement(t) - p_gt(t +
+  latency)| (what a planner would use without prediction).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from stereotrack.objects3d import Objects3DConfig, Objects3DStage
+
+__all__ = ["Record", "Run", "run_synthetic", "summarize"]
+
+
+@dataclass
+class Record:
+    """One object in one frame (world frame, metres)."""
+
+    frame: int
+    obj_id: int
+    label: str
+    gt_pixels: int
+    gt_position: np.ndarray
+    gt_velocity: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    predicted: bool
+    measured: np.ndarray
+    box_size: np.ndarray | None
+    box_bottom_m: float
+    latency_position: np.ndarray
+    gt_latency_position: np.ndarray
+    track_updates: int
+
+
+@dataclass
+class Run:
+    scenario: str
+    frames: int
+    fps: float
+    gt_sizes: dict[int, np.ndarray]
+    records: list[Record] = field(default_factory=list)
+
+
+def run_synthetic(
+    scenario: str,
+    frames: int = 30,
+    resolution: tuple[int, int] = (640, 360),
+    config: Objects3DConfig | None = None,
+    latency_s: float = 0.2,
+    seed: int = 0,
+    clean: bool = False,
+) -> Run:
+    """Render ``scenario`` and run the 3-D stage on SGBM depth with GT masks (see the module docstring)."""
+    from stereotrack.depth.sgbm import SGBMDepth
+    from stereotrack.sources.synthetic import SynthConfig, SyntheticSource
+
+    with SyntheticSource(
+        SynthConfig(scenario, frames=frames, resolution=resolution, seed=seed, clean=clean)
+    ) as src:
+        gt = src.object_poses()
+        labels = dict(src.labels)
+        sizes = {}
+        for k, obj in enumerate(src.scene.objects):
+            e = obj.extent
+            sizes[k + 1] = np.r_[sorted(e[:2])[::-1], e[2]]
+        cam = src.camera
+        sgbm = SGBMDepth(cam, 0.2, 2.0)
+        stage = Objects3DStage(cam, config)
+        ids = np.array(sorted(labels), dtype=np.int64)
+        run = Run(scenario, frames, src.config.fps, sizes)
+        for frame in src:
+            depth = sgbm.estimate(frame)
+            masks = np.stack([frame.gt.masks == i for i in ids])
+            pixels = masks.sum(axis=(1, 2))
+            out = stage.step(frame.timestamp, ids, masks, pixels > 0, depth, frame.pose)
+            R, t = frame.pose[:3, :3], frame.pose[:3, 3]
+            poses = gt.get(str(frame.index), {})
+            for row, obj_id in enumerate(ids):
+                truth = poses.get(str(obj_id))
+                if truth is None:  # out of the scene this frame
+                    continue
+                gp, gv = np.array(truth["position_m"]), np.array(truth["velocity_mps"])
+                box = out.boxes[row]
+                bottom = np.nan
+                size = None
+                if box is not None:
+                    bw = box.transformed(frame.pose)
+                    size = box.size_m.copy()
+                    if box.on_plane:
+                        bottom = float(bw.center_m[2] - box.size_m[2] / 2)
+                track = stage.tracker.tracks.get(int(obj_id))
+                lat = np.full(3, np.nan)
+                if track is not None:
+                    lat = stage.predict_world(int(obj_id), frame.timestamp + latency_s).position_m
+                run.records.append(
+                    Record(
+                        frame=frame.index,
+                        obj_id=int(obj_id),
+                        label=labels[int(obj_id)],
+                        gt_pixels=int(pixels[row]),
+                        gt_position=gp,
+                        gt_velocity=gv,
+                        position=out.states.position_world_m[row].copy(),
+                        velocity=out.states.velocity_world_mps[row].copy(),
+                        predicted=bool(out.states.predicted[row]),
+                        measured=R @ out.measured_m[row] + t,
+                        box_size=size,
+                        box_bottom_m=bottom,
+                        latency_position=lat,
+                        gt_latency_position=gp + gv * latency_s,
+                        track_updates=0 if track is None else track.updates,
+                    )
+                )
+    return run
+
+
+def summarize(run: Run, warmup_s: float = 0.33) -> list[dict[str, Any]]:
+    """One row per object with the scores described in the module docstring (NaN where not defined)."""
+    rows = []
+    for obj_id in sorted({r.obj_id for r in run.records}):
+        recs = [r for r in run.records if r.obj_id == obj_id]
+        t0 = recs[0].frame
+        late = [r for r in recs if (r.frame - t0) / run.fps >= warmup_s and r.gt_pixels > 0]
+        speed_gt = float(np.median([np.linalg.norm(r.gt_velocity) for r in recs]))
+        moving = speed_gt > 1e-6
+        verr = [np.linalg.norm(r.velocity - r.gt_velocity) for r in late]
+        speed = [np.linalg.norm(r.velocity) for r in late]
+        hidden = [r for r in recs if r.gt_pixels == 0]
+        herr = [np.linalg.norm(r.position - r.gt_position) for r in hidden]
+        resumed = None
+        if hidden:
+            last_hidden = max(r.frame for r in hidden)
+            before = max((r.track_updates for r in recs if r.frame < min(h.frame for h in hidden)), default=0)
+            after = [r for r in recs if r.frame > last_hidden and not r.predicted]
+            # the track went on (its update count kept growing) rather than restarting at 1
+            resumed = bool(after) and after[0].track_updates > before
+        sized = [r for r in recs if r.box_size is not None and r.gt_pixels > 0]
+        gt_size = run.gt_sizes[obj_id]
+        rel = np.array([r.box_size / gt_size - 1 for r in sized]) if sized else np.full((1, 3), np.nan)
+        bottoms = [abs(r.box_bottom_m) for r in sized if np.isfinite(r.box_bottom_m)]
+        lat = [r for r in late if np.isfinite(r.latency_position).all() and np.isfinite(r.measured).all()]
+        rows.append(
+            {
+                "scenario": run.scenario,
+                "id": obj_id,
+                "label": recs[0].label,
+                "speed_gt_mps": speed_gt,
+                "velocity_err_mps": float(np.median(verr)) if moving and verr else np.nan,
+                "speed_at_rest_mps": float(np.median(speed)) if not moving and speed else np.nan,
+                "hidden_frames": len(hidden),
+                "hidden_err_max_m": float(np.max(herr)) if herr else np.nan,
+                "hidden_err_median_m": float(np.median(herr)) if herr else np.nan,
+                "resumed": resumed,
+                "size_rel_err": np.median(rel, axis=0),
+                "size_rel_err_max": np.max(np.abs(rel), axis=0),
+                "bottom_m": float(np.median(bottoms)) if bottoms else np.nan,
+                "latency_pred_err_m": float(
+                    np.median([np.linalg.norm(r.latency_position - r.gt_latency_position) for r in lat])
+                )
+                if lat
+                else np.nan,
+                "latency_raw_err_m": float(
+                    np.median([np.linalg.norm(r.measured - r.gt_latency_position) for r in lat])
+                )
+                if lat
+                else np.nan,
+                "position_err_m": float(np.median([np.linalg.norm(r.position - r.gt_position) for r in late]))
+                if late
+                else np.nan,
+            }
+        )
+    return rows

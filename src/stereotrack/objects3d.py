@@ -1,0 +1,174 @@
+"""Per-frame 3-D objects for a gripper: support plane, oriented boxes, grasp frames and 3-D tracks.
+
+The stage after the batched per-object summaries: each frame it finds the table (RANSAC on the depth
+outside the masks, seeded with the last plane), fits every object's box upright on it (``box3d``), a
+grasp frame (``grasp``), and folds each object's box centre (the robust centroid without a plane) into
+its Kalman track (``track3d``), in the world frame when the frame has a camera pose.
+
+Why the box centre rather than the centroid of the visible surface: the visible surface changes with
+the viewpoint (a camera circling a box sees its centroid wander by centimetres), while the centre of a
+box whose bottom is the table and whose footprint comes from the projected points barely moves, so
+a moving camera is not read as a moving object.
+
+>>> stage = Objects3DStage(camera)                                           # doctest: +SKIP
+>>> out = stage.step(frame.timestamp, ids, masks, present, depth, frame.pose)
+>>> out.boxes[0].size_m, out.grasps[0].width_m, out.states.velocity_mps[0]
+>>> stage.predict(obj_id, now)                                              # latency compensation
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from stereotrack.box3d import Box3D, object_box, plane_in_camera, trim_occlusion_edges
+from stereotrack.camera import StereoCamera
+from stereotrack.geometry import objects_3d
+from stereotrack.grasp import DEFAULT_STROKE_M, Grasp, grasp_from_box
+from stereotrack.track3d import Prediction, Track3DConfig, Track3DStates, Tracker3D
+
+__all__ = ["PLANES", "Frame3D", "Objects3DConfig", "Objects3DStage"]
+
+PLANES = ("ransac", "world", "none")
+"""Where the support plane comes from (see ``Objects3DConfig.plane``)."""
+
+
+@dataclass(frozen=True)
+class Objects3DConfig:
+    """Boxes, grasps and 3-D tracks."""
+
+    plane: str = "ransac"
+    """Support plane: ``ransac`` (the dominant plane of the depth outside the masks, each frame),
+    ``world`` (the world's z = 0 plane, for sources whose poses put the table there, e.g. synthetic
+    scenes) or ``none`` (PCA boxes, approach along the camera ray)."""
+    trim_occlusion: float = 0.0125
+    """Mask pixels within this fraction of the image width (8 px at 640) of a nearer object's mask are
+    left out of the 3-D: stereo spreads an occluder's depth over the boundary (``trim_occlusion_edges``)."""
+    stroke_m: float = DEFAULT_STROKE_M
+    """Gripper stroke (largest opening), m: grasps wider than this are flagged."""
+    min_points: int = 30
+    """Objects with fewer valid 3-D points get no box, grasp or measurement this frame."""
+    track: Track3DConfig = field(default_factory=Track3DConfig)
+    """The Kalman tracks' noise model, gate and absence handling."""
+
+    def __post_init__(self) -> None:
+        if self.plane not in PLANES:
+            raise ValueError(f"Objects3DConfig.plane must be one of {PLANES}, got {self.plane!r}")
+        if not 0 <= self.trim_occlusion < 0.1:
+            raise ValueError(f"Objects3DConfig.trim_occlusion must be in [0, 0.1), got {self.trim_occlusion}")
+        if not self.stroke_m > 0:
+            raise ValueError(f"Objects3DConfig.stroke_m must be > 0, got {self.stroke_m}")
+
+
+@dataclass(frozen=True, eq=False)
+class Frame3D:
+    """One frame's boxes, grasps and track states, rows aligned with ``ids``."""
+
+    ids: np.ndarray
+    """(N,) object ids."""
+    boxes: list[Box3D | None]
+    """Oriented box per object in the left camera frame (None: too few points)."""
+    grasps: list[Grasp | None]
+    """Grasp frame per object (None without a box)."""
+    states: Track3DStates
+    """Filtered position, velocity, covariance, predicted flag (and world-frame values with poses)."""
+    plane: tuple[np.ndarray, float] | None
+    """Support plane (normal, d) in the left camera frame, normal towards the camera; None if not found."""
+    measured_m: np.ndarray
+    """(N, 3) the point fed to each track this frame (box centre, or centroid without a plane), NaN none."""
+
+
+class Objects3DStage:
+    """Stateful per-stream stage: keeps the last plane and the 3-D tracks."""
+
+    def __init__(self, camera: StereoCamera, config: Objects3DConfig | None = None) -> None:
+        self.camera = camera
+        self.config = config or Objects3DConfig()
+        self.tracker = Tracker3D(camera, self.config.track)
+        self._plane = None  # classical.plane.Plane of the last frame (RANSAC seed)
+        self._rng = np.random.default_rng(0)
+
+    def step(
+        self,
+        t: float,
+        ids: np.ndarray,
+        masks: np.ndarray,
+        present: np.ndarray | None,
+        depth: np.ndarray,
+        T_world_cam: np.ndarray | None = None,
+    ) -> Frame3D:
+        """Boxes, grasps and track states of one frame (``masks``: (N, H, W) bool, ``depth`` in m)."""
+        cfg = self.config
+        ids = np.asarray(ids, dtype=np.int64).reshape(-1)
+        masks = np.asarray(masks, dtype=bool)
+        n = len(ids)
+        if masks.shape != (n, self.camera.height, self.camera.width):
+            raise ValueError(
+                f"Objects3DStage.step: masks have shape {masks.shape}, expected ({n}, "
+                f"{self.camera.height}, {self.camera.width})"
+            )
+        plane = self._support_plane(depth, masks, T_world_cam)
+        radius = round(cfg.trim_occlusion * self.camera.width)
+        order = None
+        if n > 1 and radius > 0:  # who hides whom: median depth of each mask
+            order = np.array([np.nanmedian(depth[m]) if m.any() else np.inf for m in masks])
+        objs = objects_3d(depth, trim_occlusion_edges(masks, radius, order), self.camera) if n else ()
+        boxes: list[Box3D | None] = []
+        grasps: list[Grasp | None] = []
+        measured = np.full((n, 3), np.nan)
+        sizes = np.full(n, np.nan)
+        npts = np.zeros(n)
+        for i, o in enumerate(objs):
+            npts[i] = o.n_points
+            if o.n_points < cfg.min_points:
+                boxes.append(None)
+                grasps.append(None)
+                continue
+            box = object_box(o.points, plane)
+            boxes.append(box)
+            grasps.append(grasp_from_box(box, cfg.stroke_m))
+            measured[i] = box.center_m if box.on_plane else o.centroid_m
+            sizes[i] = float(np.max(box.size_m))
+        states = self.tracker.update(t, ids, measured, present, T_world_cam, npts, sizes)
+        return Frame3D(ids, boxes, grasps, states, plane, measured)
+
+    def predict(self, obj_id: int, t: float, T_world_cam: np.ndarray | None = None) -> Prediction:
+        """A track's state at time ``t`` in the left camera frame of ``T_world_cam`` (default: the latest
+        frame's pose; with no poses at all, the camera frame the tracks are kept in)."""
+        return self.tracker.predict_camera(obj_id, t, T_world_cam)
+
+    def predict_world(self, obj_id: int, t: float) -> Prediction:
+        """A track's state at time ``t`` in the tracking frame (world when the source gives poses)."""
+        return self.tracker.predict(obj_id, t)
+
+    def remove(self, obj_id: int) -> None:
+        self.tracker.remove(obj_id)
+
+    def reset(self) -> None:
+        self.tracker.reset()
+        self._plane = None
+
+    def _support_plane(
+        self, depth: np.ndarray, masks: np.ndarray, T_world_cam: np.ndarray | None
+    ) -> tuple[np.ndarray, float] | None:
+        mode = self.config.plane
+        if mode == "none":
+            return None
+        if mode == "world":
+            if T_world_cam is None:
+                raise ValueError(
+                    "Objects3DConfig.plane='world' needs camera poses, and this frame has none; "
+                    "use plane='ransac'"
+                )
+            return plane_in_camera(T_world_cam)
+        from stereotrack.track.classical.plane import fit_plane, point_map  # lazy: cv2 via the package
+
+        cam = self.camera
+        pts = point_map(depth, cam.fx, cam.fy, cam.cx, cam.cy)
+        background = ~masks.any(axis=0) if len(masks) else np.ones(depth.shape, dtype=bool)
+        found = fit_plane(pts[background], self._rng, previous=self._plane)
+        self._plane = found
+        if found is None:
+            return None
+        return np.asarray(found.normal, dtype=np.float64), float(found.d)
