@@ -74,6 +74,13 @@ class ZedConfig:
     """Farthest depth the SDK reports, metres."""
     svo_real_time: bool = False
     """SVO playback at recorded speed (dropping frames) instead of every frame as fast as possible."""
+    positional_tracking: bool = False
+    """Enable the SDK's positional tracking: frames carry T_world_cam (world = the first camera frame), so
+    3-D tracks are kept in the world frame."""
+    custom_objects: bool = False
+    """Hand our masks and ids to the SDK's custom-mask object detection and tracking
+    (``ZedSource.ingest_custom_masks``) to report ZED's own position, velocity and 3-D box beside ours;
+    turns positional tracking on (the SDK's object tracking needs it)."""
     live: LiveConfig = field(default_factory=LiveConfig)
     """Live cameras: reconnection and drop behaviour."""
 
@@ -103,6 +110,8 @@ class _ZedCamera:
         init.depth_mode = _enum(sl.DEPTH_MODE, cfg.depth_mode.upper(), "depth mode", DEPTH_MODES)
         init.depth_minimum_distance = cfg.depth_min_m
         init.depth_maximum_distance = cfg.depth_max_m
+        if hasattr(sl, "COORDINATE_SYSTEM"):  # x right, y down, z forward: our (OpenCV) camera frame
+            init.coordinate_system = sl.COORDINATE_SYSTEM.IMAGE
         if cfg.svo is not None:
             path = Path(cfg.svo)
             if not path.is_file():
@@ -132,6 +141,18 @@ class _ZedCamera:
             raise OSError(f"cannot open {what}: {err}; {hint}")
         self.zed = zed
         self.runtime = sl.RuntimeParameters()
+        if hasattr(sl, "REFERENCE_FRAME"):  # measures (and custom objects) in the camera frame
+            self.runtime.measure3D_reference_frame = sl.REFERENCE_FRAME.CAMERA
+        self.tracking = cfg.positional_tracking or cfg.custom_objects
+        if self.tracking:
+            err = zed.enable_positional_tracking(sl.PositionalTrackingParameters())
+            if err != sl.ERROR_CODE.SUCCESS:
+                raise OSError(
+                    f"ZED positional tracking could not start: {err}; set positional_tracking=False"
+                )
+            self._pose = sl.Pose()
+        if cfg.custom_objects:
+            self.objects = ZedCustomObjects(sl, zed)
         self._left, self._right, self._depth = sl.Mat(), sl.Mat(), sl.Mat()
         self.camera = self._read_camera()
 
@@ -190,6 +211,12 @@ class _ZedCamera:
         ts = zed.get_timestamp(sl.TIME_REFERENCE.IMAGE).get_nanoseconds() * 1e-9  # type: ignore[attr-defined]
         index = int(zed.get_svo_position()) if self.config.svo is not None else self.index  # type: ignore[attr-defined]
         self.index += 1
+        pose = None
+        if self.tracking:
+            state = zed.get_position(self._pose, sl.REFERENCE_FRAME.WORLD)  # type: ignore[attr-defined]
+            ok = getattr(getattr(sl, "POSITIONAL_TRACKING_STATE", None), "OK", None)
+            if state == ok or str(getattr(state, "name", state)) == "OK":  # SEARCHING / OFF: no pose
+                pose = np.array(self._pose.pose_data().m, dtype=np.float64).reshape(4, 4)
         try:
             return StereoFrame(
                 left=_bgra_to_rgb(self._left.get_data()),
@@ -198,6 +225,7 @@ class _ZedCamera:
                 index=index,
                 timestamp=float(ts),
                 depth=depth,
+                pose=pose,
             )
         except ValueError as err:  # wrong size / dtype from the SDK
             raise CorruptFrame(str(err)) from err
@@ -268,6 +296,21 @@ class ZedSource(DeviceSource):
     def _grab_file(self) -> StereoFrame | None:
         return self._cam.grab()
 
+    def ingest_custom_masks(
+        self, ids: np.ndarray, masks: np.ndarray, scores: np.ndarray | None = None
+    ) -> dict[int, ZedObject]:
+        """Give the SDK this frame's masks (ZedConfig.custom_objects) and return its objects by our id.
+
+        Call it for the frame just read, before reading the next one: the SDK pairs the masks with the
+        image it grabbed last. Live cameras grab in a background thread, so there the SDK's image may be a
+        newer one than the frame the masks came from (at most the capture queue's length): use SVO
+        playback where the pairing must be exact.
+        """
+        objects = getattr(self._cam, "objects", None)
+        if objects is None:
+            raise RuntimeError("ZED custom objects are off: open the source with custom_objects=True")
+        return objects.ingest(ids, masks, scores)
+
     def _close_device(self) -> None:
         self._cam.close()
 
@@ -291,3 +334,100 @@ def open_zed(arg: str = "", **options: object) -> ZedSource:
             f"zed source: unknown option(s) {unknown}; known: {sorted(ZedConfig.__dataclass_fields__)}"
         )
     return ZedSource(ZedConfig(**fields))  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True, eq=False)
+class ZedObject:
+    """The SDK's view of one of our objects (left camera frame, metres)."""
+
+    id: int
+    """Our object id (the one we ingested the mask with)."""
+    zed_id: int
+    """The SDK's own tracking id."""
+    position_m: np.ndarray
+    """(3,) the SDK's 3-D position."""
+    velocity_mps: np.ndarray
+    """(3,) the SDK's velocity estimate."""
+    box_corners_m: np.ndarray
+    """(8, 3) the SDK's 3-D bounding box corners (NaN when it has none)."""
+    dimensions_m: np.ndarray
+    """(3,) the SDK's box width, height, length."""
+    tracking_state: str
+    """OK, OFF, SEARCHING or TERMINATE (the SDK's OBJECT_TRACKING_STATE)."""
+
+    def to_dict(self, decimals: int = 4) -> dict[str, object]:
+        return {
+            "zed_id": self.zed_id,
+            "position_m": np.round(self.position_m, decimals).tolist(),
+            "velocity_mps": np.round(self.velocity_mps, decimals).tolist(),
+            "box_corners_m": np.round(self.box_corners_m, decimals).tolist(),
+            "tracking_state": self.tracking_state,
+        }
+
+
+class ZedCustomObjects:
+    """The SDK's custom-mask object detection: ingest our masks, read back its tracked objects."""
+
+    def __init__(self, sl: ModuleType, zed: object) -> None:
+        self.sl, self.zed = sl, zed
+        params = sl.ObjectDetectionParameters()
+        params.detection_model = sl.OBJECT_DETECTION_MODEL.CUSTOM_BOX_OBJECTS
+        params.enable_tracking = True
+        err = zed.enable_object_detection(params)  # type: ignore[attr-defined]
+        if err != sl.ERROR_CODE.SUCCESS:
+            raise OSError(f"ZED custom object detection could not start: {err}; set custom_objects=False")
+        self.runtime = sl.ObjectDetectionRuntimeParameters()
+        self.found = sl.Objects()
+        self._uid: dict[int, str] = {}  # our id -> the SDK's unique_object_id
+        self._mats: list[object] = []  # the SDK reads the masks after ingest: keep them alive
+
+    def ingest(self, ids: np.ndarray, masks: np.ndarray, scores: np.ndarray | None) -> dict[int, ZedObject]:
+        sl = self.sl
+        ids = np.asarray(ids, dtype=np.int64).reshape(-1)
+        masks = np.asarray(masks, dtype=bool)
+        if masks.ndim != 3 or len(masks) != len(ids):
+            raise ValueError(f"ingest_custom_masks: {len(ids)} ids but masks of shape {masks.shape}")
+        batch, mats = [], []
+        for k, (obj_id, m) in enumerate(zip(ids, masks, strict=True)):
+            rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
+            if not len(rows):
+                continue  # absent this frame: nothing to ingest
+            y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+            obj = sl.CustomMaskObjectData()
+            uid = self._uid.setdefault(int(obj_id), str(sl.generate_unique_id()))
+            obj.unique_object_id = uid
+            obj.label = int(obj_id)
+            obj.probability = float(scores[k]) if scores is not None and np.isfinite(scores[k]) else 1.0
+            obj.bounding_box_2d = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float32)
+            obj.is_grounded = False  # table objects, not on the floor the SDK would assume
+            crop = np.ascontiguousarray(m[y0:y1, x0:x1].astype(np.uint8) * 255)
+            mat = sl.Mat(x1 - x0, y1 - y0, sl.MAT_TYPE.U8_C1, sl.MEM.CPU)
+            np.copyto(mat.get_data(), crop)
+            obj.box_mask = mat
+            batch.append(obj)
+            mats.append(mat)
+        self._mats = mats
+        err = self.zed.ingest_custom_mask_objects(batch)  # type: ignore[attr-defined]
+        if err not in (None, sl.ERROR_CODE.SUCCESS):
+            raise OSError(f"ZED ingest_custom_mask_objects failed: {err}")
+        retrieve = getattr(self.zed, "retrieve_custom_objects", None) or self.zed.retrieve_objects  # type: ignore[attr-defined]
+        retrieve(self.found, self.runtime)
+        ours = {uid: obj_id for obj_id, uid in self._uid.items()}
+        out: dict[int, ZedObject] = {}
+        for o in self.found.object_list:
+            obj_id = ours.get(str(getattr(o, "unique_object_id", "")), None)
+            if obj_id is None:
+                obj_id = int(getattr(o, "raw_label", -1))
+            if obj_id not in self._uid:
+                continue
+            box = np.asarray(o.bounding_box, dtype=np.float64)
+            out[obj_id] = ZedObject(
+                id=obj_id,
+                zed_id=int(o.id),
+                position_m=np.asarray(o.position, dtype=np.float64).reshape(3),
+                velocity_mps=np.asarray(o.velocity, dtype=np.float64).reshape(3),
+                box_corners_m=box.reshape(8, 3) if box.size == 24 else np.full((8, 3), np.nan),
+                dimensions_m=np.asarray(o.dimensions, dtype=np.float64).reshape(3),
+                tracking_state=str(getattr(o.tracking_state, "name", o.tracking_state)),
+            )
+        return out
