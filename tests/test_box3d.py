@@ -82,8 +82,10 @@ def test_outliers_and_table_points_do_not_inflate_the_box() -> None:
     size = (0.15, 0.08, 0.1)
     p = _visible_box_points(size, 0.7, (0.0, 0.0), POSE)
     rng = np.random.default_rng(1)
-    table = rng.uniform(-0.3, 0.3, (800, 3)) * [1, 1, 0]  # table pixels leaking into the mask's edge
-    far = rng.normal(0, 0.01, (200, 3)) + [0.0, 0.3, 0.05]  # a far surface seen through a mask hole
+    table = rng.uniform(-0.3, 0.3, (800, 3)) * np.array(
+        [1, 1, 0]
+    )  # table pixels leaking into the mask's edge
+    far = rng.normal(0, 0.01, (200, 3)) + np.array([0.0, 0.3, 0.05])  # a far surface seen through a mask hole
     cam = lambda w: (w - POSE[:3, 3]) @ POSE[:3, :3]  # noqa: E731
     box = object_box(np.concatenate([p, cam(table), cam(far)]), plane_in_camera(POSE))
     np.testing.assert_allclose(box.size_m, size, rtol=0.04)
@@ -92,7 +94,7 @@ def test_outliers_and_table_points_do_not_inflate_the_box() -> None:
 def test_without_plane_it_is_the_pca_box() -> None:
     p = _visible_box_points((0.2, 0.07, 0.15), 0.4, (0.0, 0.0), POSE)
     box = object_box(p, inlier_k=None)
-    centre, rot, ext = pca_box(p)
+    centre, _, ext = pca_box(p)
     np.testing.assert_allclose(box.size_m, ext)
     np.testing.assert_allclose(box.center_m, centre)
     assert not box.on_plane

@@ -59,7 +59,7 @@ def test_moving_cup_slides_at_constant_speed_and_the_rest_stand_still() -> None:
             if int(obj_id) == cup:
                 np.testing.assert_allclose(v, [step * fps, 0, 0], atol=1e-6)
                 p0 = np.array(poses["0"][obj_id]["position_m"])
-                np.testing.assert_allclose(pose["position_m"], p0 + [i * step, 0, 0], atol=2e-6)
+                np.testing.assert_allclose(pose["position_m"], p0 + np.array([i * step, 0, 0]), atol=2e-6)
             else:
                 assert not v.any() and pose["position_m"] == poses["0"][obj_id]["position_m"]
 

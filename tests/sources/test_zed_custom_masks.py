@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sources.test_zed_fake import BASELINE, CX, CY, DISP, FX, H, W, FakeWorld, _Ns, make_fake_sl
 
+from sources.test_zed_fake import BASELINE, CX, CY, DISP, FX, FakeWorld, H, W, _Ns, make_fake_sl
 from stereotrack.sources.base import open_source
 
 Z = FX * BASELINE / DISP  # the fake camera's depth everywhere

@@ -415,7 +415,7 @@ class ZedCustomObjects:
         ours = {uid: obj_id for obj_id, uid in self._uid.items()}
         out: dict[int, ZedObject] = {}
         for o in self.found.object_list:
-            obj_id = ours.get(str(getattr(o, "unique_object_id", "")), None)
+            obj_id = ours.get(str(getattr(o, "unique_object_id", "")))
             if obj_id is None:
                 obj_id = int(getattr(o, "raw_label", -1))
             if obj_id not in self._uid:
