@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from pipeline_helpers import CAM, textured_frame
 
+from pipeline_helpers import CAM, textured_frame
 from stereotrack.objects3d import Objects3DConfig, Objects3DStage
 
 
