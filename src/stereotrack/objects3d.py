@@ -19,6 +19,7 @@ a moving camera is not read as a moving object.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -86,7 +87,7 @@ class Objects3DStage:
         self.camera = camera
         self.config = config or Objects3DConfig()
         self.tracker = Tracker3D(camera, self.config.track)
-        self._plane = None  # classical.plane.Plane of the last frame (RANSAC seed)
+        self._plane: Any = None  # classical.plane.Plane of the last frame (RANSAC seed)
         self._rng = np.random.default_rng(0)
 
     def step(

@@ -222,8 +222,8 @@ class Tracker3D:
                 zw = R @ z + tr
                 Rw = R @ measurement_covariance(z, self.camera, self.config) @ R.T
                 alive = track is not None and t - track.last_seen <= self.config.max_predict_s
-                if alive and n_points is not None and sizes_m is not None:
-                    extra = self._truncation_var(track, float(n_points[i]), float(z[2]), float(sizes_m[i]))  # type: ignore[union-attr]
+                if track is not None and alive and n_points is not None and sizes_m is not None:
+                    extra = self._truncation_var(track, float(n_points[i]), float(z[2]), float(sizes_m[i]))
                     ok = np.isfinite(extra)
                     Rw = Rw + extra * np.eye(3) if ok else Rw
             if ok:

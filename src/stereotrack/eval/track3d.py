@@ -85,6 +85,7 @@ def run_synthetic(
         ids = np.array(sorted(labels), dtype=np.int64)
         run = Run(scenario, frames, src.config.fps, sizes)
         for frame in src:
+            assert frame.gt is not None and frame.gt.masks is not None and frame.pose is not None  # synthetic
             depth = sgbm.estimate(frame)
             masks = np.stack([frame.gt.masks == i for i in ids])
             pixels = masks.sum(axis=(1, 2))
@@ -116,8 +117,8 @@ def run_synthetic(
                         gt_pixels=int(pixels[row]),
                         gt_position=gp,
                         gt_velocity=gv,
-                        position=out.states.position_world_m[row].copy(),
-                        velocity=out.states.velocity_world_mps[row].copy(),
+                        position=np.asarray(out.states.position_world_m)[row].copy(),
+                        velocity=np.asarray(out.states.velocity_world_mps)[row].copy(),
                         predicted=bool(out.states.predicted[row]),
                         measured=R @ out.measured_m[row] + t,
                         box_size=size,

@@ -415,14 +415,14 @@ class ZedCustomObjects:
         ours = {uid: obj_id for obj_id, uid in self._uid.items()}
         out: dict[int, ZedObject] = {}
         for o in self.found.object_list:
-            obj_id = ours.get(str(getattr(o, "unique_object_id", "")))
-            if obj_id is None:
-                obj_id = int(getattr(o, "raw_label", -1))
-            if obj_id not in self._uid:
+            ours_id = ours.get(str(getattr(o, "unique_object_id", "")))
+            if ours_id is None:  # SDK builds without unique ids: the label we gave is our id
+                ours_id = int(getattr(o, "raw_label", -1))
+            if ours_id not in self._uid:
                 continue
             box = np.asarray(o.bounding_box, dtype=np.float64)
-            out[obj_id] = ZedObject(
-                id=obj_id,
+            out[ours_id] = ZedObject(
+                id=ours_id,
                 zed_id=int(o.id),
                 position_m=np.asarray(o.position, dtype=np.float64).reshape(3),
                 velocity_mps=np.asarray(o.velocity, dtype=np.float64).reshape(3),
