@@ -30,3 +30,10 @@ def slow(run: Any, sweep_dir: Path) -> None:
     """Make each run last long enough for the test to kill the driver between runs, or spread runs
     over the nodes of a cluster."""
     time.sleep(float(os.environ.get("SWEEP_TEST_SLEEP", "1.0")))
+
+
+def hang_in_slow_study(run: Any, sweep_dir: Path) -> None:
+    """Runs of the study named "slow" hang far past their timeout; the others run normally."""
+    crash_once(run, sweep_dir)
+    if run.study == "slow":
+        time.sleep(600)

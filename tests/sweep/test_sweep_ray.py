@@ -33,19 +33,40 @@ def ray_env(monkeypatch: pytest.MonkeyPatch) -> None:
             monkeypatch.setenv(k, v)
 
 
+def _with_slow_study(spec: dict) -> dict:
+    """The spec as study "main", plus a study "slow" of one run with a 3 s timeout."""
+    main = {k: spec.pop(k) for k in ("grid", "table")}
+    spec["studies"] = {
+        "main": main,
+        "slow": {"grid": {"scenario": ["apple"]}, "resources": {"timeout_s": 3, "retries": 1}},
+    }
+    return spec
+
+
 def test_local_ray_matches_serial_and_survives_a_killed_worker(tmp_path: Path, ray_env: None) -> None:
-    serial = run_sweep(parse_spec(small_spec()), tmp_path / "serial", ray="none", progress=False)
-    # the same runs on a local Ray; the apple/seed-1 run kills its own worker process on its first attempt
-    spec = parse_spec(small_spec(hook="sweep_hooks:crash_once"))
+    serial = run_sweep(
+        parse_spec(_with_slow_study(small_spec())), tmp_path / "serial", ray="none", progress=False
+    )
+    # The same runs on a local Ray. The apple/seed-1 run kills its own worker process on its first
+    # attempt; the run of study "slow" hangs until its 3 s timeout kills it.
+    spec = parse_spec(_with_slow_study(small_spec(hook="sweep_hooks:hang_in_slow_study")))
+    t0 = time.monotonic()
     local = run_sweep(spec, tmp_path / "ray", ray="local", progress=False, num_cpus=2)
+    assert time.monotonic() - t0 < 300
     assert (tmp_path / "ray" / "crashed-once").is_file()  # the crash happened
-    assert [r["status"] for r in local["runs"]] == ["ok"] * 4, local["failed"]
-    assert [r["run_id"] for r in local["runs"]] == [r["run_id"] for r in serial["runs"]]
-    for a, b in zip(serial["runs"], local["runs"], strict=True):
+    [hung] = [r for r in local["runs"] if r["study"] == "slow"]
+    assert hung["status"] == "failed" and "timeout of 3 s" in hung["error"]
+    assert [f["run_id"] for f in local["failed"]] == [hung["run_id"]]
+    main_serial = [r for r in serial["runs"] if r["study"] == "main"]
+    main_local = [r for r in local["runs"] if r["study"] == "main"]
+    assert [r["status"] for r in main_local] == ["ok"] * 4, local["failed"]
+    assert [r["run_id"] for r in main_local] == [r["run_id"] for r in main_serial]
+    for a, b in zip(main_serial, main_local, strict=True):
         assert quality(a["metrics"]) == quality(b["metrics"]), a["overrides"]
         assert set(a["metrics"]) == set(b["metrics"])
         crashed = b["overrides"] == {"scenario": "apple", "seed": 1}
         assert b["attempt"] == (2 if crashed else 1), b["overrides"]
+        assert b["threads"] == 1 and a["threads"] == (os.cpu_count() or 1)
     assert local["timing"]["ray_start_s"] > 0
 
 
@@ -78,22 +99,36 @@ def _ray_node(args: list[str], env: dict[str, str]) -> Iterator[subprocess.Popen
             proc.wait()
 
 
-def _wait_for_nodes(address: str, env: dict[str, str], count: int, timeout: float = 90) -> None:
-    probe = (
-        "import ray, sys; ray.init(address=sys.argv[1], log_to_driver=False); "
-        "print(sum(n['Alive'] for n in ray.nodes()))"
+_PROBE = """
+import sys, time, ray
+address, count, deadline = sys.argv[1], int(sys.argv[2]), time.monotonic() + float(sys.argv[3])
+alive = 0
+while time.monotonic() < deadline:
+    try:
+        if not ray.is_initialized():
+            ray.init(address=address, log_to_driver=False, configure_logging=False)
+        alive = sum(n["Alive"] for n in ray.nodes())
+        if alive == count:
+            break
+    except ConnectionError:
+        pass
+    time.sleep(0.5)
+print(alive)
+"""
+
+
+def _wait_for_nodes(address: str, env: dict[str, str], count: int, timeout: float = 120) -> None:
+    """Wait until the cluster shows ``count`` live nodes (a subprocess: Ray reads its auth token once
+    per process, and this one must not stay connected)."""
+    r = subprocess.run(
+        [sys.executable, "-c", _PROBE, address, str(count), str(timeout)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout + 60,
     )
-    deadline = time.monotonic() + timeout
-    seen = "0"
-    while time.monotonic() < deadline:
-        r = subprocess.run(
-            [sys.executable, "-c", probe, address], env=env, capture_output=True, text=True, timeout=60
-        )
-        seen = r.stdout.strip().splitlines()[-1] if r.stdout.strip() else "0"
-        if seen == str(count):
-            return
-        time.sleep(1)
-    pytest.fail(f"the two-node Ray cluster at {address} showed {seen} nodes")
+    alive = r.stdout.strip().splitlines()[-1] if r.stdout.strip() else "?"
+    assert alive == str(count), f"the Ray cluster at {address} showed {alive} live nodes: {r.stderr[-1500:]}"
 
 
 def test_two_node_cluster_on_this_machine(tmp_path: Path) -> None:
@@ -126,23 +161,21 @@ def test_two_node_cluster_on_this_machine(tmp_path: Path) -> None:
     spec["eval"] = ["seg"]
     spec_path = tmp_path / "spec.yaml"
     spec_path.write_text(json.dumps(spec))
-    with _ray_node(head, env):
-        _wait_for_nodes(address, env, 1)
-        with _ray_node(worker, env):
-            _wait_for_nodes(address, env, 2)
-            cmd = [
-                sys.executable,
-                "-m",
-                "stereotrack.sweep",
-                str(spec_path),
-                "--out",
-                str(tmp_path / "s"),
-                "--ray",
-                address,
-                "--json",
-                "--quiet",
-            ]
-            r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    with _ray_node(head, env), _ray_node(worker, env):  # the worker node retries until the head is up
+        _wait_for_nodes(address, env, 2)
+        cmd = [
+            sys.executable,
+            "-m",
+            "stereotrack.sweep",
+            str(spec_path),
+            "--out",
+            str(tmp_path / "s"),
+            "--ray",
+            address,
+            "--json",
+            "--quiet",
+        ]
+        r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     data = json.loads(r.stdout)
     assert [x["status"] for x in data["runs"]] == ["ok"] * 4

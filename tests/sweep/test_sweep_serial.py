@@ -138,3 +138,16 @@ def test_ray_backend_without_ray_names_the_extra(
     assert main([str(spec_path), "--out", str(tmp_path / "s"), "--ray", "local", "--quiet"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "pip install 'stereotrack[ray]'" in err[0], err
+
+
+def test_serial_timeout_fails_only_that_run(tmp_path: Path) -> None:
+    raw = small_spec(hook="sweep_hooks:hang_in_slow_study", seeds=(0,))
+    raw["base"]["frames"] = 2
+    raw["eval"] = ["seg"]
+    raw["studies"] = {"slow": {"grid": {"scenario": ["apple"]}, "resources": {"timeout_s": 1}}, "main": {}}
+    t0 = time.monotonic()
+    result = run_sweep(parse_spec(raw), tmp_path / "s", ray="none", progress=False)
+    assert time.monotonic() - t0 < 120
+    status = {(r["study"], r["overrides"]["scenario"]): r["status"] for r in result["runs"]}
+    assert status == {("slow", "apple"): "failed", ("main", "apple"): "ok", ("main", "bottle"): "ok"}
+    assert "timeout of 1 s" in result["failed"][0]["error"]

@@ -80,8 +80,11 @@ def run_serial(
 
     for job in jobs:
         events("start", job.run)
-        with _alarm(job.timeout_s):
-            record = execute_run(job.run, sweep_dir, job.threads or os.cpu_count() or 1, hook)
+        try:
+            with _alarm(job.timeout_s):
+                record = execute_run(job.run, sweep_dir, job.threads or os.cpu_count() or 1, hook)
+        except TimeoutError as err:  # fired after the run returned, before the alarm was cleared
+            record = _failed(job.run, f"TimeoutError: {err}")
         yield record
 
 
