@@ -1,6 +1,6 @@
 """3-D tracks, oriented boxes and latency compensation against synthetic GT object poses.
 
-    python benchmarks/track3d_scenes.py [--frames 60] [--resolution 640x360] [--plane ransac|world|none]
+    python benchmarks/track3d_scenes.py [--frames 60] [--resolution 640x360] [--plane ransac|world|none] [--seed 0]
 
 Per scenario (``moving``: a cup sliding at 10 cm/s, fixed camera; ``orbit``: camera circling objects
 at rest at 45 deg/s; ``occlusion``: an apple rolling behind a tall box while the camera approaches) and
@@ -38,10 +38,13 @@ def main() -> None:
     ap.add_argument("--resolution", default="640x360")
     ap.add_argument("--plane", default="ransac", choices=("ransac", "world", "none"))
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    ap.add_argument("--seed", type=int, default=0, help="scene seed (placement, textures, noise)")
     args = ap.parse_args()
     w, h = (int(v) for v in args.resolution.lower().split("x"))
     cfg = Objects3DConfig(plane=args.plane)
-    print(f"frames {args.frames}, {w}x{h}, plane {args.plane}, SGBM depth + GT masks, world frame")
+    print(
+        f"frames {args.frames}, {w}x{h}, plane {args.plane}, seed {args.seed}, SGBM depth + GT masks, world frame"
+    )
     head = (
         f"{'scenario':10s} {'object':15s} {'|v|gt':>6s} {'vel err':>7s} {'|v|rest':>7s} {'hid max':>7s} "
         f"{'hid med':>7s} {'resumed':>7s} {'size err L/W/H %':>17s} {'bottom':>6s} {'lat pred':>8s} {'lat raw':>7s}"
@@ -52,7 +55,7 @@ def main() -> None:
     )
     for name in args.scenarios:
         t0 = time.perf_counter()
-        run = run_synthetic(name, frames=args.frames, resolution=(w, h), config=cfg)
+        run = run_synthetic(name, frames=args.frames, resolution=(w, h), config=cfg, seed=args.seed)
         for r in summarize(run):
             size = "/".join(_f(v, 100, 0) for v in r["size_rel_err"])
             resumed = "-" if r["resumed"] is None else ("yes" if r["resumed"] else "NO")

@@ -40,6 +40,21 @@ def test_stage_on_exact_depth_box_grasp_and_velocity() -> None:
     assert out.states.position_world_m is None  # no poses: camera frame
 
 
+def test_records_are_strict_json_with_world_fields_only_with_poses() -> None:
+    import json
+
+    f = textured_frame(0)
+    masks = np.stack([f.gt.masks == 1, np.zeros_like(f.gt.masks, bool)])  # object 2 never seen
+    for pose in (None, np.eye(4)):
+        out = Objects3DStage(CAM).step(0.0, np.array([1, 2]), masks, None, f.gt.depth, pose)
+        seen, unseen = (json.loads(json.dumps(out.record(r), allow_nan=False)) for r in (0, 1))
+        assert seen["box3d"]["on_plane"] and seen["grasp"]["width"] > 0 and not seen["predicted"]
+        assert unseen["predicted"] and unseen["box3d"] is None and unseen["position_filtered_m"] == [None] * 3
+        assert ("position_world_m" in seen) == (pose is not None)
+        assert ("yaw_world_rad" in seen["box3d"]) == (pose is not None)
+        np.testing.assert_allclose(out.plane_record(), [0, 0, -1, 0.5], atol=1e-3)
+
+
 def test_stage_without_plane_uses_pca_and_flags_wide_grasps() -> None:
     stage = Objects3DStage(CAM, Objects3DConfig(plane="none", stroke_m=0.15))
     f = textured_frame(0)

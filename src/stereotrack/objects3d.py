@@ -78,6 +78,44 @@ class Frame3D:
     """Support plane (normal, d) in the left camera frame, normal towards the camera; None if not found."""
     measured_m: np.ndarray
     """(N, 3) the point fed to each track this frame (box centre, or centroid without a plane), NaN none."""
+    T_world_cam: np.ndarray | None = None
+    """The frame's camera pose when known (for world-frame yaw)."""
+
+    def record(self, row: int) -> dict[str, Any]:
+        """The results.jsonl fields of one object (README "Run folder"); NaN -> None, rounded."""
+        st = self.states
+        box, grasp = self.boxes[row], self.grasps[row]
+        out: dict[str, Any] = {
+            "position_filtered_m": _json(st.position_m[row]),
+            "velocity_mps": _json(st.velocity_mps[row]),
+            "covariance": _json(st.covariance[row], 8),
+            "predicted": bool(st.predicted[row]),
+            "box3d": None,
+            "grasp": None if grasp is None else grasp.to_dict(),
+        }
+        if box is not None:
+            out["box3d"] = box.to_dict()
+            if self.T_world_cam is not None and box.on_plane:
+                out["box3d"]["yaw_world_rad"] = round(box.transformed(self.T_world_cam).yaw_about(_UP), 5)
+        if st.position_world_m is not None and st.velocity_world_mps is not None:
+            out["position_world_m"] = _json(st.position_world_m[row])
+            out["velocity_world_mps"] = _json(st.velocity_world_mps[row])
+        return out
+
+    def plane_record(self) -> list[float] | None:
+        """The frame's support plane as [nx, ny, nz, d] (camera frame), or None."""
+        if self.plane is None:
+            return None
+        return _json(np.r_[self.plane[0], self.plane[1]], 6)
+
+
+_UP = np.array([0.0, 0.0, 1.0])
+
+
+def _json(a: np.ndarray, decimals: int = 5) -> Any:
+    """Nested lists with NaN as None (strict JSON)."""
+    arr = np.round(np.asarray(a, dtype=np.float64), decimals)
+    return np.where(np.isfinite(arr), arr, None).tolist()
 
 
 class Objects3DStage:
@@ -132,7 +170,8 @@ class Objects3DStage:
             measured[i] = box.center_m if box.on_plane else o.centroid_m
             sizes[i] = float(np.max(box.size_m))
         states = self.tracker.update(t, ids, measured, present, T_world_cam, npts, sizes)
-        return Frame3D(ids, boxes, grasps, states, plane, measured)
+        pose = None if T_world_cam is None else np.asarray(T_world_cam, dtype=np.float64)
+        return Frame3D(ids, boxes, grasps, states, plane, measured, pose)
 
     def predict(self, obj_id: int, t: float, T_world_cam: np.ndarray | None = None) -> Prediction:
         """A track's state at time ``t`` in the left camera frame of ``T_world_cam`` (default: the latest
