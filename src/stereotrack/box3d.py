@@ -15,6 +15,7 @@ two). Camera frame: OpenCV optical frame, metres; plane ``n . x + d = 0`` in tha
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -79,7 +80,7 @@ def support_box(
     percentile: float = 1.0,
     height_percentile: float = 95.0,
     min_height_m: float = 0.004,
-    sample: int = 1024,
+    sample: int = 512,
 ) -> Box3D | None:
     """Box upright on the plane ``normal . x + d = 0`` (camera frame) from an object's (N, 3) points.
 
@@ -111,7 +112,6 @@ def support_box(
     e2 = np.cross(n, e1)
     q = np.stack([p @ e1, p @ e2], axis=1)
     sub = q[(np.arange(min(sample, len(q))) * len(q)) // min(sample, len(q))]
-    pct = [percentile, 100.0 - percentile]
     best = 0.0
     for ang in (np.deg2rad(np.arange(0.0, 90.0, 5.0)), None):
         if ang is None:
@@ -119,12 +119,12 @@ def support_box(
         c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
         x = c * sub[None, :, 0] + s * sub[None, :, 1]
         y = c * sub[None, :, 1] - s * sub[None, :, 0]
-        px, py = np.percentile(x, pct, axis=1), np.percentile(y, pct, axis=1)
+        px, py = _spans(x, percentile), _spans(y, percentile)
         best = float(ang[np.argmin((px[1] - px[0]) * (py[1] - py[0]))])
     u = np.cos(best) * e1 + np.sin(best) * e2
     v = np.cross(n, u)
     local = np.stack([p @ u, p @ v], axis=1)
-    lo_hi = np.percentile(local, pct, axis=0)
+    lo_hi = _spans(local.T, percentile)  # (lo, hi) x (u, v)
     full = np.ptp(local, axis=0)
     frac = (100.0 - 2 * percentile) / 100.0
     spans = np.minimum((lo_hi[1] - lo_hi[0]) / frac, full)
@@ -178,12 +178,54 @@ def trim_occlusion_edges(
     m = np.asarray(masks, dtype=bool)
     if m.ndim != 3 or len(m) < 2 or radius_px <= 0:
         return m.copy()
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius_px + 1, 2 * radius_px + 1))
-    grown = np.stack([cv2.dilate(x.view(np.uint8), kernel) > 0 for x in m])
+    h, w = m.shape[1:]
+    boxes = [_bbox(x) for x in m]
+    kernel = _disc(radius_px)
     out = m.copy()
     z = None if depths is None else np.asarray(depths, dtype=np.float64)
-    for i in range(len(m)):
-        others = [j for j in range(len(m)) if j != i and (z is None or z[j] < z[i])]
-        if others:
-            out[i] &= ~np.any(grown[others], axis=0)
+    for i, bi in enumerate(boxes):
+        if bi is None:
+            continue
+        # only the window of object i matters, grown by the radius so a neighbour just outside counts
+        r0, r1 = max(bi[0] - radius_px, 0), min(bi[1] + radius_px, h)
+        c0, c1 = max(bi[2] - radius_px, 0), min(bi[3] + radius_px, w)
+        near = np.zeros((r1 - r0, c1 - c0), dtype=np.uint8)
+        for j, bj in enumerate(boxes):
+            if j == i or bj is None or (z is not None and not z[j] < z[i]):
+                continue
+            if (
+                bj[0] >= r1 + radius_px
+                or bj[1] <= r0 - radius_px
+                or bj[2] >= c1 + radius_px
+                or bj[3] <= c0 - radius_px
+            ):
+                continue  # too far away to touch
+            near |= m[j, r0:r1, c0:c1].view(np.uint8)
+        if near.any():
+            grown = cv2.dilate(near, kernel) > 0
+            out[i, r0:r1, c0:c1] &= ~grown
     return out
+
+
+def _spans(a: np.ndarray, percentile: float) -> np.ndarray:
+    """(2, rows) the ``percentile`` and ``100 - percentile`` order statistics of each row of (rows, N):
+    one partition, no interpolation (np.percentile costs 5x more here and the sample is dense)."""
+    n = a.shape[1]
+    lo = int(round(percentile / 100 * (n - 1)))
+    hi = n - 1 - lo
+    part = np.partition(a, [lo, hi], axis=1)
+    return np.stack([part[:, lo], part[:, hi]])
+
+
+@lru_cache(maxsize=8)
+def _disc(radius_px: int) -> np.ndarray:
+    import cv2
+
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius_px + 1, 2 * radius_px + 1))
+
+
+def _bbox(mask: np.ndarray) -> tuple[int, int, int, int] | None:
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if not len(rows):
+        return None
+    return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1

@@ -23,9 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from stereotrack.box3d import Box3D, object_box, plane_in_camera, trim_occlusion_edges
+from stereotrack.box3d import Box3D, _bbox, object_box, plane_in_camera, trim_occlusion_edges
 from stereotrack.camera import StereoCamera
-from stereotrack.geometry import objects_3d
+from stereotrack.geometry import robust_centroid
 from stereotrack.grasp import DEFAULT_STROKE_M, Grasp, grasp_from_box
 from stereotrack.track3d import Prediction, Track3DConfig, Track3DStates, Tracker3D
 
@@ -50,6 +50,9 @@ class Objects3DConfig:
     """Gripper stroke (largest opening), m: grasps wider than this are flagged."""
     min_points: int = 30
     """Objects with fewer valid 3-D points get no box, grasp or measurement this frame."""
+    max_points: int = 4096
+    """Boxes use an even sample of at most this many of an object's valid pixels (the count of all of
+    them still drives the partial-visibility noise)."""
     track: Track3DConfig = field(default_factory=Track3DConfig)
     """The Kalman tracks' noise model, gate and absence handling."""
 
@@ -149,29 +152,49 @@ class Objects3DStage:
             )
         plane = self._support_plane(depth, masks, T_world_cam)
         radius = round(cfg.trim_occlusion * self.camera.width)
-        order = None
-        if n > 1 and radius > 0:  # who hides whom: median depth of each mask
-            order = np.array([np.nanmedian(depth[m]) if m.any() else np.inf for m in masks])
-        objs = objects_3d(depth, trim_occlusion_edges(masks, radius, order), self.camera) if n else ()
+        clouds = [self._points(depth, m) for m in masks]
+        if n > 1 and radius > 0:  # who hides whom: median depth of each mask, then trim the hidden one
+            order = np.array([np.median(p[:, 2]) if len(p) else np.inf for p, _ in clouds])
+            trimmed = trim_occlusion_edges(masks, radius, order)
+            clouds = [self._points(depth, t) if (t != m).any() else c
+                      for t, m, c in zip(trimmed, masks, clouds, strict=True)]  # fmt: skip
         boxes: list[Box3D | None] = []
         grasps: list[Grasp | None] = []
         measured = np.full((n, 3), np.nan)
         sizes = np.full(n, np.nan)
         npts = np.zeros(n)
-        for i, o in enumerate(objs):
-            npts[i] = o.n_points
-            if o.n_points < cfg.min_points:
+        for i, (pts, count) in enumerate(clouds):
+            npts[i] = count
+            if count < cfg.min_points:
                 boxes.append(None)
                 grasps.append(None)
                 continue
-            box = object_box(o.points, plane)
+            box = object_box(pts, plane)
             boxes.append(box)
             grasps.append(grasp_from_box(box, cfg.stroke_m))
-            measured[i] = box.center_m if box.on_plane else o.centroid_m
+            measured[i] = box.center_m if box.on_plane else robust_centroid(pts)
             sizes[i] = float(np.max(box.size_m))
         states = self.tracker.update(t, ids, measured, present, T_world_cam, npts, sizes)
         pose = None if T_world_cam is None else np.asarray(T_world_cam, dtype=np.float64)
         return Frame3D(ids, boxes, grasps, states, plane, measured, pose)
+
+    def _points(self, depth: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, int]:
+        """(points of an even sample of at most ``max_points`` valid mask pixels, count of valid pixels)."""
+        box = _bbox(mask)
+        if box is None:
+            return np.zeros((0, 3)), 0
+        r0, r1, c0, c1 = box
+        rows, cols = np.nonzero(mask[r0:r1, c0:c1])  # on the bounding box: ~20x less than the frame
+        rows, cols = rows + r0, cols + c0
+        z = depth[rows, cols]
+        ok = np.isfinite(z) & (z > 0)
+        rows, cols, z = rows[ok], cols[ok], z[ok].astype(np.float64)
+        count = len(z)
+        if count > self.config.max_points:
+            keep = (np.arange(self.config.max_points) * count) // self.config.max_points
+            rows, cols, z = rows[keep], cols[keep], z[keep]
+        cam = self.camera
+        return np.stack([(cols - cam.cx) * z / cam.fx, (rows - cam.cy) * z / cam.fy, z], axis=1), count
 
     def predict(self, obj_id: int, t: float, T_world_cam: np.ndarray | None = None) -> Prediction:
         """A track's state at time ``t`` in the left camera frame of ``T_world_cam`` (default: the latest
@@ -202,12 +225,19 @@ class Objects3DStage:
                     "use plane='ransac'"
                 )
             return plane_in_camera(T_world_cam)
-        from stereotrack.track.classical.plane import fit_plane, point_map  # lazy: cv2 via the package
+        from stereotrack.track.classical.plane import fit_plane  # lazy: cv2 via the package
 
         cam = self.camera
-        pts = point_map(depth, cam.fx, cam.fy, cam.cx, cam.cy)
-        background = ~masks.any(axis=0) if len(masks) else np.ones(depth.shape, dtype=bool)
-        found = fit_plane(pts[background], self._rng, previous=self._plane)
+        # a ~4000-pixel grid of the background is plenty for RANSAC and costs ~1 ms at any resolution
+        step = max(1, int(np.sqrt(depth.size / 4000)))
+        z = np.asarray(depth[::step, ::step], dtype=np.float64)
+        background = ~masks[:, ::step, ::step].any(axis=0) if len(masks) else np.ones(z.shape, dtype=bool)
+        v, u = np.nonzero(background & np.isfinite(z) & (z > 0))
+        zz = z[v, u]
+        pts = np.stack([(u * step - cam.cx) * zz / cam.fx, (v * step - cam.cy) * zz / cam.fy, zz], axis=1)
+        # seeded with last frame's plane, far fewer random hypotheses are needed (fit_plane's docstring)
+        hyp = 32 if self._plane is not None else 128
+        found = fit_plane(pts, self._rng, hypotheses=hyp, samples=2000, previous=self._plane)
         self._plane = found
         if found is None:
             return None
