@@ -211,7 +211,7 @@ def _spans(a: np.ndarray, percentile: float) -> np.ndarray:
     """(2, rows) the ``percentile`` and ``100 - percentile`` order statistics of each row of (rows, N):
     one partition, no interpolation (np.percentile costs 5x more here and the sample is dense)."""
     n = a.shape[1]
-    lo = int(round(percentile / 100 * (n - 1)))
+    lo = round(percentile / 100 * (n - 1))
     hi = n - 1 - lo
     part = np.partition(a, [lo, hi], axis=1)
     return np.stack([part[:, lo], part[:, hi]])
