@@ -45,6 +45,12 @@ class Box3D:
         )
         return self.center_m + (signs * self.size_m / 2) @ self.rotation.T
 
+    def quaternion_xyzw(self) -> np.ndarray:
+        """(4,) the rotation as a unit quaternion (x, y, z, w), as viewers (rerun, ROS) take it."""
+        from scipy.spatial.transform import Rotation
+
+        return Rotation.from_matrix(self.rotation).as_quat()
+
     def yaw_about(self, up: np.ndarray) -> float:
         """Angle (rad, in [0, pi): a box is symmetric under a half turn) of the length axis about ``up``,
         measured from the x axis of the frame ``up`` lives in; e.g. ``box.rotated(R).yaw_about(z)``."""
