@@ -9,7 +9,8 @@ connect with ``rerun --connect rerun+http://HOST:PORT/proxy``. ``save`` writes t
 
 Entity layout (OpenCV optical frame, RDF): ``world/camera`` pinhole logged once,
 ``world/camera/image`` (left RGB), ``.../depth``, ``.../segmentation``; ``world/objects/<id>``
-point clouds and ``world/centroids``; timeline ``frame`` (sequence) and ``time`` (seconds).
+point clouds and ``world/centroids``; with 3-D tracks ``world/boxes3d`` (oriented boxes) and
+``world/velocity`` (arrows: 0.5 s of motion); timeline ``frame`` (sequence) and ``time`` (seconds).
 """
 
 from __future__ import annotations
@@ -192,6 +193,36 @@ class RerunSink:
                     radii=0.01,
                 ),
             )
+
+        self._log_objects3d(result)
+
+    def _log_objects3d(self, result: FrameResult) -> None:
+        """Oriented boxes and velocity arrows (0.5 s of motion) of the 3-D tracks (stereotrack.objects3d)."""
+        rr, f3 = self.rr, getattr(result, "objects3d", None)
+        if f3 is None:
+            return
+        rows = [r for r, b in enumerate(f3.boxes) if b is not None]
+        if rows:
+            rr.log(
+                "world/boxes3d",
+                rr.Boxes3D(
+                    centers=[f3.boxes[r].center_m for r in rows],
+                    half_sizes=[f3.boxes[r].size_m / 2 for r in rows],
+                    quaternions=[rr.Quaternion(xyzw=f3.boxes[r].quaternion_xyzw()) for r in rows],
+                    colors=[colour_of(f3.ids[r]) for r in rows],
+                    labels=[str(int(f3.ids[r])) for r in rows],
+                ),
+            )
+        st = f3.states
+        ok = np.isfinite(st.position_m).all(axis=1) & np.isfinite(st.velocity_mps).all(axis=1)
+        if ok.any():
+            rr.log(
+                "world/velocity",
+                rr.Arrows3D(
+                    origins=st.position_m[ok], vectors=0.5 * st.velocity_mps[ok],
+                    colors=[colour_of(i) for i in f3.ids[ok]],
+                ),
+            )  # fmt: skip
 
     def close(self) -> None:
         if hasattr(self.rr, "disconnect"):
