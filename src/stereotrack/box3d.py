@@ -86,7 +86,7 @@ def support_box(
     percentile: float = 1.0,
     height_percentile: float = 95.0,
     min_height_m: float = 0.004,
-    sample: int = 512,
+    sample: int = 1024,
 ) -> Box3D | None:
     """Box upright on the plane ``normal . x + d = 0`` (camera frame) from an object's (N, 3) points.
 

@@ -228,8 +228,8 @@ class Objects3DStage:
         from stereotrack.track.classical.plane import fit_plane  # lazy: cv2 via the package
 
         cam = self.camera
-        # a ~4000-pixel grid of the background is plenty for RANSAC and costs ~1 ms at any resolution
-        step = max(1, int(np.sqrt(depth.size / 4000)))
+        # a ~6000-pixel grid of the background is plenty for RANSAC and costs ~1 ms at any resolution
+        step = max(1, int(np.sqrt(depth.size / 6000)))
         z = np.asarray(depth[::step, ::step], dtype=np.float64)
         background = ~masks[:, ::step, ::step].any(axis=0) if len(masks) else np.ones(z.shape, dtype=bool)
         v, u = np.nonzero(background & np.isfinite(z) & (z > 0))
@@ -237,7 +237,7 @@ class Objects3DStage:
         pts = np.stack([(u * step - cam.cx) * zz / cam.fx, (v * step - cam.cy) * zz / cam.fy, zz], axis=1)
         # seeded with last frame's plane, far fewer random hypotheses are needed (fit_plane's docstring)
         hyp = 32 if self._plane is not None else 128
-        found = fit_plane(pts, self._rng, hypotheses=hyp, samples=2000, previous=self._plane)
+        found = fit_plane(pts, self._rng, hypotheses=hyp, samples=3000, previous=self._plane)
         self._plane = found
         if found is None:
             return None
