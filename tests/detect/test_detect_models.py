@@ -248,3 +248,23 @@ def test_from_parts_and_input_size_option() -> None:
 def test_unknown_option_names_valid_ones() -> None:
     with pytest.raises(TypeError, match=r"unknown option\(s\) \['model'\]; valid options: model_id"):
         make_detector("grounding-dino", model="x")
+
+
+def test_pickle_weights_refused_unless_allowed(owl_dir: Path, tmp_path: Path) -> None:
+    """A checkpoint folder with only pytorch_model.bin (a pickle) is refused by default (#13)."""
+    import shutil
+
+    from transformers import Owlv2ForObjectDetection
+
+    folder = tmp_path / "owl-bin"
+    shutil.copytree(owl_dir, folder)
+    for f in folder.glob("*.safetensors"):
+        f.unlink()
+    torch.save(Owlv2ForObjectDetection.from_pretrained(owl_dir).state_dict(), folder / "pytorch_model.bin")
+    assert (folder / "pytorch_model.bin").is_file() and not list(folder.glob("*.safetensors"))
+    with pytest.raises(
+        DetectorWeightsNotFoundError, match=r"no \*\.safetensors.*pytorch_model\.bin.*--allow-pickle-weights"
+    ):
+        make_detector("owlv2", model_id=str(folder))
+    det = make_detector("owlv2", model_id=str(folder), allow_pickle_weights=True)
+    assert det.detect(IMG, TEXT) is not None

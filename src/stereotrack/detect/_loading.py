@@ -38,6 +38,18 @@ def load_pretrained(
                 f"{what}: model folder {str(folder)!r} does not exist. Pass an existing folder saved with "
                 f"save_pretrained (config.json, model.safetensors, tokenizer and preprocessor files) or a hub id."
             )
+        if kwargs.get("use_safetensors") and not any(folder.glob("*.safetensors")):
+            pickles = sorted(p.name for p in folder.glob("*.bin"))
+            raise DetectorWeightsNotFoundError(
+                f"{what}: folder {str(folder)!r} has no *.safetensors weights"
+                + (
+                    f" (found {', '.join(pickles)}: pickle files, which can run code when loaded)"
+                    if pickles
+                    else ""
+                )
+                + "; convert them with save_pretrained(..., safe_serialization=True), or pass "
+                "--allow-pickle-weights (Python: allow_pickle_weights=True) if you trust the file"
+            )
         try:
             return loader(str(folder), local_files_only=True, **kwargs)
         except (OSError, ValueError) as e:
@@ -99,8 +111,16 @@ class TransformersDetector:
 
         model_class, processor_class = self._classes()
         common = {"what": what, "local_files_only": cfg.local_files_only}
+        # Safetensors only, unless the user opts in: a .bin checkpoint is a pickle, which can run code.
+        pickle_ok = bool(getattr(cfg, "allow_pickle_weights", False))
         self._init_parts(
-            load_pretrained(model_class.from_pretrained, cfg.model_id, part="model", **common),
+            load_pretrained(
+                model_class.from_pretrained,
+                cfg.model_id,
+                part="model",
+                **common,
+                **({} if pickle_ok else {"use_safetensors": True}),
+            ),
             load_pretrained(AutoTokenizer.from_pretrained, cfg.model_id, part="tokenizer", **common),
             load_pretrained(processor_class.from_pretrained, cfg.model_id, part="image processor", **common),
         )

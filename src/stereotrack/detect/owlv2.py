@@ -43,6 +43,8 @@ class Owlv2DetectorConfig:
     """torch device the model runs on."""
     local_files_only: bool = False
     """Never touch the network: load from a folder or the local Hugging Face cache only."""
+    allow_pickle_weights: bool = False
+    """Also load pickle-based weights (pytorch_model.bin) when no safetensors exist; pickle runs code."""
 
 
 @register_detector("owlv2")
