@@ -224,6 +224,41 @@ class Render:
     """(H, W) uint16 scene object ids (1-based index into Scene.objects), 0 = table/background."""
 
 
+TMP_PREFIX = "stereotrack-synth-"
+"""Temporary folders for generated meshes/textures: ``stereotrack-synth-<pid>-<random>``."""
+
+
+def remove_stale_tmp_dirs(tmp: str | None = None) -> list[Path]:
+    """Delete the temporary folders of synth processes that died without cleaning up (SIGKILL).
+
+    A folder is stale when the pid in its name is no longer running; folders from versions that
+    did not put the pid in the name are removed once a day old. Returns the folders removed.
+    """
+    import shutil
+    import time
+
+    removed = []
+    for path in Path(tmp or tempfile.gettempdir()).glob(TMP_PREFIX + "*"):
+        pid_text = path.name[len(TMP_PREFIX) :].split("-", 1)[0]
+        try:
+            if pid_text.isdigit():
+                try:
+                    os.kill(int(pid_text), 0)
+                    continue  # alive (or not ours to judge)
+                except ProcessLookupError:
+                    pass
+                except PermissionError:
+                    continue
+            elif time.time() - path.stat().st_mtime < 86400:
+                continue
+            if path.is_dir() and not path.is_symlink() and path.stat().st_uid == os.getuid():
+                shutil.rmtree(path, ignore_errors=True)
+                removed.append(path)
+        except OSError:
+            continue
+    return removed
+
+
 class SceneRenderer:
     """Builds a Scene in its own pybullet DIRECT client and renders views of it."""
 
@@ -237,7 +272,8 @@ class SceneRenderer:
         self.renderer = renderer
         self.shadows = shadows
         self.pybullet_table = pybullet_table
-        self._tmp = tempfile.TemporaryDirectory(prefix="stereotrack-synth-")
+        remove_stale_tmp_dirs()
+        self._tmp = tempfile.TemporaryDirectory(prefix=f"{TMP_PREFIX}{os.getpid()}-")
         self._textures: dict[tuple, int] = {}
         self._n_meshes = 0
         self.client = self.p.connect(self.p.DIRECT)
