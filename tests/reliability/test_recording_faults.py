@@ -246,10 +246,31 @@ def test_running_stats_match_numpy_and_stay_bounded() -> None:
     stat = RunningStat(reservoir=1000)
     for v in values:
         stat.add(v)
-    assert stat.n == len(values) and len(stat._sample) == 1000
+    assert stat.n == len(values) and len(stat.sample) == 1000
     assert stat.mean == pytest.approx(values.mean(), rel=1e-9)
     assert stat.std == pytest.approx(values.std(ddof=1), rel=1e-9)
     assert stat.min == values.min() and stat.max == values.max()
     # a uniform sample of 1000: the median within a few percent of the true one
     assert stat.percentile(50) == pytest.approx(np.median(values), rel=0.08)
     assert stat.percentile(95) == pytest.approx(np.percentile(values, 95), rel=0.08)
+
+
+@pytest.mark.parametrize("damage", ["truncated", "resized", "eight_bit_depth"])
+def test_bad_frame_mid_stream_stops_or_is_skipped_and_counted(tmp_path: Path, damage: str) -> None:
+    rec = tmp_path / "rec"
+    with RecordingWriter(rec, CAM) as w:
+        for i in range(4):
+            f = textured_frame(i)
+            w.write(type(f)(**{**f.__dict__, "depth": f.gt.depth}))
+    if damage == "truncated":
+        data = (rec / "left/000002.png").read_bytes()
+        (rec / "left/000002.png").write_bytes(data[: len(data) // 3])
+    elif damage == "resized":
+        cv2.imwrite(str(rec / "right/000002.png"), np.zeros((10, 10, 3), np.uint8))
+    else:
+        cv2.imwrite(str(rec / "depth/000002.png"), np.full((CAM.height, CAM.width), 9, np.uint8))
+    with pytest.raises((OSError, ValueError), match="000002"):
+        list(RecordingSource(rec))
+    src = RecordingSource(rec, on_bad_frame="skip")
+    assert [f.index for f in src] == [0, 1, 3]
+    assert src.skipped == 1 and "000002" in src.stats["bad_frames"][0]

@@ -251,8 +251,16 @@ class RecordingSource:
 
     is_live = False
 
-    def __init__(self, root: str | Path) -> None:
+    def __init__(self, root: str | Path, on_bad_frame: str = "stop") -> None:
+        """``on_bad_frame``: what iteration does with a frame whose files are unreadable, the wrong size
+        or the wrong type: ``stop`` (raise; the run ends, reported as incomplete) or ``skip`` (warn,
+        count it in ``skipped``, go on)."""
         self.root = Path(root)
+        if on_bad_frame not in ("stop", "skip"):
+            raise ValueError(f"on_bad_frame must be 'stop' or 'skip', got {on_bad_frame!r}")
+        self.on_bad_frame = on_bad_frame
+        self.skipped = 0
+        self.bad_frames: list[str] = []  # the first reasons, for run.json
         if not self.root.is_dir():
             raise FileNotFoundError(f"recording folder not found: {self.root}")
         cam_path = self.root / "camera.yaml"
@@ -474,7 +482,22 @@ class RecordingSource:
 
     def __iter__(self) -> Iterator[StereoFrame]:
         for i in range(len(self)):
-            yield self[i]
+            try:
+                frame = self[i]
+            except (OSError, ValueError) as err:
+                if self.on_bad_frame != "skip":
+                    raise
+                self.skipped += 1
+                if len(self.bad_frames) < 20:
+                    self.bad_frames.append(str(err))
+                log.warning("skipping frame %s: %s", self._records[i]["index"], err)
+                continue
+            yield frame
+
+    @property
+    def stats(self) -> dict[str, Any]:
+        """Counters for run.json / meta.json: frames skipped as unreadable (``on_bad_frame="skip"``)."""
+        return {"skipped": self.skipped, "bad_frames": list(self.bad_frames)}
 
     def close(self) -> None:
         """Nothing to release; present for the Source protocol."""
