@@ -274,3 +274,9 @@ def test_bad_frame_mid_stream_stops_or_is_skipped_and_counted(tmp_path: Path, da
     src = RecordingSource(rec, on_bad_frame="skip")
     assert [f.index for f in src] == [0, 1, 3]
     assert src.skipped == 1 and "000002" in src.stats["bad_frames"][0]
+
+
+def test_calibration_option_on_a_recording_is_named(tmp_path: Path) -> None:
+    rec = write_recording(tmp_path / "rec", 1)
+    with pytest.raises(ValueError, match="takes no option calib"):
+        RecordingSource(rec, calib="x.yaml")

@@ -251,11 +251,17 @@ class RecordingSource:
 
     is_live = False
 
-    def __init__(self, root: str | Path, on_bad_frame: str = "stop") -> None:
+    def __init__(self, root: str | Path, on_bad_frame: str = "stop", **unknown: Any) -> None:
         """``on_bad_frame``: what iteration does with a frame whose files are unreadable, the wrong size
         or the wrong type: ``stop`` (raise; the run ends, reported as incomplete) or ``skip`` (warn,
         count it in ``skipped``, go on)."""
         self.root = Path(root)
+        if unknown:  # e.g. --calib: a recording is already rectified and carries camera.yaml
+            names = ", ".join(sorted(unknown))
+            raise ValueError(
+                f"recording folder {self.root} takes no option {names} (it holds rectified images and "
+                "camera.yaml); drop the option, or give the raw video/camera source it applies to"
+            )
         if on_bad_frame not in ("stop", "skip"):
             raise ValueError(f"on_bad_frame must be 'stop' or 'skip', got {on_bad_frame!r}")
         self.on_bad_frame = on_bad_frame
