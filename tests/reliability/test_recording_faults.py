@@ -280,3 +280,24 @@ def test_calibration_option_on_a_recording_is_named(tmp_path: Path) -> None:
     rec = write_recording(tmp_path / "rec", 1)
     with pytest.raises(ValueError, match="takes no option calib"):
         RecordingSource(rec, calib="x.yaml")
+
+
+def test_strict_record_fails_when_the_source_fails_and_keeps_the_frames(tmp_path: Path) -> None:
+    from stereotrack.sources.record import SourceFailedError, record
+
+    class Failing:
+        is_live, camera = False, CAM
+
+        def __iter__(self):  # type: ignore[no-untyped-def]
+            for i in range(3):
+                yield textured_frame(i)
+            raise OSError("corrupt PNG")
+
+        def close(self) -> None:
+            pass
+
+    with pytest.raises(SourceFailedError, match="source failed: OSError: corrupt PNG after 3 frames"):
+        record(Failing(), tmp_path / "rec", progress=False, strict=True)  # type: ignore[arg-type]
+    meta = json.loads((tmp_path / "rec/meta.json").read_text())["scene"]["record"]
+    assert meta["complete"] is False and "corrupt PNG" in meta["stop_reason"]
+    assert RecordingSource(tmp_path / "rec").indices == [0, 1, 2]

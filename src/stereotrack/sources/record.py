@@ -25,6 +25,10 @@ log = logging.getLogger(__name__)
 _STATUS_EVERY_S = 0.5
 
 
+class SourceFailedError(RuntimeError):
+    """The source failed mid-recording (``record(strict=True)``); the frames before it are saved."""
+
+
 def _stats_dict(source: Source) -> dict[str, Any]:
     stats = getattr(source, "stats", None)
     if stats is None:
@@ -43,8 +47,13 @@ def record(
     overwrite: bool = False,
     image_format: str = "png",
     depth_scale: float = DEFAULT_DEPTH_SCALE,
+    strict: bool = False,
 ) -> int:
     """Write frames of ``source`` to ``out_dir``; returns the number of frames written.
+
+    ``strict`` (the CLI): a source that fails mid-stream raises :class:`SourceFailedError` once the
+    recording is closed (a non-zero exit), instead of returning the count; meta.json's ``record``
+    entry says ``complete: false`` and why in both cases. A failed write always raises.
 
     Stops after ``frames`` frames, after ``seconds`` (wall clock for live sources, stream time for
     recorded ones), at the end of the source, on Ctrl-C, or when the source fails; in every case the
@@ -147,6 +156,10 @@ def record(
             f"record: writing to {out_dir} failed after {written} frames ({msg}); the {written} frames "
             "before it form a valid recording",
         ) from write_error
+    if strict and reason.startswith("source failed"):
+        raise SourceFailedError(
+            f"record: {reason} after {written} frames; the {written} frames before it are saved in {out_dir}"
+        )
     if progress:
         log.info("record: %d frames to %s (%s)", written, out_dir, reason)
     return written
