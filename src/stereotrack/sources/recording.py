@@ -300,14 +300,14 @@ class RecordingSource:
     def _read_frames_jsonl(self) -> list[dict[str, Any]]:
         path = self.root / "frames.jsonl"
         if not path.is_file():  # a hand-made folder: every numbered left image is a frame
-            records = [{"index": int(s), "timestamp": 0.0, "_stem": s} for s in self._left if s.isdigit()]
-            if not records:
+            stems = [s for s in self._left if s.isdigit()]
+            if not stems:
                 raise FileNotFoundError(
                     f"{self.root}: no frames.jsonl and no numbered PNG/JPEG images in {self.root / 'left'}"
                 )
-            for rec in records:
-                self._require_pair(rec["_stem"], f"{self.root / 'left'}")
-            return records
+            for stem in stems:
+                self._require_pair(stem, f"{self.root / 'left'}")
+            return [{"index": int(s), "timestamp": 0.0, "_stem": s} for s in stems]
         try:
             lines = path.read_text().splitlines()
         except UnicodeDecodeError:
