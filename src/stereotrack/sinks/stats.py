@@ -8,7 +8,7 @@ import random
 
 import numpy as np
 
-RESERVOIR_SIZE = 4096
+RESERVOIR_SIZE = 2048
 """Samples kept per statistic for percentiles (reservoir sampling: a uniform sample of all values)."""
 
 
@@ -22,7 +22,7 @@ class RunningStat:
         self.min = math.inf
         self.max = -math.inf
         self._cap = reservoir
-        self._sample: list[float] = []
+        self._buf = np.empty(reservoir)  # allocated once: memory is flat from the first value on
         self._rng = random.Random(seed)
 
     def add(self, x: float) -> None:
@@ -34,19 +34,24 @@ class RunningStat:
         self.mean += delta / self.n
         self._m2 += delta * (x - self.mean)
         self.min, self.max = min(self.min, x), max(self.max, x)
-        if len(self._sample) < self._cap:
-            self._sample.append(x)
+        if self.n <= self._cap:
+            self._buf[self.n - 1] = x
         else:  # Algorithm R: keep each of the n values with probability cap / n
             j = self._rng.randrange(self.n)
             if j < self._cap:
-                self._sample[j] = x
+                self._buf[j] = x
 
     @property
     def std(self) -> float:
         return math.sqrt(self._m2 / (self.n - 1)) if self.n > 1 else math.nan
 
+    @property
+    def sample(self) -> np.ndarray:
+        """The reservoir: every value while n <= its size, then a uniform sample of them."""
+        return self._buf[: min(self.n, self._cap)]
+
     def percentile(self, q: float) -> float:
-        return float(np.percentile(self._sample, q)) if self._sample else math.nan
+        return float(np.percentile(self.sample, q)) if self.n else math.nan
 
     def as_dict(self, digits: int = 3) -> dict[str, float | int | None]:
         def r(v: float) -> float | None:
