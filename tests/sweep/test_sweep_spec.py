@@ -32,14 +32,20 @@ def test_grid_is_the_product_and_runs_multiply_it() -> None:
     assert runs[0].config == {**raw["base"], **expected[0]}
 
 
-def test_run_ids_are_stable_and_depend_on_the_overrides_only() -> None:
+def test_run_ids_are_stable_and_change_with_what_determines_the_result() -> None:
     a = [r.run_id for r in parse_spec(small_spec()).expand()]
+    assert a == [r.run_id for r in parse_spec(small_spec()).expand()]
     other = small_spec(hook="sweep_hooks:slow")
-    other["resources"] = {"cpus": 2}
+    other["resources"] = {"cpus": 2}  # where and how a run executes does not change its result
     assert [r.run_id for r in parse_spec(other).expand()] == a
     changed = small_spec()
-    changed["base"]["frames"] = 5  # base is not part of the id: resume keys on what the grid varies
-    assert [r.run_id for r in parse_spec(changed).expand()] == a
+    changed["base"]["frames"] = 5  # a result computed with other run keys is never reused by --resume
+    b = [r.run_id for r in parse_spec(changed).expand()]
+    assert not set(a) & set(b)
+    assert [x.rsplit("-", 1)[0] for x in a] == [x.rsplit("-", 1)[0] for x in b]  # same readable slugs
+    fewer = small_spec()
+    fewer["eval"] = ["seg"]
+    assert not set(a) & {r.run_id for r in parse_spec(fewer).expand()}
 
 
 def test_overrides_build_the_pipeline_config() -> None:

@@ -138,6 +138,7 @@ class RaySession:
                 self.ray.init(
                     address="local",  # always a new local instance, never a cluster found on the machine
                     num_cpus=num_cpus,
+                    object_store_memory=256 * 2**20,  # runs return small records, never images
                     include_dashboard=False,
                     _node_ip_address="127.0.0.1",
                     log_to_driver=False,

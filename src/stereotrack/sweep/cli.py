@@ -34,7 +34,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="none: serial in this process; local (default): a local Ray started on demand (127.0.0.1, "
         "no dashboard); ADDRESS: an existing cluster, e.g. 10.0.0.5:6379",
     )
-    p.add_argument("--resume", action="store_true", help="skip runs the sweep folder already finished")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="skip runs the sweep folder already finished (failed ones run again)",
+    )
     p.add_argument("--overwrite", action="store_true", help="run every run again in an existing sweep folder")
     p.add_argument("--study", action="append", help="only this study of the spec (repeatable)")
     p.add_argument(

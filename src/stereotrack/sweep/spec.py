@@ -120,7 +120,8 @@ class RunSpec:
     """One run: its overrides, the full merged run keys, what to evaluate and what it needs."""
 
     run_id: str
-    """Stable id (readable slug + hash of study and overrides): the run's folder name; resume keys on it."""
+    """Stable id (readable slug + hash of study, run keys and evaluations): the run's folder name;
+    --resume keys on it."""
     study: str
     overrides: dict[str, Any]
     """What this run sets over ``base`` (the grid point and explicit run)."""
@@ -161,8 +162,10 @@ def _slug(overrides: dict[str, Any]) -> str:
     return slug or "run"
 
 
-def run_id(study: str, overrides: dict[str, Any]) -> str:
-    digest = hashlib.sha1(_canonical([study, overrides]).encode()).hexdigest()[:8]
+def run_id(study: str, overrides: dict[str, Any], config: dict[str, Any], evals: tuple[str, ...]) -> str:
+    """Readable slug of the overrides + a hash of everything that determines the run's result (study,
+    merged run keys, evaluations): --resume never reuses a result computed under other settings."""
+    digest = hashlib.sha1(_canonical([study, config, list(evals)]).encode()).hexdigest()[:8]
     return f"{_slug(overrides)}-{digest}"
 
 
@@ -176,13 +179,12 @@ def expand_study(study: Study) -> list[RunSpec]:
     for point in points:
         for extra in explicit:
             overrides = {**point, **extra}
-            rid = run_id(study.name, overrides)
+            config = {**study.base, **overrides}
+            rid = run_id(study.name, overrides, config, study.eval)
             if rid in seen:
                 continue
             seen.add(rid)
-            out.append(
-                RunSpec(rid, study.name, overrides, {**study.base, **overrides}, study.eval, study.resources)
-            )
+            out.append(RunSpec(rid, study.name, overrides, config, study.eval, study.resources))
     return out
 
 
