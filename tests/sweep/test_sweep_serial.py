@@ -151,3 +151,14 @@ def test_serial_timeout_fails_only_that_run(tmp_path: Path) -> None:
     status = {(r["study"], r["overrides"]["scenario"]): r["status"] for r in result["runs"]}
     assert status == {("slow", "apple"): "failed", ("main", "apple"): "ok", ("main", "bottle"): "ok"}
     assert "timeout of 1 s" in result["failed"][0]["error"]
+
+
+def test_bad_spec_is_one_line_and_exit_1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    raw = small_spec()
+    raw["base"]["refine"] = 3
+    raw["grid"]["trackr"] = ["sam2"]
+    path = _write(tmp_path, raw)
+    assert main([str(path), "--out", str(tmp_path / "s"), "--ray", "none"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown run key 'trackr'" in err[0] and str(path) in err[0], err
+    assert not (tmp_path / "s").exists()  # nothing ran

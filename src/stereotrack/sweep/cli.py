@@ -93,6 +93,19 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 1 if result["failed"] else 0
 
 
+def add_command(sub: Any, formatter: Any = argparse.RawDescriptionHelpFormatter) -> argparse.ArgumentParser:
+    """Add ``sweep`` to the ``stereotrack`` command's subparsers (errors are printed by its main)."""
+    p = sub.add_parser(
+        "sweep",
+        help="evaluation / benchmark sweeps: a grid of runs x evaluations, serial or on Ray",
+        epilog=EPILOG.replace("python -m stereotrack.sweep", "stereotrack sweep"),
+        formatter_class=formatter,
+    )
+    add_arguments(p)
+    p.set_defaults(fn=cmd_sweep)
+    return p
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m stereotrack.sweep",
