@@ -1,8 +1,8 @@
-# A small sweep that runs in under a minute serially on two cores: 2 scenes x 2 refinements x 2 seeds.
+# A small sweep (8 runs, a few minutes on two cores): 2 scenes x 2 refinements x 2 seeds.
 name: demo
 base:
   tracker: classical
-  frames: 4
+  frames: 8           # the camera approaches 0.9 -> 0.3 m over the frames: fewer frames, bigger jumps
   resolution: 640x360
   prompts: gt          # a box per ground-truth object of the first frame
 eval: [seg, depth, timing]

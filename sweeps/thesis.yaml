@@ -2,7 +2,7 @@
 #
 #   python -m stereotrack.sweep sweeps/thesis.yaml --out runs/sweeps/thesis            # local Ray, all cores
 #   python -m stereotrack.sweep sweeps/thesis.yaml --ray HEAD:6379 --out /shared/thesis  # a cluster
-#   python -m stereotrack.sweep sweeps/thesis.yaml --study table-5.1 --set frames=6 --set seed=0  # quick pass
+#   python -m stereotrack.sweep sweeps/thesis.yaml --study table-5.1 --set frames=10 --set seed=0  # quick pass
 #
 # SAM2 on a GPU cluster: change the tracker line below to `tracker: sam2`. Runs then ask Ray for one
 # GPU each (resources.gpus: auto) and pick cuda (device: auto); everything else stays the same.

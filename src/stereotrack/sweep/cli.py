@@ -10,7 +10,7 @@ from typing import Any
 EPILOG = """examples:
   python -m stereotrack.sweep sweeps/demo.yaml --out runs/sweeps/demo          # local Ray, all cores
   python -m stereotrack.sweep sweeps/demo.yaml --out runs/sweeps/demo --ray none   # serial, same results
-  python -m stereotrack.sweep sweeps/thesis.yaml --study table-5.1 --set frames=6 --dry-run
+  python -m stereotrack.sweep sweeps/thesis.yaml --study table-5.1 --set frames=10 --dry-run
   python -m stereotrack.sweep sweeps/thesis.yaml --ray 10.0.0.5:6379 --out /shared/thesis --resume
 """
 
