@@ -102,6 +102,7 @@ def _seg(run_dir: Path, recording: Path, opts: dict[str, Any]) -> tuple[dict[str
         frames=opts.get("frames"),
         dilation_ratio=float(opts.get("dilation_ratio", 0.02)),
         only=[only] if isinstance(only, (str, int)) else only,
+        **({"match": opts["match"]} if "match" in opts else {}),
     )
     metrics = {k: r["mean"][k] for k in ("iou", "biou", "j_and_f")}
     metrics["seg_objects"] = len(r["per_object"])

@@ -11,7 +11,7 @@ Run keys (``base``, ``grid`` and ``runs`` of a spec), flat or dotted:
 - ``prompts``: ``gt`` (a box per ground-truth object in the first frame, largest first, ids = GT ids),
   or a list of boxes ``[x0, y0, x1, y1]`` / PromptSpec mappings; ``objects``: how many GT objects
   ``prompts: gt`` takes (default all).
-- ``eval.seg.*`` (``frames``, ``only``), ``eval.depth.*`` (``z_range``, ``frames``), ``eval.aruco.*``
+- ``eval.seg.*`` (``frames``, ``only``, ``match``: overlap or id), ``eval.depth.*`` (``z_range``, ``frames``), ``eval.aruco.*``
   (ArucoConfig fields, ``frames``), ``eval.timing.warmup`` (untimed first frames, default 1).
 
 :func:`pipeline_config` is the only place that knows the PipelineConfig layout.
@@ -27,7 +27,7 @@ from stereotrack.sweep.spec import RunSpec
 
 SWEEP_KEYS = ("scenario", "source", "prompts", "objects")
 EVAL_OPTIONS: dict[str, tuple[str, ...]] = {
-    "seg": ("frames", "only", "dilation_ratio"),
+    "seg": ("frames", "only", "dilation_ratio", "match"),
     "depth": ("z_range", "frames"),
     "aruco": ("frames", "depth"),  # + every ArucoConfig field
     "timing": ("warmup",),
