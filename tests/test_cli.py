@@ -14,8 +14,8 @@ def test_parse_prompts_ids_and_grouping() -> None:
     # no-id prompts take 1, 3, ... skipping the explicit 2 and 7
     assert sorted(by_id) == [1, 2, 3, 7]
     assert by_id[1].box == (10, 20, 30, 40) and by_id[2].box == (1, 2, 3, 4)
-    assert by_id[3].points == ((5, 6),) and by_id[3].point_labels == (1,)
-    assert by_id[7].points == ((8, 9), (10, 11)) and by_id[7].point_labels == (1, 0)
+    assert by_id[3].points == ((5, 6),) and by_id[3].labels == (1,)
+    assert by_id[7].points == ((8, 9), (10, 11)) and by_id[7].labels == (1, 0)
 
 
 @pytest.mark.parametrize(
@@ -71,9 +71,9 @@ def test_synth_run_eval_end_to_end(tmp_path, capsys: pytest.CaptureFixture[str])
     assert main(["eval", "seg", "--pred", str(run), "--gt", str(rec), "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert len(result["per_object"]) == 2 and result["mean"]["iou"] > 0.8
-    # a box outside the image is refused with a message that names it
-    assert main(["run", "--source", str(rec), "--box", "1:300,10,400,50", "--quiet"]) == 1
-    assert "not inside the 320x180 image" in capsys.readouterr().err
+    # a box outside the image is refused with a message that names it (one sticking out is clipped)
+    assert main(["run", "--source", str(rec), "--box", "1:330,10,400,50", "--quiet"]) == 1
+    assert "lies outside the 320x180 image" in capsys.readouterr().err
 
 
 def test_record_replays_any_source(tmp_path) -> None:

@@ -13,7 +13,8 @@ import pytest
 
 from pipeline_helpers import CAM, LiveSource, ReplayTracker, textured_frame, write_recording
 from stereotrack.depth import GroundTruthDepth, SGBMDepth
-from stereotrack.pipeline import STAGES, Pipeline, PipelineConfig, PromptSpec
+from stereotrack.pipeline import STAGES, Pipeline, PipelineConfig
+from stereotrack.prompt import Prompt
 from stereotrack.sinks.base import CallbackSink
 from stereotrack.sinks.recorder import RunRecorder, read_results, rle_to_mask
 from stereotrack.sources import RecordingSource
@@ -24,7 +25,7 @@ def test_recording_every_frame_in_order_with_outputs(tmp_path: Path) -> None:
     source = RecordingSource(rec)
     frames = list(source)
     tracker = ReplayTracker(frames)
-    config = PipelineConfig(prompts=(PromptSpec(1, box=(50, 40, 80, 70), label="box"),))
+    config = PipelineConfig(prompts=(Prompt(1, box=(50, 40, 80, 70), label="box"),))
     out = tmp_path / "run"
     sinks = [RunRecorder(out, {"test": True})]
     with Pipeline(
@@ -78,12 +79,12 @@ def test_runtime_commands(tmp_path: Path) -> None:
 def test_bad_prompts_are_named() -> None:
     frames = [textured_frame(0)]
     kw = {"source": LiveSource(frames, 0.0), "tracker": ReplayTracker(frames), "depth": GroundTruthDepth()}
-    with pytest.raises(ValueError, match=r"box prompt for object 3 .* 160x120"):
-        Pipeline(PipelineConfig(prompts=(PromptSpec(3, box=(10, 10, 500, 50)),)), **kw)
+    with pytest.raises(ValueError, match=r"prompt for object 3: box .* outside the 160x120 image"):
+        Pipeline(PipelineConfig(prompts=(Prompt(3, box=(200, 10, 500, 50)),)), **kw)
     pipe = Pipeline(PipelineConfig(), **kw)
     with pytest.raises(ValueError, match="outside the 160x120 image"):
         pipe.add_prompt(points=[[-1, 5]])
-    with pytest.raises(ValueError, match="unknown refinement"):
+    with pytest.raises(ValueError, match="unknown refiner backend 'magic'; choose one of: auto"):
         pipe.set_refinement("magic")
     pipe.close()
 
@@ -127,11 +128,12 @@ def test_sigkill_leaves_a_readable_run(tmp_path: Path) -> None:
         sys.path.insert(0, {str(Path(__file__).parent)!r})
         from pipeline_helpers import ReplayTracker
         from stereotrack.depth import GroundTruthDepth
-        from stereotrack.pipeline import Pipeline, PipelineConfig, PromptSpec
+        from stereotrack.pipeline import Pipeline, PipelineConfig
+        from stereotrack.prompt import Prompt
         from stereotrack.sinks.recorder import RunRecorder
         from stereotrack.sources import RecordingSource
         src = RecordingSource({str(rec)!r})
-        cfg = PipelineConfig(prompts=(PromptSpec(1, box=(50, 40, 80, 70)),))
+        cfg = PipelineConfig(prompts=(Prompt(1, box=(50, 40, 80, 70)),))
         Pipeline(cfg, source=src, tracker=ReplayTracker(list(src)), depth=GroundTruthDepth(),
                  sinks=[RunRecorder({str(out)!r}, save_depth=True)]).run()
         """
@@ -163,7 +165,7 @@ def test_refinement_and_ply_outputs(tmp_path: Path) -> None:
     source = RecordingSource(rec)
     frames = list(source)
     out = tmp_path / "run"
-    config = PipelineConfig(refine="auto", prompts=(PromptSpec(1, box=(50, 40, 80, 70)),))
+    config = PipelineConfig(refine="auto", prompts=(Prompt(1, box=(50, 40, 80, 70)),))
     pipe = Pipeline(
         config,
         source=source,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from stereotrack.camera import StereoCamera
-from stereotrack.refine import REFINERS, RefineConfig, refine_depth
+from stereotrack.refine import RefineConfig, refine_depth, refiner_names
 from stereotrack.refine.synth import add_stereo_noise, ellipsoid, planar_patch, punch_holes, rotation_xy
 
 CAM = StereoCamera.from_fov(1280, 720, 700.0, 0.063)
@@ -127,7 +127,7 @@ def test_too_few_points_is_skipped_and_depth_unchanged() -> None:
     keep = np.flatnonzero(m)[:: max(1, m.sum() // 20)][:20]  # 20 valid pixels < min_points = 50
     raw.ravel()[keep] = gt.ravel()[keep]
     raw[~m] = 0.8  # background depth must not leak into the object either
-    for method in REFINERS:
+    for method in refiner_names():
         res = refine_depth(raw, m[None], CAM, method=method)
         np.testing.assert_array_equal(res.depth, raw)
         rep = res.reports[0]
@@ -168,7 +168,7 @@ def test_instance_map_equals_stack(book, apple) -> None:
     stack = np.stack([np.zeros_like(apple_m), book["mask"], apple_m])  # row 0 empty: ids follow rows
     inst = np.zeros(depth.shape, dtype=np.uint16)
     inst[book["mask"]], inst[apple_m] = 1, 2
-    for method in REFINERS:
+    for method in refiner_names():
         a = refine_depth(depth, stack, CAM, method=method)
         b = refine_depth(depth, inst, CAM, method=method)
         np.testing.assert_array_equal(a.depth, b.depth)
@@ -239,7 +239,7 @@ def test_bad_inputs_name_the_problem(book) -> None:
         refine_depth(book["raw"], book["mask"][None, :100], CAM)
     with pytest.raises(ValueError, match="integer dtype"):
         refine_depth(book["raw"], book["mask"].astype(np.float32), CAM)
-    with pytest.raises(ValueError, match="unknown refinement method"):
+    with pytest.raises(ValueError, match=r"unknown refiner backend .spline.; choose one of: auto"):
         refine_depth(book["raw"], book["mask"], CAM, method="spline")
     with pytest.raises(TypeError, match="unknown option"):
         refine_depth(book["raw"], book["mask"], CAM, replace_outlier=True)

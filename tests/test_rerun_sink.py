@@ -4,7 +4,8 @@ import pytest
 
 from pipeline_helpers import CAM, ReplayTracker, textured_frame
 from stereotrack.depth import GroundTruthDepth
-from stereotrack.pipeline import Pipeline, PipelineConfig, PromptSpec
+from stereotrack.pipeline import Pipeline, PipelineConfig
+from stereotrack.prompt import Prompt
 from stereotrack.sinks.rerun_sink import RerunSink
 
 rr = pytest.importorskip("rerun")
@@ -27,7 +28,7 @@ def test_rrd_file_holds_images_segmentation_and_objects(tmp_path) -> None:
     frames = [textured_frame(i) for i in range(3)]
     path = tmp_path / "run.rrd"
     sink = RerunSink(save=path)
-    config = PipelineConfig(prompts=(PromptSpec(1, box=(50, 40, 80, 70), label="box"),))
+    config = PipelineConfig(prompts=(Prompt(1, box=(50, 40, 80, 70), label="box"),))
     with Pipeline(
         config,
         source=ListSource(frames),

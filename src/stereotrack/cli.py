@@ -1,18 +1,21 @@
 """`stereotrack` command line: synth, run, demo, record, eval seg|depth|aruco, bench.
 
-argparse rather than a dataclass-to-CLI generator: the prompt flags (`--box [ID:]x0,y0,x1,y1`,
-repeated `--point`) and nested `eval` subcommands are plain to express here and need no extra
-dependency; the dataclass configs stay the single source of defaults.
+Config flags are generated from the dataclass fields (``stereotrack.cli_flags``): type, choices, help
+and default come from the config, which stays the one source of defaults. Hand-written here: the
+prompt syntax (``--box [ID:]x0,y0,x1,y1``, ``--point [ID:]x,y[,label]``), ``--set a.b=c`` for any
+nested field, ``--source-option K=V`` and ``--config run.json``. eval and bench live in cli_eval.py.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+from stereotrack.cli_flags import Flag, add_flags, given, resolution
+from stereotrack.pipeline_config import PipelineConfig
 
 EPILOG_SYNTH = """examples:
   stereotrack synth --list
@@ -29,48 +32,36 @@ EPILOG_RUN = """examples:
   stereotrack run --source data/rec --tracker sam2 --model facebook/sam2.1-hiera-tiny --device cuda --box ...
 """
 
-EPILOG_EVAL = """examples:
-  stereotrack eval seg --pred runs/fruit-1 --gt data/fruit-1
-  stereotrack eval seg --pred runs/fruit-1 --gt data/fruit-1 --frames every:5 --json
-  stereotrack eval depth --pred sgbm --gt data/fruit-1
-  stereotrack eval depth --pred runs/bottle --gt data/bottle --json
-  stereotrack eval aruco data/aruco --dict DICT_6X6_250 --marker-size 0.06 --plot aruco.png
+EPILOG_RUN = """examples:
+  stereotrack run --source synth:apple --box 1:250,170,330,240 --box 2:330,160,400,230 --out runs/apple
+  stereotrack run --source data/fruit-1 --point 1:300,200 --point 1:310,190 --video runs/fruit.mp4
+  stereotrack run --source data/fruit-3 --text "apple." --detector oracle --redetect-every 10 --out runs/f3
+  stereotrack run --source data/bottle --box 300,120,380,300 --refine auto --out runs/bottle --save-depth
+  stereotrack run --source data/rec --tracker sam2 --device cuda --box ... --set sam2.num_recent=3
+  stereotrack run --source realsense: --source-option stream=ir --box 1:200,100,300,220
+  stereotrack run --config runs/apple/run.json --out runs/apple-again      # reproduce a run
 """
 
-EPILOG_EVAL_SEG = """examples:
-  stereotrack eval seg --pred runs/fruit-1 --gt data/fruit-1
-  stereotrack eval seg --pred runs/fruit-1 --gt data/fruit-1 --frames every:5 --json
-  stereotrack eval seg --pred runs/a runs/b --names 720p,1080p --gt data/apple --frames keyframes
-  stereotrack eval seg --case apple data/apple runs/apple-720 runs/apple-1080@data/apple-1080 \\
-                       --case bottle data/bottle runs/bottle-720 runs/bottle-1080@data/bottle-1080 \\
-                       --names 720p,1080p --md table.md --csv table.csv --plot seg.png
-PRED@GT scores PRED against its own GT recording (runs at another resolution need GT at that size).
-"""
-
-EPILOG_EVAL_ARUCO = """examples:
-  stereotrack synth aruco --out data/aruco --frames 40 --resolution 1280x720
-  stereotrack eval aruco data/aruco --dict DICT_6X6_250 --marker-size 0.06 --plot aruco-6x6.png
-  stereotrack eval aruco data/aruco --dict DICT_7X7_250 --marker-size 0.15 --depth gt --json
-  stereotrack synth charuco --out data/charuco --frames 40 --resolution 1280x720
-  stereotrack eval aruco data/charuco --dict DICT_5X5_250 --charuco 7x5 --square 0.03 --marker-size 0.022
-"""
-
-EPILOG_BENCH = """examples:
-  stereotrack bench                                          # the full matrix, classical tracker, synth:fruit-1
-  stereotrack bench --refine none,auto --resolutions 640x360 --objects 1,2 --frames 10
-  stereotrack bench --source data/rec --md fps.md --csv fps.csv --plot fps.png --json
-  stereotrack bench --tracker sam2 --random-weights --device cuda   # full-size SAM2, no download
-"""
-
-
-def _resolution(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(f"resolution {text!r}: expected WIDTHxHEIGHT, e.g. 640x360") from err
-    if w <= 0 or h <= 0:
-        raise argparse.ArgumentTypeError(f"resolution {text!r}: width and height must be positive")
-    return w, h
+RUN_FLAGS = (
+    Flag("source", "--source"),
+    Flag("text", "--text"),
+    Flag("detector", "--detector", kind="detector"),
+    Flag("detector_model", "--detector-model"),
+    Flag("prompter.redetect_every", "--redetect-every"),
+    Flag("prompter.lost_after", "--lost-after"),
+    Flag("prompter.max_objects", "--max-objects"),
+    Flag("tracker", "--tracker", kind="tracker"),
+    Flag("sam2.model", "--model"),
+    Flag("device", "--device"),
+    Flag("depth", "--depth", kind="depth"),
+    Flag("refine", "--refine", kind="refiner", extra_choices=("none",)),
+)
+SAM2_FLAGS = (
+    Flag("sam2.image_size", "--image-size"),
+    Flag("sam2.precision", "--precision"),
+    Flag("sam2.compile", "--compile"),
+    Flag("sam2.num_recent", "--num-recent"),
+)
 
 
 def _split_id(text: str, flag: str) -> tuple[int | None, list[float]]:
@@ -92,12 +83,12 @@ def _split_id(text: str, flag: str) -> tuple[int | None, list[float]]:
 
 
 def parse_prompts(boxes: Sequence[str], points: Sequence[str]) -> list[Any]:
-    """`--box [ID:]x0,y0,x1,y1` and `--point [ID:]x,y[,label]` -> PromptSpecs.
+    """`--box [ID:]x0,y0,x1,y1` and `--point [ID:]x,y[,label]` -> Prompts.
 
     Prompts without an id get 1, 2, ... in the order given (skipping ids used explicitly);
     several points with one id make one object.
     """
-    from stereotrack.pipeline import PromptSpec
+    from stereotrack.prompt import Prompt
 
     parsed: list[tuple[str, int | None, list[float]]] = []
     for b in boxes:
@@ -125,10 +116,13 @@ def parse_prompts(boxes: Sequence[str], points: Sequence[str]) -> list[Any]:
         else:
             spec["points"].append((v[0], v[1]))
             spec["labels"].append(int(v[2]) if len(v) == 3 else 1)
-    return [
-        PromptSpec(obj_id=i, box=s["box"], points=tuple(s["points"]), point_labels=tuple(s["labels"]))
-        for i, s in objects.items()
-    ]
+    try:
+        return [
+            Prompt(i, box=s["box"], points=tuple(s["points"]), labels=tuple(s["labels"]))
+            for i, s in objects.items()
+        ]
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from err
 
 
 # ---- synth ---------------------------------------------------------------------------------------
@@ -156,259 +150,92 @@ def cmd_synth(args: argparse.Namespace) -> int:
     return 0
 
 
-# ---- eval ----------------------------------------------------------------------------------------
-def _frames_arg(text: str | None) -> Any:
-    if text is None or text.startswith(("every:", "keyframes")):
-        return text
-    return [int(v) for v in text.replace("list:", "").split(",") if v]
-
-
-def _seg_cases(args: argparse.Namespace) -> tuple[list[Any], list[str]]:
-    """--case NAME GT PRED... (repeatable) or --gt with one or more --pred -> SegCases and run names."""
-    from stereotrack.eval.seg import SegCase
-
-    raw = [(c[0], c[1], c[2:]) for c in args.case or []]
-    for c in args.case or []:
-        if len(c) < 3:
-            raise argparse.ArgumentTypeError(f"--case {' '.join(c)}: expected NAME GT PRED [PRED ...]")
-    if args.pred:
-        if not args.gt:
-            raise argparse.ArgumentTypeError("eval seg: --pred needs --gt (the recording with gt/masks/)")
-        raw.insert(0, (Path(args.gt).name or str(args.gt), args.gt, args.pred))
-    if not raw:
-        raise argparse.ArgumentTypeError(
-            "eval seg: give --pred RUN [RUN ...] --gt REC, or --case NAME GT PRED ..."
-        )
-    width = max(len(p) for _, _, p in raw)
-    names = [n.strip() for n in args.names.split(",")] if args.names else []
-    if names and len(names) != width:
-        raise argparse.ArgumentTypeError(f"--names has {len(names)} names for {width} runs per case")
-    if not names:
-        names = [Path(p.split("@")[0]).name for p in raw[0][2]] if width > 1 else ["run"]
-        if len(set(names)) < len(names):
-            names = [f"run{k + 1}" for k in range(width)]
-    cases = []
-    for case_name, gt, preds in raw:
-        pred_map: dict[str, str] = {}
-        gt_map: dict[str, str] = {}
-        for run, item in zip(names, preds, strict=False):
-            pred, _, own_gt = item.partition("@")
-            pred_map[run] = pred
-            if own_gt:
-                gt_map[run] = own_gt
-        cases.append(SegCase(case_name, gt, pred_map, gt_map))
-    return cases, names
-
-
-def cmd_eval_seg(args: argparse.Namespace) -> int:
-    from stereotrack.eval.report import json_dumps
-    from stereotrack.eval.seg import (
-        cases_csv,
-        evaluate_cases,
-        evaluate_segmentation,
-        format_cases_markdown,
-        format_seg_table,
-        plot_cases,
-    )
-
-    frames = _frames_arg(args.frames)
-    only = [int(v) if v.strip().isdigit() else v.strip() for v in args.only.split(",")] if args.only else None
-    single = not args.case and args.pred is not None and len(args.pred) == 1 and "@" not in args.pred[0]
-    if single and not (args.csv or args.md or args.plot):
-        # One run against one GT: the original per-object table / JSON (keys per_object, mean, ...).
-        result = evaluate_segmentation(args.pred[0], args.gt, frames=frames, only=only)
-        print(json_dumps(result) if args.json else format_seg_table(result))
-        return 0
-    cases, names = _seg_cases(args)
-    table = evaluate_cases(cases, frames=frames, runs=names, only=only)
-    if single:  # keep the single-run JSON keys alongside the table
-        table.update(evaluate_segmentation(args.pred[0], args.gt, frames=frames, only=only))
-    _emit_tables(args, table, format_cases_markdown(table), cases_csv, plot_cases)
-    return 0
-
-
-def _emit_tables(
-    args: argparse.Namespace,
-    result: dict[str, Any],
-    markdown: str,
-    to_csv: Any,
-    plot: Any,
-) -> None:
-    """Write --md/--csv/--plot files when asked, print markdown (or --json)."""
-    from stereotrack.eval.report import json_dumps, write_text
-
-    if args.md:
-        write_text(args.md, markdown)
-    if args.csv:
-        write_text(args.csv, to_csv(result))
-    if args.plot:
-        plot(result, args.plot)
-    print(json_dumps(result) if args.json else markdown)
-
-
-def _charuco_arg(text: str | None) -> tuple[int, int] | None:
-    if text is None:
-        return None
-    try:
-        cols, rows = (int(v) for v in text.lower().split("x"))
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(f"--charuco {text!r}: expected COLSxROWS squares, e.g. 7x5") from err
-    return cols, rows
-
-
-def cmd_eval_aruco(args: argparse.Namespace) -> int:
-    from stereotrack.eval.aruco import ArucoConfig, evaluate_aruco, format_aruco_table, plot_aruco
-    from stereotrack.eval.report import json_dumps
-
-    config = ArucoConfig(
-        dictionary=args.dict,
-        marker_size_m=args.marker_size,
-        bin_m=args.bin,
-        max_depth_m=args.max_depth if args.max_depth > 0 else None,
-        min_depth_m=args.min_depth,
-        marker_ids=tuple(int(v) for v in args.ids.split(",")) if args.ids else None,
-        charuco=_charuco_arg(args.charuco),
-        square_m=args.square,
-        min_samples=args.min_samples,
-    )
-    result = evaluate_aruco(
-        args.recording, config, depth=args.depth, frames=_frames_arg(args.frames), samples=args.samples
-    )
-    if args.plot:
-        plot_aruco(result, args.plot)
-        result["plot"] = str(args.plot)
-    print(json_dumps(result) if args.json else format_aruco_table(result))
-    return 0
-
-
-def cmd_bench(args: argparse.Namespace) -> int:
-    from stereotrack.eval.bench import (
-        BenchConfig,
-        bench_csv,
-        format_bench_markdown,
-        parse_resolutions,
-        plot_bench,
-        run_bench,
-    )
-
-    config = BenchConfig(
-        source=args.source,
-        refine=tuple(v.strip() for v in args.refine.split(",") if v.strip()),
-        resolutions=parse_resolutions(args.resolutions),
-        objects=tuple(int(v) for v in args.objects.split(",") if v.strip()),
-        frames=args.frames,
-        warmup=args.warmup,
-        tracker=args.tracker,
-        model=args.model,
-        random_weights=args.random_weights,
-        sam2=_sam2_settings(args),
-        device=args.device,
-        depth=args.depth,
-    )
-    result = run_bench(config, progress=not args.quiet)
-    _emit_tables(args, result, format_bench_markdown(result), bench_csv, plot_bench)
-    return 0
-
-
-def cmd_eval_depth(args: argparse.Namespace) -> int:
-    from stereotrack.eval.depth import evaluate_depth, format_depth_table
-
-    z_range = tuple(float(v) for v in args.z_range.split(","))
-    result = evaluate_depth(args.pred, args.gt, z_range=z_range, frames=_frames_arg(args.frames))
-    print(json.dumps(result, indent=1) if args.json else format_depth_table(result))
-    return 0
-
-
 # ---- run -----------------------------------------------------------------------------------------
-def _source_options(args: argparse.Namespace) -> dict[str, Any]:
-    opts: dict[str, Any] = {}
-    if args.source.startswith("synth:"):
-        if args.frames:
-            opts["frames"] = args.frames
-        if args.resolution:
-            opts["resolution"] = args.resolution
-        if args.seed is not None:
-            opts["seed"] = args.seed
-    if getattr(args, "calib", None):
-        opts["calib"] = args.calib
-    return opts
+def _run_config(args: argparse.Namespace) -> PipelineConfig:
+    """The run's config: --config file (or defaults), then generated flags, --set, prompts, source options."""
+    from stereotrack.config import parse_assignment
+
+    if not args.config and "source" not in given(args):
+        raise argparse.ArgumentTypeError("run: give --source (or --config RUN/run.json)")
+    if args.config:
+        path = Path(args.config)
+        if not path.is_file():
+            raise FileNotFoundError(
+                f"--config {path}: no such file (a run.json, or a PipelineConfig JSON/YAML)"
+            )
+        import yaml
+
+        data = yaml.safe_load(path.read_text()) or {}
+        if isinstance(data, dict) and isinstance(data.get("config"), dict):
+            data = data["config"]  # a run folder's run.json
+        config = PipelineConfig.from_dict(data, where=str(path))
+    else:
+        config = PipelineConfig()
+    overrides: dict[str, Any] = dict(given(args))
+    for text in args.set or []:
+        key, value = parse_assignment(text, "--set")
+        overrides[key] = value
+    config = config.override(overrides)
+    changes: dict[str, Any] = {}
+    if args.box or args.point:
+        changes["prompts"] = tuple(parse_prompts(args.box or [], args.point or []))
+    source_options = dict(config.source_options) if "source" not in overrides else {}
+    if config.source.startswith("synth:"):
+        for key, value in (("frames", args.frames), ("resolution", args.resolution), ("seed", args.seed)):
+            if value is not None:
+                source_options[key] = value
+    elif args.frames:
+        changes["max_frames"] = args.frames
+    if args.calib:
+        source_options["calib"] = args.calib
+    for text in args.source_option or []:
+        key, value = parse_assignment(text, "--source-option")
+        source_options[key] = value
+    changes["source_options"] = source_options
+    import dataclasses
+
+    return dataclasses.replace(config, **changes)
 
 
 def build_sinks(args: argparse.Namespace, config_dict: dict[str, Any], pipeline: Any = None) -> list[Any]:
+    """The sinks the run flags ask for, built through the registry."""
+    from stereotrack import registry
+
     sinks: list[Any] = []
     if args.video:
-        from stereotrack.sinks.video import VideoSink
-
-        sinks.append(VideoSink(args.video))
+        sinks.append(registry.create("sink", "video", args.video))
     if args.viewer == "rerun" or args.rrd:
-        from stereotrack.sinks.rerun_sink import RerunSink
-
-        sinks.append(RerunSink(save=args.rrd))
+        sinks.append(registry.create("sink", "rerun", save=args.rrd))
     if args.viewer == "window":
-        from stereotrack.sinks.window import WindowSink
-
-        sinks.append(WindowSink(pipeline))
+        sinks.append(registry.create("sink", "window", pipeline))
     if args.out:
-        from stereotrack.sinks.recorder import RunRecorder
-
         sinks.append(
-            RunRecorder(
-                args.out, config_dict, save_depth=args.save_depth, save_ply=args.ply, overwrite=args.overwrite
+            registry.create(
+                "sink",
+                "recorder",
+                args.out,
+                config_dict,
+                save_depth=args.save_depth,
+                save_ply=args.ply,
+                overwrite=args.overwrite,
             )
         )
     return sinks
 
 
-def _add_sam2_flags(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("SAM2 speed options (--tracker sam2)")
-    g.add_argument(
-        "--image-size", type=int, help="model input size, multiple of 32 (default: the model's, 1024)"
-    )
-    g.add_argument("--precision", default="fp32", choices=["fp32", "bf16", "fp16"], help="mixed precision")
-    g.add_argument("--compile", action="store_true", help="torch.compile the image encoder (CUDA)")
-    g.add_argument("--num-recent", type=int, default=6, help="recent frames in each object's memory (0-6)")
-
-
-def _sam2_settings(args: argparse.Namespace) -> Any:
-    from stereotrack.track.sam2_settings import Sam2Settings
-
-    return Sam2Settings(
-        image_size=args.image_size, precision=args.precision, compile=args.compile, num_recent=args.num_recent
-    )
-
-
 def cmd_run(args: argparse.Namespace) -> int:
-    from stereotrack.config import to_dict
-    from stereotrack.pipeline import Pipeline, PipelineConfig
+    from stereotrack.pipeline import Pipeline
     from stereotrack.sinks.progress import ProgressReporter
 
-    prompts = tuple(parse_prompts(args.box or [], args.point or []))
-    if not prompts and args.text is None:
+    config = _run_config(args)
+    if not config.prompts and config.text is None:
         print(
             "stereotrack run: give --box, --point or --text so there is something to track", file=sys.stderr
         )
         return 2
-    config = PipelineConfig(
-        source=args.source,
-        source_options=_source_options(args),
-        tracker=args.tracker,
-        model=args.model,
-        sam2=_sam2_settings(args),
-        device=args.device,
-        depth=args.depth,
-        refine=args.refine,
-        prompts=prompts,
-        text=args.text,
-        detector=args.detector,
-        detector_model=args.detector_model,
-        redetect_every=args.redetect_every,
-        lost_after=args.lost_after,
-        max_objects=args.max_objects,
-        max_frames=args.frames if not args.source.startswith("synth:") else None,
-    )
     pipeline = Pipeline(config)
     try:
-        sinks = build_sinks(args, to_dict(config), pipeline)
+        sinks = build_sinks(args, config.to_dict(), pipeline)
     except Exception:
         pipeline.close()
         raise
@@ -458,7 +285,49 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 
 # ---- parser --------------------------------------------------------------------------------------
+def _add_run_parser(sub: Any, fmt: Any) -> None:
+    p = sub.add_parser(
+        "run", help="track prompted objects on a source", epilog=EPILOG_RUN, formatter_class=fmt
+    )
+    p.add_argument(
+        "--config", help="a run folder's run.json (or PipelineConfig JSON/YAML); flags override it"
+    )
+    p.add_argument("--box", action="append", metavar="[ID:]x0,y0,x1,y1", help="box prompt (repeatable)")
+    p.add_argument(
+        "--point", action="append", metavar="[ID:]x,y[,l]", help="point prompt; l=0 background (repeatable)"
+    )
+    add_flags(p, PipelineConfig, RUN_FLAGS)
+    add_flags(p.add_argument_group("SAM2 speed options (--tracker sam2)"), PipelineConfig, SAM2_FLAGS)
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="SECTION.FIELD=VALUE",
+        help="set any config field, e.g. sgbm.block_size=5, classical.work_long_side=480, bm.num_disparities=64 "
+        "(repeatable; sections: sgbm, classical, sam2, refinement, prompter, or a backend's name)",
+    )
+    p.add_argument(
+        "--source-option", action="append", metavar="K=V", help="source option, e.g. stream=ir (repeatable)"
+    )
+    p.add_argument("--calib", help="calibration file for stereo video / UVC sources")
+    p.add_argument("--frames", type=int, help="stop after N frames (synth: scene length)")
+    p.add_argument("--resolution", type=resolution, help="synth sources: WxH")
+    p.add_argument("--seed", type=int, help="synth sources: scene seed")
+    p.add_argument("--out", help="run folder to write (results.jsonl, masks/, run.json)")
+    p.add_argument(
+        "--save-depth", action="store_true", help="also write the depth used for 3-D to OUT/depth/"
+    )
+    p.add_argument("--ply", action="store_true", help="also write a PLY point cloud per object and frame")
+    p.add_argument("--video", help="annotated MP4 to write")
+    p.add_argument("--viewer", default="none", choices=["none", "rerun", "window"])
+    p.add_argument("--rrd", help="save the rerun log to this .rrd file")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar / status line")
+    p.set_defaults(fn=cmd_run)
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from stereotrack import cli_eval
+
     fmt = argparse.RawDescriptionHelpFormatter
     parser = argparse.ArgumentParser(
         prog="stereotrack",
@@ -477,7 +346,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="recording folder to write")
     p.add_argument("--list", action="store_true", help="list the scenarios and exit")
     p.add_argument("--frames", type=int, default=20, help="number of frames (default 20)")
-    p.add_argument("--resolution", type=_resolution, help="WxH, default 640x360 (fx scales with width)")
+    p.add_argument("--resolution", type=resolution, help="WxH, default 640x360 (fx scales with width)")
     p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same scene)")
     p.add_argument("--noise", type=float, help="sensor noise sigma in grey levels")
     p.add_argument("--clean", action="store_true", help="no blur, noise, JPEG or exposure difference")
@@ -485,43 +354,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(fn=cmd_synth)
 
-    p = sub.add_parser(
-        "run", help="track prompted objects on a source", epilog=EPILOG_RUN, formatter_class=fmt
-    )
-    p.add_argument("--source", required=True, help="recording folder, synth:SCENARIO, or a camera spec")
-    p.add_argument("--box", action="append", metavar="[ID:]x0,y0,x1,y1", help="box prompt (repeatable)")
-    p.add_argument(
-        "--point", action="append", metavar="[ID:]x,y[,l]", help="point prompt; l=0 background (repeatable)"
-    )
-    p.add_argument("--text", help='text prompt, GroundingDINO style: "apple. single banana."')
-    p.add_argument("--detector", default="grounding-dino", choices=["grounding-dino", "owlv2", "oracle"])
-    p.add_argument("--detector-model", help="detector checkpoint id or folder")
-    p.add_argument(
-        "--redetect-every", type=int, default=30, help="re-detect every N frames (0: start-up only)"
-    )
-    p.add_argument("--lost-after", type=int, default=5, help="re-detect when an object is absent N frames")
-    p.add_argument("--max-objects", type=int, default=10, help="cap on objects per text phrase")
-    p.add_argument("--tracker", default="classical", choices=["classical", "sam2"])
-    p.add_argument("--model", default="facebook/sam2.1-hiera-tiny", help="SAM2 checkpoint id or local folder")
-    p.add_argument("--device", default="cpu", help="cpu or cuda")
-    _add_sam2_flags(p)
-    p.add_argument("--depth", default="sgbm", choices=["sgbm", "camera", "gt"], help="depth source")
-    p.add_argument("--refine", default="none", choices=["none", "thesis", "plane", "quadric", "auto"])
-    p.add_argument("--calib", help="calibration file for stereo video / UVC sources")
-    p.add_argument("--frames", type=int, help="stop after N frames (synth: scene length)")
-    p.add_argument("--resolution", type=_resolution, help="synth sources: WxH")
-    p.add_argument("--seed", type=int, help="synth sources: scene seed")
-    p.add_argument("--out", help="run folder to write (results.jsonl, masks/, run.json)")
-    p.add_argument(
-        "--save-depth", action="store_true", help="also write the depth used for 3-D to OUT/depth/"
-    )
-    p.add_argument("--ply", action="store_true", help="also write a PLY point cloud per object and frame")
-    p.add_argument("--video", help="annotated MP4 to write")
-    p.add_argument("--viewer", default="none", choices=["none", "rerun", "window"])
-    p.add_argument("--rrd", help="save the rerun log to this .rrd file")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
-    p.add_argument("--quiet", action="store_true", help="no progress bar / status line")
-    p.set_defaults(fn=cmd_run)
+    _add_run_parser(sub, fmt)
 
     p = sub.add_parser(
         "demo",
@@ -531,7 +364,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--scenarios", nargs="*", help="scenarios to run (default: all)")
     p.add_argument("--frames", type=int, default=20, help="frames per scenario")
-    p.add_argument("--resolution", type=_resolution, default=(640, 360), help="WxH (default 640x360)")
+    p.add_argument("--resolution", type=resolution, default=(640, 360), help="WxH (default 640x360)")
     p.add_argument("--out", default="runs/demo", help="output folder (default runs/demo)")
     p.add_argument("--json", action="store_true", help="print the table as JSON")
     p.set_defaults(fn=cmd_demo)
@@ -550,108 +383,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--calib")
     p.set_defaults(fn=cmd_record)
 
-    p = sub.add_parser(
-        "eval", help="evaluate runs against ground truth", epilog=EPILOG_EVAL, formatter_class=fmt
-    )
-    esub = p.add_subparsers(dest="eval_command", required=True, metavar="WHAT")
-    e = esub.add_parser(
-        "seg",
-        help="IoU, boundary IoU and J&F per object; several runs x test cases as a table",
-        epilog=EPILOG_EVAL_SEG,
-        formatter_class=fmt,
-    )
-    e.add_argument(
-        "--pred", nargs="+", metavar="RUN", help="run folder(s) (masks/); several = runs side by side"
-    )
-    e.add_argument("--gt", help="recording with gt/masks/ (the test case of --pred)")
-    e.add_argument(
-        "--case",
-        action="append",
-        nargs="+",
-        metavar="NAME GT PRED",
-        help="a test case: NAME, its GT recording, one run folder per run (PRED@GT: own GT); repeatable",
-    )
-    e.add_argument("--names", help="comma-separated run names (table columns), e.g. 720p,1080p")
-    e.add_argument(
-        "--frames",
-        help='every:N, a list 0,5,10, or keyframes[:FLAG] (frames.jsonl lines with "keyframe": true)',
-    )
-    e.add_argument(
-        "--only", help="score only these GT objects: ids or labels, e.g. 1,2 or apple (the tracked targets)"
-    )
-    e.add_argument("--md", help="write the per-case table as markdown to this file")
-    e.add_argument("--csv", help="write the per-case table as CSV to this file")
-    e.add_argument("--plot", help="write IoU/BIoU bars per case to this PNG")
-    e.add_argument("--json", action="store_true", help="machine-readable output (see README)")
-    e.set_defaults(fn=cmd_eval_seg)
-    e = esub.add_parser("depth", help="depth errors vs ground truth", epilog=EPILOG_EVAL, formatter_class=fmt)
-    e.add_argument("--pred", required=True, help="folder with depth/ (run or recording), or 'sgbm'")
-    e.add_argument("--gt", required=True, help="recording with gt/depth/")
-    e.add_argument(
-        "--z-range", default="0.2,1.0", help="metres, GT pixels outside are ignored (default 0.2,1.0)"
-    )
-    e.add_argument("--frames", help="every:N, or a list 0,5,10")
-    e.add_argument("--json", action="store_true")
-    e.set_defaults(fn=cmd_eval_depth)
-
-    e = esub.add_parser(
-        "aruco",
-        help="depth error against ArUco markers / ChArUco boards, binned by distance, with fitted curves",
-        epilog=EPILOG_EVAL_ARUCO,
-        formatter_class=fmt,
-    )
-    e.add_argument("recording", help="recording folder (left/, right/, camera.yaml; depth/ optional)")
-    e.add_argument("--dict", default="DICT_6X6_250", help="ArUco dictionary (default DICT_6X6_250)")
-    e.add_argument("--marker-size", type=float, default=0.06, help="marker side, m (default 0.06)")
-    e.add_argument("--bin", type=float, default=0.02, help="depth bin width, m (default 0.02)")
-    e.add_argument(
-        "--max-depth", type=float, default=0.855, help="drop points beyond, m (default 0.855; 0 = none)"
-    )
-    e.add_argument("--min-depth", type=float, default=0.0, help="drop points nearer, m")
-    e.add_argument(
-        "--depth",
-        default="auto",
-        choices=["auto", "sgbm", "camera", "gt"],
-        help="depth under test: auto = the recording's depth/ when present, else SGBM",
-    )
-    e.add_argument("--ids", help="only these marker ids, e.g. 0,1,2")
-    e.add_argument("--charuco", metavar="COLSxROWS", help="a ChArUco board of COLSxROWS squares")
-    e.add_argument("--square", type=float, help="ChArUco square side, m")
-    e.add_argument(
-        "--min-samples", type=int, default=5, help="bins with fewer points are not fitted (default 5)"
-    )
-    e.add_argument("--frames", help="every:N, a list, or keyframes")
-    e.add_argument("--plot", help="PNG of RMSE per bin with both fits")
-    e.add_argument("--samples", action="store_true", help="include every point in the JSON")
-    e.add_argument("--json", action="store_true", help="machine-readable output (see README)")
-    e.set_defaults(fn=cmd_eval_aruco)
-
-    p = sub.add_parser(
-        "bench",
-        help="FPS matrix of the full pipeline: refinement x resolution x tracked objects",
-        epilog=EPILOG_BENCH,
-        formatter_class=fmt,
-    )
-    p.add_argument("--source", default="synth:fruit-1", help="recording with gt/masks/ or synth:SCENARIO")
-    p.add_argument("--refine", default="none,thesis,plane,auto", help="comma-separated refinement methods")
-    p.add_argument("--resolutions", default="1280x720,1920x1080", help="comma-separated WxH")
-    p.add_argument("--objects", default="1,2,3", help="comma-separated numbers of tracked objects")
-    p.add_argument("--frames", type=int, default=5, help="timed frames per cell (default 5)")
-    p.add_argument("--warmup", type=int, default=1, help="untimed frames per cell first (default 1)")
-    p.add_argument("--tracker", default="classical", choices=["classical", "sam2"])
-    p.add_argument("--model", default="facebook/sam2.1-hiera-tiny", help="SAM2 checkpoint id or folder")
-    p.add_argument(
-        "--random-weights", action="store_true", help="SAM2: full-size model, random weights (no download)"
-    )
-    p.add_argument("--device", default="cpu", help="cpu or cuda (SAM2)")
-    _add_sam2_flags(p)
-    p.add_argument("--depth", default="sgbm", choices=["sgbm", "camera", "gt"])
-    p.add_argument("--md", help="write the markdown tables to this file")
-    p.add_argument("--csv", help="write one CSV row per cell to this file")
-    p.add_argument("--plot", help="write FPS bars to this PNG")
-    p.add_argument("--json", action="store_true", help="machine-readable output (see README)")
-    p.add_argument("--quiet", action="store_true", help="no per-cell progress on stderr")
-    p.set_defaults(fn=cmd_bench)
+    cli_eval.add_parsers(sub, fmt)
     return parser
 
 

@@ -1,20 +1,32 @@
-"""Frozen dataclass configs and their YAML round trip.
+"""Frozen dataclass configs: plain-data round trip, typed checks, field docs and dotted overrides.
 
-Every stage keeps its config dataclass next to its code; this module only knows how to turn any
-(nested) config dataclass into plain data and back, so run.json and YAML files share one format.
+Every stage keeps its config dataclass next to its code (the single source of defaults); this
+module only knows how to turn any (nested) config dataclass into plain data and back, so run.json,
+YAML files, ``--set a.b=c`` and ``--source-option K=V`` share one format and one set of checks.
 """
 
 from __future__ import annotations
 
+import ast
 import dataclasses
+import functools
+import inspect
+import itertools
+import textwrap
 import types
 import typing
 from pathlib import Path
 from typing import Any, TypeVar
 
+import numpy as np
 import yaml
 
 T = TypeVar("T")
+
+
+class ConfigError(ValueError, TypeError):
+    """A config value of the wrong type, or an unknown field; the message names where (a ValueError,
+    and a TypeError like the one a wrong keyword argument raises)."""
 
 
 def to_dict(config: Any) -> Any:
@@ -27,41 +39,171 @@ def to_dict(config: Any) -> Any:
         return {str(k): to_dict(v) for k, v in config.items()}
     if isinstance(config, Path):
         return str(config)
+    if isinstance(config, np.ndarray):
+        return config.tolist()
+    if isinstance(config, np.generic):
+        return config.item()
     return config
 
 
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", None) or str(tp).replace("typing.", "")
+
+
 def _convert(tp: Any, value: Any, where: str) -> Any:
+    """``value`` as type ``tp``; a value of the wrong kind is an error naming ``where``."""
+    if tp is Any or tp is object:
+        return value
     origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
     if origin in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(tp) if a is not type(None)]
-        if value is None:
+        if value is None and type(None) in args:
             return None
-        return _convert(args[0], value, where) if len(args) == 1 else value
-    if dataclasses.is_dataclass(tp):
+        errors = []
+        for arg in (a for a in args if a is not type(None)):
+            try:
+                return _convert(arg, value, where)
+            except ConfigError as err:
+                errors.append(str(err))
+        raise ConfigError(errors[0] if len(errors) == 1 else f"{where}: {value!r} is not a {_type_name(tp)}")
+    if origin is typing.Literal:
+        if value not in args:
+            raise ConfigError(f"{where}: {value!r} is not one of {', '.join(map(repr, args))}")
+        return value
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        if isinstance(value, tp):
+            return value
         return from_dict(tp, value, where)
     if origin in (tuple, list):
-        args = typing.get_args(tp)
+        if isinstance(value, str) or not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{where}: expected a list, got {value!r}")
+        if origin is tuple and args and args[-1] is not Ellipsis:
+            if len(args) != len(value):
+                raise ConfigError(f"{where}: expected {len(args)} values, got {list(value)}")
+            return tuple(
+                _convert(a, v, f"{where}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=True))
+            )
         item = args[0] if args else Any
-        seq = [_convert(item, v, where) for v in value]
+        seq = [_convert(item, v, f"{where}[{i}]") for i, v in enumerate(value)]
         return tuple(seq) if origin is tuple else seq
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(f"{where}: expected a mapping, got {value!r}")
+        vt = args[1] if len(args) == 2 else Any
+        return {str(k): _convert(vt, v, f"{where}.{k}") for k, v in value.items()}
     if tp is Path:
         return Path(value)
-    if tp is float and isinstance(value, int):
+    if tp is bool:
+        if not isinstance(value, (bool, np.bool_)):
+            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+        return bool(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+        return int(value)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise ConfigError(f"{where}: expected a number, got {value!r}")
         return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+        return value
     return value
 
 
-def from_dict(cls: type[T], data: dict, where: str = "config") -> T:
-    """Build a dataclass from plain data; unknown keys are an error that names them."""
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def from_dict(cls: type[T], data: Any, where: str = "config") -> T:
+    """Build a dataclass from plain data; unknown keys and wrongly typed values are errors that name them."""
     if not isinstance(data, dict):
-        raise TypeError(f"{where}: expected a mapping for {cls.__name__}, got {type(data).__name__}")
-    hints = typing.get_type_hints(cls)
-    known = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-    unknown = sorted(set(data) - known)
+        raise ConfigError(f"{where}: expected a mapping for {cls.__name__}, got {type(data).__name__}")
+    hints = _hints(cls)
+    known = [f.name for f in dataclasses.fields(cls) if f.init]  # type: ignore[arg-type]  # cls is a dataclass
+    unknown = sorted(set(data) - set(known))
     if unknown:
-        raise ValueError(f"{where}: unknown {cls.__name__} field(s) {unknown}; known: {sorted(known)}")
+        raise ConfigError(f"{where}: unknown option(s) {unknown}; valid options: {', '.join(known)}")
     kwargs = {k: _convert(hints[k], v, f"{where}.{k}") for k, v in data.items()}
     return cls(**kwargs)
+
+
+def options(cls: type[T], opts: dict[str, Any], who: str, base: T | None = None) -> T:
+    """``cls`` built from keyword options over ``base`` (or the defaults); errors name ``who``.
+
+    The one check for "unknown option" every backend factory uses.
+    """
+    data = to_dict(base) if base is not None else {}
+    if base is not None:  # keep nested dataclass values as they are
+        data = {k: getattr(base, k) for k in data}
+    return from_dict(cls, {**data, **opts}, where=who)
+
+
+def parse_value(text: str) -> Any:
+    """A command-line value as YAML scalar/list (``5`` -> 5, ``true``, ``[1, 2]``, ``null``); else the text."""
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+
+
+def parse_assignment(text: str, flag: str) -> tuple[str, Any]:
+    """``KEY=VALUE`` -> (KEY, parsed VALUE); a missing ``=`` is an error naming the flag."""
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise ConfigError(f"{flag} {text!r}: expected KEY=VALUE")
+    return key.strip(), parse_value(value)
+
+
+def set_path(data: dict[str, Any], path: str, value: Any) -> None:
+    """Set ``a.b.c`` in nested dicts, creating levels as needed."""
+    parts = path.split(".")
+    for part in parts[:-1]:
+        nxt = data.get(part)
+        if not isinstance(nxt, dict):
+            nxt = {}
+            data[part] = nxt
+        data = nxt
+    data[parts[-1]] = value
+
+
+def field_type(cls: type, path: str) -> Any:
+    """The type of the dotted field ``path`` of dataclass ``cls`` (KeyError when there is none)."""
+    tp: Any = cls
+    for part in path.split("."):
+        if not (dataclasses.is_dataclass(tp) and isinstance(tp, type)):
+            raise KeyError(path)
+        hints = _hints(tp)
+        if part not in hints:
+            raise KeyError(path)
+        tp = hints[part]
+    return tp
+
+
+@functools.cache
+def field_docs(cls: type) -> dict[str, str]:
+    """Each field's docstring (the string literal right after it in the class body), by name."""
+    docs: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):
+        if not dataclasses.is_dataclass(klass):
+            continue
+        try:
+            tree = ast.parse(textwrap.dedent(inspect.getsource(klass)))
+        except (OSError, TypeError, SyntaxError):
+            continue
+        body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+        for node, nxt in itertools.pairwise(body):
+            if (
+                isinstance(node, ast.AnnAssign)
+                and isinstance(node.target, ast.Name)
+                and isinstance(nxt, ast.Expr)
+                and isinstance(nxt.value, ast.Constant)
+                and isinstance(nxt.value.value, str)
+            ):
+                docs[node.target.id] = " ".join(nxt.value.value.split())
+    return docs
 
 
 def save_yaml(config: Any, path: str | Path) -> None:

@@ -13,32 +13,27 @@ import json
 import math
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from stereotrack.frame import FrameResult, StereoFrame
+from stereotrack.prompt import Prompt
+from stereotrack.track.sam2_settings import DEFAULT_MODEL
 
-SAM2_ID = "facebook/sam2.1-hiera-tiny"
+SAM2_ID = DEFAULT_MODEL
 GDINO_ID = "IDEA-Research/grounding-dino-tiny"
 MIN_PROMPT_PIXELS = 150
 """An object gets its scene prompt once this many of its pixels are visible (and it is off the border)."""
 
 
-@dataclass(frozen=True)
-class ScenePrompt:
-    """What the demo's scene prompter asks the tracker (same shape as detect.Prompt)."""
-
-    obj_id: int
-    label: str
-    box: tuple[float, float, float, float]
-    kind: str = "new"
-
-
 class ScenePrompter:
-    """Prompts each GT object with its box when it first becomes visible; GT ids become object ids."""
+    """Prompts each GT object with its box when it first becomes visible; GT ids become object ids.
+
+    A :class:`stereotrack.prompt.Prompter`: the demo passes it as ``Pipeline(prompter=...)``.
+    """
 
     def __init__(self) -> None:
         self.prompted: set[int] = set()
@@ -46,7 +41,7 @@ class ScenePrompter:
     def reset(self) -> None:
         self.prompted.clear()
 
-    def prompts(self, frame: StereoFrame, previous: FrameResult | None) -> list[ScenePrompt]:
+    def prompts(self, frame: StereoFrame, previous: FrameResult | None) -> list[Prompt]:
         if frame.gt is None or frame.gt.masks is None:
             raise ValueError(
                 "the scene prompter needs ground-truth masks (a synthetic scene or annotated recording)"
@@ -63,8 +58,12 @@ class ScenePrompter:
                 continue
             self.prompted.add(int(obj_id))
             box = (float(xs.min()), float(ys.min()), float(xs.max() + 1), float(ys.max() + 1))
-            out.append(ScenePrompt(int(obj_id), frame.gt.labels.get(int(obj_id), ""), box))
+            out.append(Prompt(int(obj_id), box=box, label=frame.gt.labels.get(int(obj_id), ""), kind="new"))
         return out
+
+    def remove_object(self, obj_id: int) -> None:
+        """A removed object is not prompted again."""
+        self.prompted.add(int(obj_id))
 
 
 @dataclass
@@ -216,12 +215,12 @@ def run_demo(
         )
         run_dir = out / name
         sinks = [
-            RunRecorder(run_dir, {"demo": asdict(config)}, overwrite=overwrite),
+            RunRecorder(run_dir, {"demo": config.to_dict()}, overwrite=overwrite),
             VideoSink(run_dir / "annotated.mp4"),
         ]
-        pipeline = Pipeline(config, source=source, sinks=sinks)
-        if not use_models:
-            pipeline.prompter = ScenePrompter()
+        pipeline = Pipeline(
+            config, source=source, sinks=sinks, prompter=None if use_models else ScenePrompter()
+        )
         score = ScenarioScore(name, tracker)
         t0 = time.perf_counter()
         with pipeline:

@@ -11,85 +11,33 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import dataclasses
 import queue
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from stereotrack import registry
 from stereotrack.config import to_dict
 from stereotrack.frame import FrameResult, StereoFrame
+from stereotrack.pipeline_config import PipelineConfig
+from stereotrack.prompt import Prompt, Prompter
 from stereotrack.sinks.base import Sink
-from stereotrack.sources.base import Source
+from stereotrack.sources.base import Source, capture_stats
 from stereotrack.track.base import Tracker, TrackOutput
-from stereotrack.track.sam2_settings import Sam2Settings
+
+__all__ = ["STAGES", "Pipeline", "PipelineConfig", "PipelineError", "Prompt", "PromptSpec", "build_tracker"]
 
 STAGES = ("capture", "depth", "detect", "track", "refine", "3d", "sinks")
 """Per-stage timings every FrameResult carries (ms); 'total' is the frame's wall time after capture."""
 
 
-@dataclass(frozen=True)
-class PromptSpec:
-    """A spatial prompt for one object, in full-resolution pixels of the left image."""
-
-    obj_id: int
-    """Object id the prompt creates or corrects."""
-    box: tuple[float, float, float, float] | None = None
-    """[x0, y0, x1, y1] box."""
-    points: tuple[tuple[float, float], ...] = ()
-    """(x, y) clicks."""
-    point_labels: tuple[int, ...] = ()
-    """One per point: 1 foreground, 0 background."""
-    label: str = ""
-    """Name shown and stored with the object."""
-
-
-@dataclass(frozen=True)
-class PipelineConfig:
-    """Everything a run needs; the CLI fills it from flags, run.json stores it."""
-
-    source: str = "synth:apple"
-    """Recording folder, ``synth:SCENARIO``, or a camera spec (see README 'Sources')."""
-    source_options: dict[str, Any] = field(default_factory=dict)
-    """Extra keyword arguments for the source (e.g. frames, resolution, calib)."""
-    tracker: str = "classical"
-    """Tracker backend: ``classical`` (CPU, no weights) or ``sam2``."""
-    model: str = "facebook/sam2.1-hiera-tiny"
-    """SAM2 checkpoint: hub id or local folder in transformers format (tracker=sam2 only)."""
-    sam2: Sam2Settings = field(default_factory=Sam2Settings)
-    """SAM2 speed and memory settings: input size, precision, compile, memory length (tracker=sam2 only)."""
-    device: str = "cpu"
-    """Torch device for model backends: cpu or cuda."""
-    depth: str = "sgbm"
-    """Depth backend: ``sgbm`` (from the pair), ``camera`` (the camera's own), ``gt`` (synthetic GT)."""
-    z_min_m: float = 0.15
-    """Nearest depth SGBM searches, m."""
-    z_max_m: float = 2.0
-    """Farthest depth SGBM searches, m."""
-    refine: str = "none"
-    """Depth refinement inside masks: none, thesis, plane, quadric, auto."""
-    prompts: tuple[PromptSpec, ...] = ()
-    """Spatial prompts applied on the first frame."""
-    text: str | None = None
-    """Text prompt ("apple. single banana."): objects found by the detector, also later in the stream."""
-    detector: str = "grounding-dino"
-    """Detector for text prompts: grounding-dino, owlv2, oracle (GT of synthetic recordings)."""
-    detector_model: str | None = None
-    """Detector checkpoint (hub id or folder); None = the backend's default."""
-    redetect_every: int = 30
-    """Re-run the detector every N frames to add objects that appear later (0 = start-up only)."""
-    lost_after: int = 5
-    """Re-detect at once when a tracked object has been absent this many frames (re-anchors it)."""
-    max_objects: int | None = 10
-    """Cap on tracked objects per text phrase (None = no cap)."""
-    max_frames: int | None = None
-    """Stop after this many frames (None = until the source ends)."""
-    queue_size: int = 2
-    """Capture queue length for recordings (live sources always keep only the newest frame)."""
+PromptSpec = Prompt
+"""Older name of :class:`stereotrack.prompt.Prompt`."""
 
 
 class PipelineError(RuntimeError):
@@ -115,6 +63,7 @@ class Pipeline:
         tracker: Tracker | None = None,
         depth: Any | None = None,
         detector: Any | None = None,
+        prompter: Prompter | None = None,
         sinks: Sequence[Sink] = (),
         on_status: Callable[[str], None] | None = None,
     ) -> None:
@@ -124,8 +73,8 @@ class Pipeline:
         self.camera = self.source.camera
         self.depth = depth if depth is not None else self._build_depth()
         self.tracker = tracker if tracker is not None else build_tracker(cfg, self.camera)
-        self.prompter = None
-        if cfg.text is not None:
+        self.prompter: Prompter | None = prompter
+        if prompter is None and cfg.text is not None:
             self.prompter = self._build_prompter(detector)
         self.sinks: list[Sink] = list(sinks)
         self.on_status = on_status
@@ -145,9 +94,7 @@ class Pipeline:
         self._previous: FrameResult | None = None
         self.stop_reason: str | None = None
         for p in cfg.prompts:
-            self.add_prompt(
-                p.obj_id, box=p.box, points=p.points or None, labels=p.point_labels or None, label=p.label
-            )
+            self.prompt(p)
 
     # ---- construction from names ---------------------------------------------------------------
     def _build_source(self) -> Source:
@@ -156,26 +103,27 @@ class Pipeline:
         return open_source(self.config.source, **self.config.source_options)
 
     def _build_depth(self) -> Any:
-        from stereotrack.depth import make_depth
+        cfg = self.config
+        entry = registry.get("depth", cfg.depth)
+        if entry.config is None:
+            return entry.load()(self.camera)
+        return entry.load()(self.camera, config=cfg.backend_config("depth", cfg.depth))
+
+    def _build_prompter(self, detector: Any | None) -> Prompter:
+        from stereotrack.detect.prompter import TextPrompter
 
         cfg = self.config
-        if cfg.depth == "sgbm":
-            return make_depth("sgbm", self.camera, z_min_m=cfg.z_min_m, z_max_m=cfg.z_max_m)
-        return make_depth(cfg.depth, self.camera)
-
-    def _build_prompter(self, detector: Any | None) -> Any:
-        from stereotrack.detect import Prompter, PrompterConfig, make_detector
-
-        cfg = self.config
+        assert cfg.text is not None
         if detector is None:
             opts: dict[str, Any] = {} if cfg.detector_model is None else {"model_id": cfg.detector_model}
-            if cfg.detector != "oracle":
-                opts["device"] = cfg.device
-            detector = make_detector(cfg.detector, **opts)
-        prompter_cfg = PrompterConfig(
-            redetect_every=cfg.redetect_every, lost_after=cfg.lost_after, max_objects=cfg.max_objects
-        )
-        return Prompter(detector, cfg.text, prompter_cfg)
+            entry = registry.get("detector", cfg.detector)
+            if entry.config is not None:
+                base = cfg.backend_config("detector", cfg.detector)
+                if "device" in {f.name for f in dataclasses.fields(entry.config)}:
+                    opts["device"] = cfg.device
+                opts["config"] = base
+            detector = entry.load()(**opts)
+        return TextPrompter(detector, cfg.text, cfg.prompter)
 
     # ---- runtime commands (thread-safe; applied before the next frame) --------------------------
     def add_prompt(
@@ -191,50 +139,23 @@ class Pipeline:
         """Add an object, or correct an existing one (same id). Returns the id used."""
         if obj_id is None:
             obj_id = max([*self.labels, *self.tracker.object_ids, 0]) + 1
-        kwargs: dict[str, Any] = {}
-        if box is not None:
-            kwargs["box"] = np.asarray(box, dtype=np.float64)
-        if points is not None:
-            pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-            kwargs["points"] = pts
-            kwargs["labels"] = np.ones(len(pts), np.int64) if labels is None else np.asarray(labels, np.int64)
-        if mask is not None:
-            kwargs["mask"] = np.asarray(mask, dtype=bool)
-        if not kwargs:
-            raise ValueError(f"add_prompt({obj_id}): give a box, points or a mask")
-        self._check_prompt(obj_id, kwargs)
-        obj = int(obj_id)
+        return self.prompt(Prompt.make(obj_id, box=box, points=points, labels=labels, mask=mask, label=label))
 
-        def apply() -> None:
-            self.tracker.add_object(obj, **kwargs)
-            self.labels[obj] = label or self.labels.get(obj, "")
+    def prompt(self, prompt: Prompt) -> int:
+        """Queue one :class:`Prompt` (checked against the image now, applied before the next frame)."""
+        checked = prompt.validate(self.camera.width, self.camera.height)
+        self._commands.append(lambda: self._apply_prompt(checked))
+        return checked.obj_id
 
-        self._commands.append(apply)
-        return obj
-
-    def _check_prompt(self, obj_id: int, kwargs: dict[str, Any]) -> None:
-        w, h = self.camera.width, self.camera.height
-        if "box" in kwargs:
-            x0, y0, x1, y1 = kwargs["box"]
-            if not (0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h):
-                raise ValueError(
-                    f"box prompt for object {obj_id} {list(kwargs['box'])} is not inside the {w}x{h} image "
-                    "with x0 < x1, y0 < y1"
-                )
-        if "points" in kwargs:
-            p = kwargs["points"]
-            if ((p[:, 0] < 0) | (p[:, 0] >= w) | (p[:, 1] < 0) | (p[:, 1] >= h)).any():
-                raise ValueError(
-                    f"point prompt for object {obj_id} {p.tolist()} lies outside the {w}x{h} image"
-                )
-        if "mask" in kwargs and kwargs["mask"].shape != (h, w):
-            raise ValueError(f"mask prompt for object {obj_id} is {kwargs['mask'].shape}, expected {(h, w)}")
+    def _apply_prompt(self, prompt: Prompt) -> None:
+        self.tracker.add_object(prompt.obj_id, **prompt.tracker_kwargs())
+        self.labels[prompt.obj_id] = prompt.label or self.labels.get(prompt.obj_id, "")
 
     def remove_object(self, obj_id: int) -> None:
         def apply() -> None:
             self.tracker.remove_object(obj_id)
             self.labels.pop(obj_id, None)
-            if self.prompter is not None and hasattr(self.prompter, "remove_object"):
+            if self.prompter is not None:
                 self.prompter.remove_object(obj_id)  # or the next detection round would bring it back
 
         self._commands.append(apply)
@@ -254,10 +175,7 @@ class Pipeline:
     def set_refinement(self, method: str) -> None:
         """Switch depth refinement at runtime: none, thesis, plane, quadric, auto."""
         if method != "none":
-            from stereotrack.refine import REFINERS
-
-            if method not in REFINERS:
-                raise ValueError(f"unknown refinement {method!r}; choose none or one of {sorted(REFINERS)}")
+            registry.get("refiner", method)  # an unknown name raises, listing the valid ones
         self._commands.append(lambda: setattr(self, "refine_method", method))
 
     def toggle_refinement(self) -> None:
@@ -346,8 +264,7 @@ class Pipeline:
         t = time.perf_counter()
         if self.prompter is not None:
             for prompt in self.prompter.prompts(frame, self._previous):
-                self.tracker.add_object(prompt.obj_id, box=np.asarray(prompt.box, dtype=np.float64))
-                self.labels[prompt.obj_id] = prompt.label
+                self._apply_prompt(prompt.validate(frame.camera.width, frame.camera.height))
         timings["detect"] = (time.perf_counter() - t) * 1e3
 
         t = time.perf_counter()
@@ -362,7 +279,9 @@ class Pipeline:
         if self.refine_method != "none" and len(out):
             from stereotrack.refine import refine_depth
 
-            depth = refine_depth(depth, masks, self.camera, method=self.refine_method).depth
+            depth = refine_depth(
+                depth, masks, self.camera, method=self.refine_method, config=self.config.refinement
+            ).depth
         timings["refine"] = (time.perf_counter() - t) * 1e3
 
         t = time.perf_counter()
@@ -487,7 +406,7 @@ class Pipeline:
     def summary(self) -> dict[str, Any]:
         return {
             "frames": self.frames_done,
-            "dropped": self.dropped + int(getattr(self.source, "dropped", 0)),
+            "dropped": self.dropped + capture_stats(self.source).dropped,
             "stop_reason": self.stop_reason,
         }
 
@@ -502,16 +421,11 @@ def _timed(fn: Callable[[StereoFrame], np.ndarray], frame: StereoFrame) -> tuple
 
 
 def build_tracker(config: PipelineConfig, camera: Any) -> Tracker:
-    """The tracker backend named in the config."""
-    if config.tracker == "classical":
-        from stereotrack.track.classical import ClassicalTracker
-
-        return ClassicalTracker(camera)
-    if config.tracker == "sam2":
-        from stereotrack.track.sam2 import Sam2Tracker
-
-        settings = config.sam2
-        return Sam2Tracker.from_pretrained(
-            config.model, device=config.device, image_size=settings.image_size, **settings.engine_kwargs()
-        )
-    raise ValueError(f"unknown tracker {config.tracker!r}; choose classical or sam2")
+    """The tracker backend named in the config, with its settings from the config tree."""
+    return registry.create(  # type: ignore[no-any-return]
+        "tracker",
+        config.tracker,
+        camera,
+        config=config.backend_config("tracker", config.tracker),
+        device=config.device,
+    )

@@ -68,6 +68,8 @@ class Entry:
     """The pip extra that provides its dependencies (named in the error when they are missing)."""
     config: type | None = None
     """The backend's frozen config dataclass, if it has one (its fields are ``--set NAME.field=...``)."""
+    suffixes: tuple[str, ...] = ()
+    """Sources: file suffixes (``.svo2``) a bare path opens with this backend."""
 
     def load(self) -> Callable[..., Any]:
         if not isinstance(self.target, str):
@@ -100,6 +102,7 @@ def register(
     help: str = "",
     extra: str | None = None,
     config: type | None = None,
+    suffixes: tuple[str, ...] = (),
 ) -> Any:
     """Register a backend; without ``target`` it is a decorator for the factory.
 
@@ -117,7 +120,9 @@ def register(
                     f"{kind} backend {name!r} is registered twice: {_target_id(old.target)} and "
                     f"{_target_id(tgt)}"
                 )
-            _ENTRIES[kind][name] = Entry(kind, name, tgt, help, extra, config)
+            _ENTRIES[kind][name] = Entry(
+                kind, name, tgt, help, extra, config, tuple(s.lower() for s in suffixes)
+            )
         return tgt
 
     if target is None:
@@ -156,6 +161,20 @@ def entries(kind: Kind) -> list[Entry]:
     return [_ENTRIES[kind][n] for n in sorted(_ENTRIES[kind])]
 
 
+def by_suffix(kind: Kind, suffix: str) -> Entry | None:
+    """The backend that opens files ending in ``suffix`` (``.svo2``), or None."""
+    suffix = suffix.lower()
+    for entry in entries(kind):
+        if suffix in entry.suffixes:
+            return entry
+    return None
+
+
+def describe(kind: Kind) -> str:
+    """``name (help), ...`` of one kind, for --help texts."""
+    return "; ".join(f"{e.name}: {e.help}" if e.help else e.name for e in entries(kind))
+
+
 def get(kind: Kind, name: str) -> Entry:
     """The entry for ``name``; an unknown name raises an error that lists the valid ones."""
     discover(kind)
@@ -163,7 +182,7 @@ def get(kind: Kind, name: str) -> Entry:
         return _ENTRIES[kind][name]
     except KeyError:
         valid = ", ".join(sorted(_ENTRIES[kind])) or "(none registered)"
-        raise UnknownBackendError(f"unknown {kind} {name!r}; choose one of: {valid}") from None
+        raise UnknownBackendError(f"unknown {kind} backend {name!r}; choose one of: {valid}") from None
 
 
 def create(kind: Kind, name: str, /, *args: Any, **options: Any) -> Any:

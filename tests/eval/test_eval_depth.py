@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import stereotrack.depth
 from stereotrack.camera import StereoCamera
 from stereotrack.eval.depth import evaluate_depth, format_depth_table
 from stereotrack.frame import GroundTruth, StereoFrame
@@ -128,20 +127,23 @@ def test_recording_camera_depth_without_gt_folder(tmp_path: Path) -> None:
     assert r["per_object"] == []
 
 
-def test_sgbm_mode_uses_the_recording_pairs(recording: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_backend_mode_uses_the_recording_pairs(recording: Path) -> None:
+    """Any registered depth backend is evaluated on --gt's stereo pairs (here a fake one)."""
+    from stereotrack import registry
+
     calls: list[tuple[StereoCamera, np.ndarray]] = []
 
-    class FakeSGBM:
-        def __init__(self, camera: StereoCamera, z_min_m: float = 0.15, z_max_m: float = 2.0) -> None:
+    class FakeDepth:
+        def __init__(self, camera: StereoCamera) -> None:
             self.camera = camera
 
-        def depth(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
-            calls.append((self.camera, left))
-            return np.full(left.shape[:2], 0.805, np.float32)
+        def estimate(self, frame: StereoFrame) -> np.ndarray:
+            calls.append((self.camera, frame.left))
+            return np.full(frame.left.shape[:2], 0.805, np.float32)
 
-    monkeypatch.setattr(stereotrack.depth, "SGBMDepth", FakeSGBM)
-    r = evaluate_depth("sgbm", recording)
-    assert r["pred"] == "sgbm" and len(calls) == 2 and calls[0][0] == CAM
+    registry.register("depth", "test-fake-eval", FakeDepth)
+    r = evaluate_depth("test-fake-eval", recording)
+    assert r["pred"] == "test-fake-eval" and len(calls) == 2 and calls[0][0] == CAM
     assert calls[0][1].shape == (H, W, 3)
     assert r["per_object"][0]["mae_m"] == pytest.approx(0.305, abs=1e-6)
     assert r["overall"]["valid_fraction"] == 1.0

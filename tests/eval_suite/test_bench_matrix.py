@@ -102,7 +102,7 @@ def test_prompts_are_the_largest_gt_objects() -> None:
 
 
 def test_config_errors() -> None:
-    with pytest.raises(ValueError, match="unknown refinement"):
+    with pytest.raises(ValueError, match=r"unknown refiner backend .ransac."):
         BenchConfig(refine=("ransac",))
     with pytest.raises(ValueError, match=">= 1"):
         BenchConfig(objects=(0,))

@@ -80,7 +80,14 @@ def test_cli_sam2_speed_options_reach_the_tracker(
     (tr,) = built_trackers
     assert tr.image_size == 64 and tr.autocast_dtype == torch.bfloat16 and tr.rule.num_recent == 2
     saved = json.loads((out / "run.json").read_text())["config"]["sam2"]
-    assert saved == {"image_size": 64, "precision": "bf16", "compile": False, "num_recent": 2, "min_iou": 0.5}
+    assert saved == {
+        "model": str(tiny_model_dir),
+        "image_size": 64,
+        "precision": "bf16",
+        "compile": False,
+        "num_recent": 2,
+        "min_iou": 0.5,
+    }
 
 
 def test_cli_bad_sam2_option_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -97,10 +104,9 @@ def test_bench_runs_sam2_with_its_settings(tiny_model_dir: Path, built_trackers:
     from stereotrack.eval.bench import BenchConfig, run_bench
     from stereotrack.track.sam2_settings import Sam2Settings
 
-    settings = Sam2Settings(image_size=64, precision="bf16", num_recent=2)
+    settings = Sam2Settings(model=str(tiny_model_dir), image_size=64, precision="bf16", num_recent=2)
     cfg = BenchConfig(
         tracker="sam2",
-        model=str(tiny_model_dir),
         sam2=settings,
         refine=("none",),
         resolutions=((256, 144),),
@@ -117,6 +123,7 @@ def test_bench_runs_sam2_with_its_settings(tiny_model_dir: Path, built_trackers:
     )
     assert "64 px input, bf16, 2 recent memories" in result["note"]
     assert result["config"]["sam2"] == {
+        "model": str(tiny_model_dir),
         "image_size": 64,
         "precision": "bf16",
         "compile": False,

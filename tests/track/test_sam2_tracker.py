@@ -16,8 +16,10 @@ pytest.importorskip("transformers")
 import torch
 from _oracle import Scene, Shape, box_of, centre_of, default_scene
 
-from stereotrack.track import TRACKERS, Tracker, TrackOutput
+from stereotrack import registry
+from stereotrack.track import Tracker, TrackOutput
 from stereotrack.track.sam2 import MemoryConfig, Sam2Tracker, WeightsNotFoundError
+from stereotrack.track.sam2_settings import Sam2Settings
 
 
 @pytest.fixture(scope="module")
@@ -50,17 +52,17 @@ def test_errors_name_the_bad_input(tracker: Sam2Tracker) -> None:
     rgb, gt = default_scene().frame(0)
     tracker.add_object(1, box=box_of(gt[1]))
     tracker.step(rgb)
-    with pytest.raises(ValueError, match=r"object 2: prompt coordinates .* outside the 160x120 image"):
-        tracker.add_object(2, box=[10, 10, 400, 50])
+    with pytest.raises(ValueError, match=r"object 2: box .* lies outside the 160x120 image"):
+        tracker.add_object(2, box=[200, 10, 400, 50])
     with pytest.raises(ValueError, match=r"object 2: points must be"):
         tracker.add_object(2, points=np.zeros((3, 3)))
-    with pytest.raises(ValueError, match=r"object 2: labels"):
+    with pytest.raises(ValueError, match=r"object 2: need one label in"):
         tracker.add_object(2, points=[[5, 5], [6, 6]], labels=[1])
-    with pytest.raises(ValueError, match=r"object 2: box"):
+    with pytest.raises(ValueError, match=r"object 2: box .* needs x0 < x1"):
         tracker.add_object(2, box=[50, 50, 10, 10])
-    with pytest.raises(ValueError, match=r"object 2: mask shape \(10, 10\)"):
+    with pytest.raises(ValueError, match=r"object 2: mask is 10x10, the image is 160x120"):
         tracker.add_object(2, mask=np.ones((10, 10), bool))
-    with pytest.raises(ValueError, match=r"object 2: give box="):
+    with pytest.raises(ValueError, match=r"object 2: give a box, points or a mask"):
         tracker.add_object(2)
     with pytest.raises(KeyError, match=r"unknown object id 5; tracked ids: \[1\]"):
         tracker.remove_object(5)
@@ -75,7 +77,7 @@ def test_errors_name_the_bad_input(tracker: Sam2Tracker) -> None:
 
 def test_prompt_before_first_frame_is_checked_at_step(tracker: Sam2Tracker) -> None:
     tracker.reset()
-    tracker.add_object(1, box=[0, 0, 500, 500])  # no frame seen yet: size unknown
+    tracker.add_object(1, box=[200, 130, 500, 500])  # no frame seen yet: size unknown
     with pytest.raises(ValueError, match="outside the 160x120 image"):
         tracker.step(default_scene().frame(0)[0])
     tracker.reset()
@@ -267,7 +269,9 @@ def test_autocast_tracks_like_float32(tiny_model_dir: Path, dtype: torch.dtype) 
 
 
 def test_registered_as_sam2_backend(tiny_model_dir: Path) -> None:
-    tr = TRACKERS["sam2"](model=tiny_model_dir, memory=MemoryConfig(num_recent=3))
+    tr = registry.create(
+        "tracker", "sam2", None, config=Sam2Settings(model=str(tiny_model_dir), num_recent=3)
+    )
     assert isinstance(tr, Sam2Tracker) and tr.rule.num_recent == 3
 
 

@@ -1,11 +1,14 @@
-"""Depth estimators: the camera's own depth, SGBM on the rectified pair, or ground truth."""
+"""Depth estimators: the camera's own depth, SGBM on the rectified pair, or ground truth.
 
-from stereotrack.depth.base import DEPTH_ESTIMATORS, DepthEstimator, make_depth, register_depth
+Every backend is a module here that registers itself (``stereotrack.registry``); build one with
+``make_depth(name, camera, **config_fields)`` or ``registry.create("depth", name, camera)``.
+"""
+
+from stereotrack.depth.base import DepthEstimator, make_depth
 from stereotrack.depth.camera_depth import CameraDepth, GroundTruthDepth
 from stereotrack.depth.sgbm import SGBMConfig, SGBMDepth, disparity_range
 
 __all__ = [
-    "DEPTH_ESTIMATORS",
     "CameraDepth",
     "DepthEstimator",
     "GroundTruthDepth",
@@ -13,5 +16,4 @@ __all__ = [
     "SGBMDepth",
     "disparity_range",
     "make_depth",
-    "register_depth",
 ]

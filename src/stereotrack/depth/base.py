@@ -1,12 +1,16 @@
-"""The DepthEstimator protocol: a stereo frame in, metric depth (m, NaN unknown) out."""
+"""The DepthEstimator protocol: a stereo frame in, metric depth (m, NaN unknown) out.
+
+Backends register in their own module: ``register("depth", "sgbm", SGBMDepth, config=SGBMConfig)``.
+The factory is called as ``factory(camera, config=<its config>)`` (``config`` only when it has one).
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from stereotrack import registry
 from stereotrack.camera import StereoCamera
 from stereotrack.frame import StereoFrame
 
@@ -18,20 +22,14 @@ class DepthEstimator(Protocol):
     def estimate(self, frame: StereoFrame) -> np.ndarray: ...
 
 
-DEPTH_ESTIMATORS: dict[str, Callable[[StereoCamera], DepthEstimator]] = {}
-"""Backends by CLI name: ``camera`` (the frame's own depth), ``sgbm``, ``gt`` (ground truth, for evaluation)."""
+def make_depth(name: str, camera: StereoCamera, config: Any = None, **options: Any) -> DepthEstimator:
+    """Build a registered depth backend; ``options`` are fields of its config (unknown ones are an error)."""
+    entry = registry.get("depth", name)
+    if entry.config is None:
+        if options or config is not None:
+            raise ValueError(f"depth backend {name!r} takes no options, got {sorted(options)}")
+        return entry.load()(camera)  # type: ignore[no-any-return]
+    from stereotrack.config import options as build
 
-
-def register_depth(name: str) -> Callable[[Callable[..., DepthEstimator]], Callable[..., DepthEstimator]]:
-    def deco(factory: Callable[..., DepthEstimator]) -> Callable[..., DepthEstimator]:
-        DEPTH_ESTIMATORS[name] = factory
-        return factory
-
-    return deco
-
-
-def make_depth(name: str, camera: StereoCamera, **options: object) -> DepthEstimator:
-    """Build a registered depth backend by name; unknown names list the known ones."""
-    if name not in DEPTH_ESTIMATORS:
-        raise ValueError(f"unknown depth backend {name!r}; choose one of {sorted(DEPTH_ESTIMATORS)}")
-    return DEPTH_ESTIMATORS[name](camera, **options)  # type: ignore[call-arg]
+    cfg = build(entry.config, options, f"depth {name}", base=config)
+    return entry.load()(camera, config=cfg)  # type: ignore[no-any-return]

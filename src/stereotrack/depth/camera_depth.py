@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 from stereotrack.camera import StereoCamera
-from stereotrack.depth.base import register_depth
 from stereotrack.frame import StereoFrame
+from stereotrack.registry import register
 
 
-@register_depth("camera")
+@register("depth", "camera", help="the camera's own depth (ZED, RealSense, recordings with depth/)")
 class CameraDepth:
     """Passes through the depth the camera measured (``frame.depth``)."""
 
@@ -25,7 +25,7 @@ class CameraDepth:
         return frame.depth
 
 
-@register_depth("gt")
+@register("depth", "gt", help="ground-truth depth of synthetic/annotated recordings (evaluation only)")
 class GroundTruthDepth:
     """Ground-truth depth of synthetic/annotated recordings: an upper bound for evaluation, never a sensor."""
 

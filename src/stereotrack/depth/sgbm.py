@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
+from typing import Literal
 
 import cv2
 import numpy as np
 
 from stereotrack.camera import StereoCamera
-from stereotrack.depth.base import register_depth
+from stereotrack.config import options
 from stereotrack.frame import StereoFrame
+from stereotrack.registry import register
 
 _MODES = {
     "sgbm": cv2.STEREO_SGBM_MODE_SGBM,
@@ -30,7 +32,7 @@ class SGBMConfig:
     """Farthest depth to measure, m (sets the smallest disparity searched)."""
     block_size: int = 3
     """Matching block size, odd, px. 3 keeps object edges sharp; 5-7 is smoother on weak texture."""
-    mode: str = "3way"
+    mode: Literal["sgbm", "hh", "3way", "hh4"] = "3way"
     """OpenCV SGBM mode: 3way (fast, 8 directions approximated), sgbm (5 directions), hh, hh4."""
     uniqueness_ratio: int = 10
     """Percent margin the best cost must beat the second best by; higher rejects more ambiguous pixels."""
@@ -46,7 +48,7 @@ class SGBMConfig:
     """Pad both images on the left (mirrored) by the search range so the left strip, which the matcher
     otherwise leaves empty, is matched too; matches that fall outside the real right image are then
     dropped. Middlebury: density 82 -> 91 %; fruit-1: strip error rate 2 % vs 1 % elsewhere; ~+20% time."""
-    post_filter: str = "none"
+    post_filter: Literal["none", "wls"] = "none"
     """'none' or 'wls' (cv2.ximgproc weighted-least-squares filter with a right matcher; fills holes)."""
     wls_lambda: float = 8000.0
     """WLS smoothness weight."""
@@ -67,7 +69,7 @@ def disparity_range(camera: StereoCamera, z_min_m: float, z_max_m: float) -> tup
     return min_disp, num
 
 
-@register_depth("sgbm")
+@register("depth", "sgbm", help="OpenCV semi-global matching on the rectified pair", config=SGBMConfig)
 class SGBMDepth:
     """SGBM disparity -> metric depth for one camera; reuse the instance (matchers are built once).
 
@@ -78,13 +80,14 @@ class SGBMDepth:
     def __init__(
         self,
         camera: StereoCamera,
-        z_min_m: float = 0.15,
-        z_max_m: float = 2.0,
+        z_min_m: float | None = None,
+        z_max_m: float | None = None,
         config: SGBMConfig | None = None,
         **overrides: object,
     ) -> None:
-        cfg = config or SGBMConfig()
-        cfg = replace(cfg, z_min_m=z_min_m, z_max_m=z_max_m, **overrides)  # type: ignore[arg-type]
+        # z_min_m / z_max_m / overrides replace fields of ``config`` only when given (defaults: SGBMConfig)
+        given = {k: v for k, v in (("z_min_m", z_min_m), ("z_max_m", z_max_m)) if v is not None}
+        cfg = options(SGBMConfig, {**given, **overrides}, "SGBM", base=config or SGBMConfig())
         if cfg.mode not in _MODES:
             raise ValueError(f"SGBM mode {cfg.mode!r} unknown; choose one of {sorted(_MODES)}")
         if cfg.block_size % 2 == 0 or cfg.block_size < 1:

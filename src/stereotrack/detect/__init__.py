@@ -1,11 +1,11 @@
 """Open-vocabulary detection from text, and the Prompter that turns detections into tracker prompts.
 
 Importing this package does not import torch: the model backends load it when a detector is built.
+Backends register with ``stereotrack.registry`` (kind ``detector``).
 """
 
 from stereotrack.detect._loading import DetectorWeightsNotFoundError
 from stereotrack.detect.base import (
-    DETECTORS,
     Detections,
     Detector,
     available_detectors,
@@ -15,13 +15,17 @@ from stereotrack.detect.base import (
     mask_box,
     nms,
     parse_text_prompt,
-    register_detector,
 )
 from stereotrack.detect.oracle import OracleConfig, OracleDetector, phrase_matches_label
-from stereotrack.detect.prompter import DetectionRound, Prompt, Prompter, PrompterConfig
+from stereotrack.detect.prompter import (  # Prompter: old name
+    DetectionRound,
+    Prompter,
+    PrompterConfig,
+    TextPrompter,
+)
+from stereotrack.prompt import Prompt
 
 __all__ = [
-    "DETECTORS",
     "DetectionRound",
     "Detections",
     "Detector",
@@ -31,6 +35,7 @@ __all__ = [
     "Prompt",
     "Prompter",
     "PrompterConfig",
+    "TextPrompter",
     "available_detectors",
     "box_iou",
     "format_text_prompt",
@@ -39,5 +44,4 @@ __all__ = [
     "nms",
     "parse_text_prompt",
     "phrase_matches_label",
-    "register_detector",
 ]

@@ -7,14 +7,14 @@ can label objects by phrase whatever the backend.
 
 from __future__ import annotations
 
-import dataclasses
-import importlib
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
+
+from stereotrack import registry
 
 if TYPE_CHECKING:
     from stereotrack.frame import StereoFrame
@@ -230,37 +230,14 @@ class Detector(Protocol):
         ...
 
 
-DETECTORS: dict[str, Callable[..., Detector]] = {}
-"""Detector backends by name; modules register themselves on import (see ``make_detector``)."""
-
-# Name -> module that registers it; imported on first use so torch/transformers stay optional.
-_LAZY_DETECTORS = {
-    "grounding-dino": "stereotrack.detect.grounding_dino",
-    "owlv2": "stereotrack.detect.owlv2",
-    "oracle": "stereotrack.detect.oracle",
-}
-
-
-def register_detector(name: str) -> Callable[[Callable[..., Detector]], Callable[..., Detector]]:
-    def deco(factory: Callable[..., Detector]) -> Callable[..., Detector]:
-        DETECTORS[name] = factory
-        return factory
-
-    return deco
-
-
 def available_detectors() -> list[str]:
-    """Names ``make_detector`` accepts (registered and lazily importable)."""
-    return sorted(set(DETECTORS) | set(_LAZY_DETECTORS))
+    """Registered detector names (``registry.names("detector")``)."""
+    return registry.names("detector")
 
 
 def make_detector(name: str, **options: object) -> Detector:
     """Build a detector by registry name: ``make_detector("grounding-dino", box_threshold=0.3)``."""
-    if name not in DETECTORS and name in _LAZY_DETECTORS:
-        importlib.import_module(_LAZY_DETECTORS[name])
-    if name not in DETECTORS:
-        raise ValueError(f"unknown detector {name!r}; choose one of {', '.join(available_detectors())}")
-    return DETECTORS[name](**options)
+    return registry.create("detector", name, **options)  # type: ignore[no-any-return]
 
 
 def check_rgb(rgb: np.ndarray, who: str) -> np.ndarray:
@@ -275,9 +252,7 @@ C = TypeVar("C")
 
 
 def apply_options(config: C, options: dict[str, object], who: str) -> C:
-    """``dataclasses.replace`` with an error that names the detector and its valid options."""
-    names = [f.name for f in dataclasses.fields(config)]  # type: ignore[arg-type]
-    unknown = sorted(set(options) - set(names))
-    if unknown:
-        raise TypeError(f"{who} detector: unknown option(s) {unknown}; valid options: {', '.join(names)}")
-    return dataclasses.replace(config, **options)  # type: ignore[type-var]
+    """``config`` with ``options`` replacing fields; unknown or mistyped ones are an error naming ``who``."""
+    from stereotrack.config import options as build
+
+    return build(type(config), options, f"{who} detector", base=config)

@@ -18,8 +18,8 @@ from stereotrack.detect.base import (
     format_text_prompt,
     nms_per_phrase,
     parse_text_prompt,
-    register_detector,
 )
+from stereotrack.registry import register
 
 if TYPE_CHECKING:
     from stereotrack.frame import StereoFrame
@@ -55,7 +55,13 @@ class GroundingDinoDetectorConfig:
     """Never touch the network: load from a folder or the local Hugging Face cache only."""
 
 
-@register_detector("grounding-dino")
+@register(
+    "detector",
+    "grounding-dino",
+    help="GroundingDINO open-vocabulary boxes (transformers)",
+    extra="models",
+    config=GroundingDinoDetectorConfig,
+)
 class GroundingDinoDetector(TransformersDetector):
     """Open-vocabulary boxes with GroundingDINO.
 

@@ -13,7 +13,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stereotrack.detect.base import Detections, apply_options, mask_box, parse_text_prompt, register_detector
+from stereotrack.detect.base import Detections, apply_options, mask_box, parse_text_prompt
+from stereotrack.registry import register
 
 if TYPE_CHECKING:
     from stereotrack.frame import StereoFrame
@@ -44,7 +45,9 @@ class OracleConfig:
     """Score given to every detection."""
 
 
-@register_detector("oracle")
+@register(
+    "detector", "oracle", help="ground-truth boxes of synthetic/annotated recordings", config=OracleConfig
+)
 class OracleDetector:
     """Ground-truth boxes for the phrases of the text (needs ``frame.gt`` with masks and labels).
 

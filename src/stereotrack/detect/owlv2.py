@@ -18,8 +18,8 @@ from stereotrack.detect.base import (
     check_rgb,
     nms_per_phrase,
     parse_text_prompt,
-    register_detector,
 )
+from stereotrack.registry import register
 
 if TYPE_CHECKING:
     from stereotrack.frame import StereoFrame
@@ -45,7 +45,13 @@ class Owlv2DetectorConfig:
     """Never touch the network: load from a folder or the local Hugging Face cache only."""
 
 
-@register_detector("owlv2")
+@register(
+    "detector",
+    "owlv2",
+    help="OWLv2 open-vocabulary boxes (transformers)",
+    extra="models",
+    config=Owlv2DetectorConfig,
+)
 class Owlv2Detector(TransformersDetector):
     """Open-vocabulary boxes with OWLv2. ``make_detector("owlv2", score_threshold=0.2)`` overrides config fields."""
 

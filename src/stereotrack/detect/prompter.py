@@ -9,11 +9,11 @@ import track/), so it works with any Tracker.
 
 Loop::
 
-    prompter = Prompter(make_detector("oracle"), "apple.")
+    prompter = TextPrompter(make_detector("oracle"), "apple.")
     previous = None
     for frame in source:
         for p in prompter.prompts(frame, previous):
-            tracker.add_object(p.obj_id, box=p.box)  # an existing id = re-anchoring
+            tracker.add_object(p.obj_id, **p.tracker_kwargs())  # an existing id = re-anchoring
         out = tracker.step(frame.left)
         previous = FrameResult(frame.index, frame.timestamp, ids=out.ids, labels=[...], masks=out.masks,
                                present=out.present)
@@ -30,25 +30,9 @@ import numpy as np
 
 from stereotrack.detect.base import Detections, Detector, box_iou, mask_box, parse_text_prompt
 from stereotrack.frame import FrameResult, StereoFrame
+from stereotrack.prompt import Prompt
 
-PromptKind = Literal["new", "reanchor"]
 DetectReason = Literal["startup", "periodic", "lost"]
-
-
-@dataclass(frozen=True, eq=False)
-class Prompt:
-    """One box prompt for the tracker: ``tracker.add_object(obj_id, box=box)``."""
-
-    obj_id: int
-    """Stable object id (never reused by this prompter)."""
-    label: str
-    """The phrase the object was detected as."""
-    box: np.ndarray
-    """(4,) float64 [x0, y0, x1, y1] in pixels of the full-resolution left image."""
-    kind: PromptKind
-    """"new": start tracking this id; "reanchor": correct an existing (lost) object with this box."""
-    score: float = 1.0
-    """Detector score of the box."""
 
 
 @dataclass(frozen=True)
@@ -107,11 +91,14 @@ class DetectionRound:
     prompts: tuple[Prompt, ...]
     duration_ms: float
     skipped: dict[str, int] = field(default_factory=dict)
-    """Why detections led to no prompt: "tracked", "low_score", "cap" -> count."""
+    """Why detections led to no prompt: "tracked", "low_score", "cap", "empty_box" -> count."""
 
 
-class Prompter:
-    """Turns a text prompt into tracker prompts over a stream (see the module docstring)."""
+class TextPrompter:
+    """Turns a text prompt into tracker prompts over a stream (see the module docstring).
+
+    Implements the :class:`stereotrack.prompt.Prompter` protocol; ``Pipeline(prompter=...)`` takes it.
+    """
 
     def __init__(
         self, detector: Detector, text: str | Sequence[str], config: PrompterConfig | None = None
@@ -227,10 +214,13 @@ class Prompter:
         occupied = list(present_boxes)
         reach = cfg.reanchor_max_dist * float(np.hypot(width, height))
         out: list[Prompt] = []
-        skipped = {"tracked": 0, "low_score": 0, "cap": 0}
+        skipped = {"tracked": 0, "low_score": 0, "cap": 0, "empty_box": 0}
         reanchored: set[int] = set()
         for i in np.argsort(-dets.scores, kind="stable"):
             box, score, phrase = dets.boxes[i], float(dets.scores[i]), dets.phrases[i]
+            if not (np.isfinite(box).all() and box[2] > box[0] and box[3] > box[1]):
+                skipped["empty_box"] += 1  # a degenerate box is no prompt (Prompt would refuse it)
+                continue
             # Boxes prompted earlier in this round count as tracked, so duplicate boxes add one object.
             if occupied and box_iou(box, np.asarray(occupied)).max() >= cfg.new_object_iou:
                 skipped["tracked"] += 1
@@ -239,7 +229,7 @@ class Prompter:
             if lost is not None:
                 reanchored.add(lost.obj_id)
                 lost.last_box = box.copy()
-                out.append(Prompt(lost.obj_id, phrase, box.copy(), "reanchor", score))
+                out.append(Prompt(lost.obj_id, box=tuple(box), label=phrase, kind="reanchor", score=score))
                 occupied.append(box)
                 continue
             if score < cfg.new_object_score:
@@ -252,7 +242,7 @@ class Prompter:
             obj_id = self._next_id
             self._next_id += 1
             self._tracks[obj_id] = _Track(obj_id, phrase, box.copy())
-            out.append(Prompt(obj_id, phrase, box.copy(), "new", score))
+            out.append(Prompt(obj_id, box=tuple(box), label=phrase, kind="new", score=score))
             occupied.append(box)
         return out, {k: v for k, v in skipped.items() if v}
 
@@ -266,3 +256,7 @@ class Prompter:
             if d <= best_d:
                 best, best_d = t, d
         return best
+
+
+Prompter = TextPrompter
+"""Older name of :class:`TextPrompter` (the protocol is :class:`stereotrack.prompt.Prompter`)."""

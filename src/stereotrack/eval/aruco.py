@@ -411,35 +411,16 @@ DepthFn = Callable[[StereoFrame], np.ndarray]
 
 
 def _depth_fn(kind: str, camera: StereoCamera) -> tuple[str, DepthFn | None]:
-    if kind == "gt":
-
-        def gt(frame: StereoFrame) -> np.ndarray:
-            if frame.gt is None or frame.gt.depth is None:
-                raise ValueError(
-                    f"frame {frame.index} has no ground-truth depth (gt/depth/); use --depth sgbm"
-                )
-            return frame.gt.depth
-
-        return "gt", gt
-    if kind == "camera":
-
-        def cam(frame: StereoFrame) -> np.ndarray:
-            if frame.depth is None:
-                raise ValueError(
-                    f"frame {frame.index} has no camera depth (depth/): this recording has no depth sensor "
-                    "data; use --depth sgbm"
-                )
-            return frame.depth
-
-        return "camera", cam
-    if kind == "sgbm":
-        from stereotrack.depth import SGBMDepth  # lazy: a stage; eval tools sit above the stages
-
-        sgbm = SGBMDepth(camera)
-        return "sgbm", lambda frame: np.asarray(sgbm.depth(frame.left, frame.right), np.float32)
+    """The registered depth backend ``kind`` as a function of the frame ("auto": chosen per frame)."""
     if kind == "auto":
         return "auto", None
-    raise ValueError(f"depth must be 'sgbm', 'camera', 'gt' or 'auto', got {kind!r}")
+    from stereotrack import registry
+    from stereotrack.depth import make_depth  # lazy: a stage; eval tools sit above the stages
+
+    if kind not in registry.names("depth"):
+        raise ValueError(f"depth must be 'auto' or one of {', '.join(registry.names('depth'))}, got {kind!r}")
+    estimator = make_depth(kind, camera)
+    return kind, lambda frame: np.asarray(estimator.estimate(frame), np.float32)
 
 
 def evaluate_aruco_frames(

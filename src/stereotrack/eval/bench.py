@@ -43,7 +43,7 @@ import numpy as np
 
 from stereotrack.camera import StereoCamera
 from stereotrack.frame import GroundTruth, StereoFrame
-from stereotrack.track.sam2_settings import Sam2Settings
+from stereotrack.track.sam2_settings import DEFAULT_MODEL, Sam2Settings
 
 __all__ = [
     "BenchConfig",
@@ -78,17 +78,16 @@ class BenchConfig:
     warmup: int = 2
     """Frames run before timing starts, per cell."""
     tracker: str = "classical"
-    """``classical`` or ``sam2``."""
-    model: str = "facebook/sam2.1-hiera-tiny"
-    """SAM2 checkpoint (its config gives the architecture when ``random_weights``)."""
+    """Tracker backend (registry kind ``tracker``)."""
     random_weights: bool = False
     """SAM2: full-size model with random weights (no download; same compute as real weights)."""
     sam2: Sam2Settings = field(default_factory=Sam2Settings)
-    """SAM2 input size, precision, compile and memory length."""
+    """SAM2 checkpoint (its config gives the architecture when ``random_weights``), input size, precision,
+    compile and memory length."""
     device: str = "cpu"
     """Torch device for SAM2."""
     depth: str = "sgbm"
-    """Depth backend: sgbm, camera (recording's depth/), gt."""
+    """Depth backend (registry kind ``depth``): sgbm, camera (recording's depth/), gt ..."""
     seed: int = 0
     """Synthetic scene seed."""
 
@@ -99,15 +98,13 @@ class BenchConfig:
             raise ValueError("bench: --refine, --resolutions and --objects each need at least one value")
         if min(self.objects) < 1:
             raise ValueError(f"bench: object counts must be >= 1, got {self.objects}")
-        from stereotrack.refine import REFINERS
+        from stereotrack import registry
 
-        bad = [m for m in self.refine if m != "none" and m not in REFINERS]
-        if bad:
-            raise ValueError(
-                f"bench: unknown refinement {bad}; choose from none, {', '.join(sorted(REFINERS))}"
-            )
-        if self.tracker not in ("classical", "sam2"):
-            raise ValueError(f"bench: tracker must be classical or sam2, got {self.tracker!r}")
+        for method in self.refine:
+            if method != "none":
+                registry.get("refiner", method)  # unknown names raise, listing the valid ones
+        registry.get("tracker", self.tracker)
+        registry.get("depth", self.depth)
 
 
 # ---- frames ----------------------------------------------------------------------------------------------
@@ -202,9 +199,7 @@ def prompt_boxes(frame: StereoFrame, count: int) -> list[tuple[int, tuple[float,
 
 
 # ---- SAM2 ------------------------------------------------------------------------------------------------
-def random_sam2_model(
-    model: str = "facebook/sam2.1-hiera-tiny", device: str = "cpu", image_size: int | None = None
-) -> Any:
+def random_sam2_model(model: str = DEFAULT_MODEL, device: str = "cpu", image_size: int | None = None) -> Any:
     """A full-size SAM2 video model with random weights (no download).
 
     The architecture comes from ``model``'s config when it is available locally, else from
@@ -238,14 +233,14 @@ def _sam2_factory(config: BenchConfig) -> tuple[Any, str]:
 
     settings = config.sam2
     if config.random_weights:
-        net = random_sam2_model(config.model, config.device, settings.image_size)
+        net = random_sam2_model(settings.model, config.device, settings.image_size)
         weights = f"random (full-size architecture from {net.stereotrack_architecture}; timings valid, masks meaningless)"
         return (lambda: Sam2Tracker(net, **settings.engine_kwargs())), weights
     tracker = Sam2Tracker.from_pretrained(
-        config.model, device=config.device, image_size=settings.image_size, **settings.engine_kwargs()
+        settings.model, device=config.device, image_size=settings.image_size, **settings.engine_kwargs()
     )
     net = tracker.model
-    return (lambda: Sam2Tracker(net, **settings.engine_kwargs())), f"pretrained {config.model}"
+    return (lambda: Sam2Tracker(net, **settings.engine_kwargs())), f"pretrained {settings.model}"
 
 
 # ---- running ---------------------------------------------------------------------------------------------
@@ -262,13 +257,14 @@ def run_cell(
     make_tracker: Any = None,
 ) -> dict[str, Any]:
     """Time one configuration on ``frames`` (already at the cell's resolution)."""
-    from stereotrack.pipeline import Pipeline, PipelineConfig, PromptSpec
+    from stereotrack.pipeline import Pipeline, PipelineConfig
+    from stereotrack.prompt import Prompt
 
-    prompts = tuple(PromptSpec(obj_id=i, box=b) for i, b in prompt_boxes(frames[0], objects))
+    prompts = tuple(Prompt(i, box=b) for i, b in prompt_boxes(frames[0], objects))
     pcfg = PipelineConfig(
         source="bench:memory",
         tracker=config.tracker,
-        model=config.model,
+        sam2=config.sam2,
         device=config.device,
         depth=config.depth,
         refine=refine,
@@ -341,7 +337,7 @@ def run_bench(config: BenchConfig, progress: bool = False) -> dict[str, Any]:
     return {
         "cells": cells,
         "tracker": config.tracker,
-        "model": config.model if config.tracker == "sam2" else None,
+        "model": config.sam2.model if config.tracker == "sam2" else None,
         "weights": weights,
         "device": config.device,
         "depth": config.depth,

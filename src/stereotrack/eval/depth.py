@@ -49,6 +49,16 @@ def _depth_scale(root: Path) -> float:
     return check_depth_scale(data.get("depth_scale", DEFAULT_DEPTH_SCALE), str(path))
 
 
+def _backend_name(pred: str | Path) -> str | None:
+    """``pred`` as a registered depth backend computed on --gt's frames (sgbm, bm ...), else None (a folder)."""
+    from stereotrack import registry
+
+    if not isinstance(pred, str) or Path(pred).is_dir():
+        return None
+    name = pred.lower()
+    return name if name in registry.names("depth") else None
+
+
 def _gt_depth_dir(gt_dir: Path) -> Path:
     if not gt_dir.is_dir():
         raise FileNotFoundError(f"ground-truth folder not found: {gt_dir}")
@@ -116,10 +126,10 @@ def evaluate_depth(
     gt_folder = _gt_depth_dir(gt_dir)
     gt_files = frame_stems(gt_folder)
     gt_scale = _depth_scale(gt_dir)
-    use_sgbm = isinstance(pred, str) and pred.lower() == "sgbm"
+    backend = _backend_name(pred)
 
-    if use_sgbm:
-        from stereotrack.depth import SGBMDepth  # lazy: depth/ is a stage, eval tools sit above it
+    if backend is not None:
+        from stereotrack.depth import make_depth  # lazy: depth/ is a stage, eval tools sit above it
         from stereotrack.sources.recording import RecordingSource
 
         source = RecordingSource(gt_dir)
@@ -127,12 +137,11 @@ def evaluate_depth(
         selected, skipped = select_frames(
             position, gt_files, frames, f"{gt_dir} (stereo pairs)", str(gt_folder)
         )
-        estimator = SGBMDepth(source.camera)
-        pred_name = "sgbm"
+        estimator = make_depth(backend, source.camera)
+        pred_name = backend
 
         def predicted(index: int) -> np.ndarray:
-            frame = source[position[index]]
-            return np.asarray(estimator.depth(frame.left, frame.right), dtype=np.float32)
+            return np.asarray(estimator.estimate(source[position[index]]), dtype=np.float32)
 
     else:
         pred_root = Path(pred)

@@ -5,7 +5,7 @@
     res.depth                                            # refined copy, float32, NaN still unknown
     for r in res.reports: print(r.id, r.method, r.hole_ratio_before, r.hole_ratio_after, r.residual_m)
 
-Methods (``REFINERS``): ``auto`` (default: robust plane or quadric per object, skipping objects with too
+Methods (``refiner_names()``, registered with ``stereotrack.registry``): ``auto`` (default: robust plane or quadric per object, skipping objects with too
 few valid pixels or that no such surface describes), ``plane`` (robust plane in inverse depth),
 ``quadric`` (robust quadric in inverse depth, for curved objects) and ``thesis`` (the thesis' RANSAC/WLS
 rule by hole ratio, for comparison). Only hole pixels inside masks change (unless
@@ -19,26 +19,33 @@ The 3-D summaries of the refined objects come from :func:`stereotrack.geometry.o
 from __future__ import annotations
 
 import time
-from dataclasses import fields, replace
 
 import numpy as np
 
+from stereotrack import registry
 from stereotrack.camera import StereoCamera
+from stereotrack.config import options as build_options
 from stereotrack.refine import auto as _auto  # noqa: F401  (registers "auto")
 from stereotrack.refine import fits as _fits  # noqa: F401  (registers "plane", "quadric", "thesis")
 from stereotrack.refine.base import (
-    REFINERS,
     ObjectReport,
     RefineConfig,
     Refiner,
     RefineResult,
     gather,
+    refiner_names,
     register,
 )
 
-__all__ = ["REFINERS", "ObjectReport", "RefineConfig", "RefineResult", "Refiner", "refine_depth", "register"]
-
-_OPTION_NAMES = frozenset(f.name for f in fields(RefineConfig))
+__all__ = [
+    "ObjectReport",
+    "RefineConfig",
+    "RefineResult",
+    "Refiner",
+    "refine_depth",
+    "refiner_names",
+    "register",
+]
 
 
 def refine_depth(
@@ -56,7 +63,7 @@ def refine_depth(
         masks: (N, H, W) bool stack (object ids are the rows) or an (H, W) integer instance map (ids are
             its non-zero values, ascending). A 2-D bool array is one object with id 0.
         camera: calibration at the depth's resolution (the fits work in ray coordinates).
-        method: a name in ``REFINERS``: "auto", "plane", "quadric" or "thesis".
+        method: a registered refiner (``refiner_names()``): "auto", "plane", "quadric" or "thesis".
         config: a :class:`RefineConfig`; ``options`` override its fields, e.g.
             ``refine_depth(d, m, cam, replace_outliers=True, min_points=100)``.
 
@@ -67,19 +74,13 @@ def refine_depth(
         and keep their holes: nothing is invented.
     """
     t0 = time.perf_counter()
-    if method not in REFINERS:
-        raise ValueError(f"unknown refinement method {method!r}; available: {sorted(REFINERS)}")
-    unknown = sorted(set(options) - _OPTION_NAMES)
-    if unknown:
-        raise TypeError(
-            f"refine_depth: unknown option(s) {unknown}; RefineConfig fields are {sorted(_OPTION_NAMES)}"
-        )
-    cfg = replace(config or RefineConfig(), **options)
+    refiner: Refiner = registry.get("refiner", method).load()
+    cfg = build_options(RefineConfig, options, "refine_depth", base=config or RefineConfig())
     batch = gather(depth, masks, camera, cfg)
     out = np.array(batch.depth, dtype=np.float32, copy=True)
     if not len(batch):
         return RefineResult(out, (), (time.perf_counter() - t0) * 1e3)
-    fit = REFINERS[method](batch, cfg)
+    fit = refiner(batch, cfg)
     flat = out.ravel()  # a view: writes land in ``out``
     filled, replaced = [], []
     for i in range(len(batch)):  # per object: scatter its already computed values

@@ -20,7 +20,7 @@ def _coverage(batch: ObjectBatch) -> np.ndarray:
     return np.minimum(*out)
 
 
-@register("auto")
+@register("auto", help="robust plane or quadric per object, skipping what neither describes")
 def refine_auto(batch: ObjectBatch, cfg: RefineConfig) -> Fit:
     """Fit a robust plane and a robust quadric (both in inverse depth, all objects batched) and keep,
     per object, the quadric only when it explains the valid pixels clearly better (robust residual below

@@ -8,6 +8,7 @@ from typing import Literal
 
 import numpy as np
 
+from stereotrack import registry
 from stereotrack.camera import StereoCamera
 from stereotrack.geometry import mask_indices
 
@@ -246,18 +247,20 @@ class Fit:
 Refiner = Callable[[ObjectBatch, RefineConfig], Fit]
 """A refinement method: fits every object of a batch in one vectorised pass."""
 
-REFINERS: dict[str, Refiner] = {}
-"""Refinement methods by name; ``refine_depth(method=name)`` looks them up here."""
 
-
-def register(name: str) -> Callable[[Refiner], Refiner]:
-    """Decorator that registers a refiner under ``name``."""
+def register(name: str, help: str = "") -> Callable[[Refiner], Refiner]:
+    """Decorator that registers a refiner under ``name`` (kind ``refiner`` of ``stereotrack.registry``)."""
 
     def deco(fn: Refiner) -> Refiner:
-        REFINERS[name] = fn
+        registry.register("refiner", name, fn, help=help, config=RefineConfig)
         return fn
 
     return deco
+
+
+def refiner_names() -> list[str]:
+    """Registered refinement methods (``none`` is not one: it means no refinement)."""
+    return registry.names("refiner")
 
 
 def gather(depth: np.ndarray, masks: np.ndarray, camera: StereoCamera, cfg: RefineConfig) -> ObjectBatch:

@@ -248,12 +248,12 @@ def surface_refiner(kind: str) -> Refiner:
     return refine
 
 
-register("plane")(surface_refiner("plane"))
-register("quadric")(surface_refiner("quadric"))
+register("plane", help="robust plane in inverse depth")(surface_refiner("plane"))
+register("quadric", help="robust quadric in inverse depth (curved objects)")(surface_refiner("quadric"))
 
 
 # ---- the thesis' rule -----------------------------------------------------------------------------
-@register("thesis")
+@register("thesis", help="the thesis RANSAC/WLS rule by hole ratio (comparison)")
 def refine_thesis(batch: ObjectBatch, cfg: RefineConfig) -> Fit:
     """The thesis' co-planar hybrid fit (section 3.2.2), reproduced for comparison.
 

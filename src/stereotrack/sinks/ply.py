@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from stereotrack.geometry import mask_indices, voxel_downsample
+from stereotrack.registry import register
 
 __all__ = ["PlySink", "object_clouds", "write_ply"]
 
@@ -92,6 +93,7 @@ def object_clouds(
     return out
 
 
+@register("sink", "ply", help="PLY point cloud per object and frame")
 class PlySink:
     """Writes one PLY per object per frame: ``<out_dir>/<frame index:06d>_id<object id>.ply``.
 

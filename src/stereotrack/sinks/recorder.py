@@ -28,6 +28,7 @@ import cv2
 import numpy as np
 
 from stereotrack.frame import FrameResult
+from stereotrack.registry import register
 from stereotrack.safe_io import (
     AppendLog,
     OutputError,
@@ -112,6 +113,7 @@ RUN_FILES = ("results.jsonl", "run.json", "masks", "depth", "objects")
 _RUN_JSON_EVERY_S = 2.0
 
 
+@register("sink", "recorder", help="run folder: results.jsonl, masks/, run.json")
 class RunRecorder:
     """Writes a run folder incrementally; ``close`` writes the summary into run.json.
 

@@ -27,6 +27,7 @@ from types import ModuleType
 import numpy as np
 
 from stereotrack.frame import FrameResult
+from stereotrack.registry import register
 from stereotrack.sinks.video import colour_of
 
 
@@ -61,6 +62,7 @@ def has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
+@register("sink", "rerun", help="rerun viewer / .rrd log")
 class RerunSink:
     """Logs every FrameResult to rerun (see the module docstring for the modes).
 

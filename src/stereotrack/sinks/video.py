@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from stereotrack.frame import FrameResult
-from stereotrack.registry import require_extra
+from stereotrack.registry import register, require_extra
 from stereotrack.safe_io import OutputError, describe_os_error, make_dirs, require_parent
 from stereotrack.sinks.overlay import (
     PALETTE,
@@ -39,6 +39,7 @@ _CONTAINER_OPTIONS = {
 }
 
 
+@register("sink", "video", help="annotated MP4 (masks, ids, depth)")
 class VideoSink:
     """Writes ``annotate`` frames to a video that stays playable when the process dies (PyAV).
 

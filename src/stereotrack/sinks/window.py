@@ -7,11 +7,13 @@ from typing import Any
 import cv2
 
 from stereotrack.frame import FrameResult
+from stereotrack.registry import register
 from stereotrack.sinks.video import annotate
 
 KEYS = {"q": "quit", "r": "reset tracker", "t": "toggle refinement", "p": "pause/resume"}
 
 
+@register("sink", "window", help="OpenCV window with keyboard control")
 class WindowSink:
     """Shows each annotated frame; keys: q quit, r reset, t toggle refinement, p pause."""
 

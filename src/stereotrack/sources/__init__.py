@@ -1,6 +1,6 @@
-"""Frame sources: recordings, synthetic scenes, cameras."""
+"""Frame sources: recordings, synthetic scenes, cameras (each registered with ``stereotrack.registry``)."""
 
-from stereotrack.sources.base import SOURCES, Source, open_source, register_source
+from stereotrack.sources.base import CaptureStats, Source, capture_stats, open_source
 from stereotrack.sources.recording import RecordingSource, RecordingWriter
 
-__all__ = ["SOURCES", "RecordingSource", "RecordingWriter", "Source", "open_source", "register_source"]
+__all__ = ["CaptureStats", "RecordingSource", "RecordingWriter", "Source", "capture_stats", "open_source"]

@@ -1,12 +1,31 @@
-"""The Source protocol: anything that yields rectified StereoFrames."""
+"""The Source protocol (anything that yields rectified StereoFrames) and ``open_source``.
+
+Backends register by scheme in their own module (``register("source", "zed", ..., suffixes=(".svo2",))``);
+a bare path with a registered suffix opens with that backend, a folder is a recording.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Protocol, runtime_checkable
 
+from stereotrack import registry
 from stereotrack.camera import StereoCamera
 from stereotrack.frame import StereoFrame
+
+
+@dataclass
+class CaptureStats:
+    """What a source counted while capturing (live sources fill it; recordings report zeros)."""
+
+    captured: int = 0
+    """Frames read from the device or file."""
+    delivered: int = 0
+    """Frames handed to the consumer."""
+    dropped: int = 0
+    """Frames the source discarded because the consumer was slower than the camera."""
 
 
 @runtime_checkable
@@ -14,7 +33,7 @@ class Source(Protocol):
     """A stream of rectified stereo frames.
 
     Live sources (cameras) drop stale frames and set ``is_live``; recorded sources deliver every
-    frame in order and know their length.
+    frame in order and know their length. Capture counts are read with :func:`capture_stats`.
     """
 
     camera: StereoCamera
@@ -25,34 +44,26 @@ class Source(Protocol):
     def close(self) -> None: ...
 
 
-SOURCES: dict[str, Callable[..., Source]] = {}
-"""Source backends by scheme name (``synth``, ``zed``, ...); a bare path is a recording folder."""
+def capture_stats(source: object) -> CaptureStats:
+    """A source's capture counts: ``source.stats`` (live sources, object or dict) or ``source.dropped``."""
+    stats = getattr(source, "stats", None)
+    if isinstance(stats, dict):
+        get = stats.get
+    elif stats is not None:
 
+        def get(key: str, default: object = 0) -> object:
+            return getattr(stats, key, default)
 
-def register_source(name: str) -> Callable[[Callable[..., Source]], Callable[..., Source]]:
-    def deco(factory: Callable[..., Source]) -> Callable[..., Source]:
-        SOURCES[name] = factory
-        return factory
+    else:
 
-    return deco
+        def get(key: str, default: object = 0) -> object:
+            return getattr(source, key, default)
 
+    def num(key: str) -> int:
+        value = get(key, 0)
+        return int(value) if isinstance(value, (int, float)) else 0
 
-# Scheme -> "module:factory"; imported only when used so optional SDKs stay optional.
-_LAZY_SOURCES = {
-    "synth": "stereotrack.sources.synthetic:SyntheticSource.from_spec",
-    "zed": "stereotrack.sources.zed:open_zed",  # zed: (first camera), zed:SERIAL, zed:FILE.svo2
-    "realsense": "stereotrack.sources.realsense:open_realsense",  # realsense:, realsense:SERIAL, realsense:FILE.db3
-    "uvc": "stereotrack.sources.stereo_video:open_stereo_video",  # uvc:0, uvc:/dev/video0, uvc:0,1 (+ calib=)
-    "video": "stereotrack.sources.stereo_video:open_stereo_video",  # video:FILE or video:LEFT,RIGHT (+ calib=)
-}
-# Recorded files by suffix -> scheme (a bare path with one of these suffixes needs no scheme).
-_FILE_SUFFIXES = {
-    ".svo": "zed",
-    ".svo2": "zed",
-    ".bag": "realsense",
-    ".db3": "realsense",
-    **{s: "video" for s in (".mp4", ".avi", ".mkv", ".mov", ".webm", ".m4v")},
-}
+    return CaptureStats(captured=num("captured"), delivered=num("delivered"), dropped=num("dropped"))
 
 
 def open_source(spec: str, **options: object) -> Source:
@@ -63,30 +74,18 @@ def open_source(spec: str, **options: object) -> Source:
     ``uvc:0`` + ``calib=SN123.conf`` (side-by-side UVC device), ``video.mkv`` + ``calib=stereo.yaml``
     (side-by-side video), ``left.mp4,right.mp4`` + ``calib=...`` (two files).
     """
-    import importlib
-    from pathlib import Path
-
+    known = registry.names("source")
     scheme, sep, arg = spec.partition(":")
-    if not (sep and (scheme in SOURCES or scheme in _LAZY_SOURCES)):
-        # "left.mp4,right.mp4" is a pair of files; the suffix of the first one picks the backend.
-        suffix = Path(spec.split(",", 1)[0]).suffix.lower()
-        if suffix in _FILE_SUFFIXES and not Path(spec).is_dir():
-            scheme, sep, arg = _FILE_SUFFIXES[suffix], ":", spec
-    if sep and (scheme in SOURCES or scheme in _LAZY_SOURCES):
-        if scheme not in SOURCES:
-            module, _, attr = _LAZY_SOURCES[scheme].partition(":")
-            obj: object = importlib.import_module(module)
-            for part in attr.split("."):
-                obj = getattr(obj, part)
-            return obj(arg, **options)  # type: ignore[operator]
-        return SOURCES[scheme](arg, **options)
+    if sep and scheme in known:
+        return registry.create("source", scheme, arg, **options)  # type: ignore[no-any-return]
     path = Path(spec)
     if path.is_dir():
-        from stereotrack.sources.recording import RecordingSource
-
-        return RecordingSource(path, **options)  # type: ignore[arg-type]
-    known = sorted(set(SOURCES) | set(_LAZY_SOURCES))
+        return registry.create("source", "recording", path, **options)  # type: ignore[no-any-return]
+    # "left.mp4,right.mp4" is a pair of files; the suffix of the first one picks the backend.
+    entry = registry.by_suffix("source", Path(spec.split(",", 1)[0]).suffix)
+    if entry is not None:
+        return entry.load()(spec, **options)  # type: ignore[no-any-return]
     raise FileNotFoundError(
         f"source {spec!r}: not a recording folder and not a known scheme; use a folder written by "
-        f"`stereotrack synth`/`record`, or one of {[k + ':...' for k in known]}"
+        f"`stereotrack synth`/`record`, or one of {[k + ':...' for k in known if k != 'recording']}"
     )

@@ -24,7 +24,9 @@ import cv2
 import numpy as np
 
 from stereotrack.camera import StereoCamera
+from stereotrack.config import options
 from stereotrack.frame import StereoFrame
+from stereotrack.registry import register
 from stereotrack.sources.live import CorruptFrame, DeviceSource, LiveConfig, LiveSource, NoFrameYet
 
 log = logging.getLogger(__name__)
@@ -366,20 +368,22 @@ class RealSenseSource(DeviceSource):
         self._rs.close()
 
 
-def open_realsense(arg: str = "", **options: object) -> RealSenseSource:
+@register(
+    "source",
+    "realsense",
+    help="RealSense: realsense:, realsense:SERIAL, realsense:FILE.db3 (options: stream=ir, width, ...)",
+    extra="realsense",
+    suffixes=(".bag", ".db3"),
+)
+def open_realsense(arg: str = "", **opts: object) -> RealSenseSource:
     """``open_source`` factory: '' (first camera), a serial number, or a .db3/.bag recording.
 
     Options are RealSenseConfig fields (stream='ir', width=848, height=480, fps=30, ...).
     """
     arg = str(arg).strip()
-    fields = dict(options)
+    fields = dict(opts)
     if arg.lower().endswith(RECORDING_SUFFIXES):
         fields["file"] = arg
     elif arg:
         fields["serial"] = arg
-    unknown = sorted(set(fields) - set(RealSenseConfig.__dataclass_fields__))
-    if unknown:
-        raise TypeError(
-            f"realsense source: unknown option(s) {unknown}; known: {sorted(RealSenseConfig.__dataclass_fields__)}"
-        )
-    return RealSenseSource(RealSenseConfig(**fields))  # type: ignore[arg-type]
+    return RealSenseSource(options(RealSenseConfig, fields, "realsense source"))

@@ -27,6 +27,7 @@ import yaml
 
 from stereotrack.camera import StereoCamera
 from stereotrack.frame import GroundTruth, StereoFrame
+from stereotrack.registry import register
 from stereotrack.safe_io import (
     AppendLog,
     atomic_imwrite,
@@ -484,3 +485,15 @@ class RecordingSource:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+@register(
+    "source",
+    "recording",
+    help="a recording folder (left/, right/, camera.yaml): recording:FOLDER or the folder",
+)
+def open_recording(root: str | Path, **options: object) -> RecordingSource:
+    """``open_source`` factory for recording folders (they take no options)."""
+    if options:
+        raise ValueError(f"recording folder {root}: takes no source options, got {sorted(options)}")
+    return RecordingSource(root)

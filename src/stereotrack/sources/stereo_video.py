@@ -22,7 +22,9 @@ import numpy as np
 import yaml
 
 from stereotrack.camera import StereoCamera
+from stereotrack.config import options as build_options
 from stereotrack.frame import StereoFrame
+from stereotrack.registry import register
 from stereotrack.sources.calibration import Rectifier, load_calibration
 from stereotrack.sources.live import CorruptFrame, LiveConfig, LiveSource, LiveStats
 
@@ -321,6 +323,13 @@ class StereoVideoSource:
         self.close()
 
 
+@register(
+    "source",
+    "video",
+    help="side-by-side video: video:FILE or video:LEFT,RIGHT (+ calib=)",
+    suffixes=(".mp4", ".avi", ".mkv", ".mov", ".webm", ".m4v"),
+)
+@register("source", "uvc", help="side-by-side UVC camera: uvc:0, uvc:/dev/video0, uvc:0,1 (+ calib=)")
 def open_stereo_video(arg: str, **options: object) -> StereoVideoSource:
     """``open_source`` factory: 'FILE', 'DEVICE', or 'LEFT,RIGHT'; options calib=, calib_right=, config=.
 
@@ -332,15 +341,8 @@ def open_stereo_video(arg: str, **options: object) -> StereoVideoSource:
     if isinstance(calib, str) and "," in calib and calib_right is None:
         calib, calib_right = calib.split(",", 1)
     config = options.pop("config", None)
-    if options:
-        fields = {k: v for k, v in options.items() if k in StereoVideoConfig.__dataclass_fields__}
-        unknown = sorted(set(options) - set(fields))
-        if unknown:
-            raise TypeError(
-                f"stereo video source: unknown option(s) {unknown}; known: calib, calib_right, "
-                f"config, {sorted(StereoVideoConfig.__dataclass_fields__)}"
-            )
-        config = StereoVideoConfig(**{**(config or StereoVideoConfig()).__dict__, **fields})  # type: ignore[union-attr]
+    if options:  # the rest are StereoVideoConfig fields (plus calib, calib_right above)
+        config = build_options(StereoVideoConfig, options, "stereo video source", config)  # type: ignore[arg-type]
     return StereoVideoSource(
         left or "0",
         calib=calib,  # type: ignore[arg-type]

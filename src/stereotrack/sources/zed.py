@@ -18,7 +18,9 @@ from types import ModuleType
 import numpy as np
 
 from stereotrack.camera import StereoCamera
+from stereotrack.config import options
 from stereotrack.frame import StereoFrame
+from stereotrack.registry import register
 from stereotrack.sources.live import CorruptFrame, DeviceSource, LiveConfig, LiveSource, NoFrameYet
 
 log = logging.getLogger(__name__)
@@ -315,25 +317,27 @@ class ZedSource(DeviceSource):
         self._cam.close()
 
 
-def open_zed(arg: str = "", **options: object) -> ZedSource:
+@register(
+    "source",
+    "zed",
+    help="ZED SDK: zed: (first camera), zed:SERIAL, zed:FILE.svo2",
+    extra="zed",
+    suffixes=(".svo", ".svo2"),
+)
+def open_zed(arg: str = "", **opts: object) -> ZedSource:
     """``open_source`` factory: '' (first camera), a serial number, or an .svo/.svo2 path.
 
     Options are ZedConfig fields (resolution='1080p', fps=30, depth_mode='ULTRA', ...).
     """
     arg = str(arg).strip()
-    fields = dict(options)
+    fields = dict(opts)
     if arg.lower().endswith((".svo", ".svo2")):
         fields["svo"] = arg
     elif arg:
         if not arg.isdigit():
             raise ValueError(f"zed:{arg}: expected a serial number (digits) or an .svo/.svo2 file")
         fields["serial"] = int(arg)
-    unknown = sorted(set(fields) - set(ZedConfig.__dataclass_fields__))
-    if unknown:
-        raise TypeError(
-            f"zed source: unknown option(s) {unknown}; known: {sorted(ZedConfig.__dataclass_fields__)}"
-        )
-    return ZedSource(ZedConfig(**fields))  # type: ignore[arg-type]
+    return ZedSource(options(ZedConfig, fields, "zed source"))
 
 
 @dataclass(frozen=True, eq=False)

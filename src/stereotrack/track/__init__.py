@@ -1,6 +1,7 @@
 """Trackers: object identities and masks over a stream.
 
 ``Sam2Tracker`` and ``MemoryConfig`` are imported lazily (they need torch); importing this package does not.
+Backends register with ``stereotrack.registry`` (kind ``tracker``, see ``track/backends.py``).
 """
 
 from __future__ import annotations
@@ -8,7 +9,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from stereotrack.track.base import TRACKERS, ObjectMask, Tracker, TrackOutput, register_tracker
+from stereotrack.track.base import ObjectMask, Tracker, TrackOutput
 
 if TYPE_CHECKING:
     from stereotrack.track.classical import ClassicalTracker, ClassicalTrackerConfig
@@ -22,7 +23,6 @@ _LAZY = {
 }
 
 __all__ = [
-    "TRACKERS",
     "ClassicalTracker",
     "ClassicalTrackerConfig",
     "MemoryConfig",
@@ -30,7 +30,6 @@ __all__ = [
     "Sam2Tracker",
     "TrackOutput",
     "Tracker",
-    "register_tracker",
 ]
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -63,6 +63,9 @@ class Tracker(Protocol):
 
     A tracker that wants the frame's metric depth in ``step`` sets a class attribute
     ``uses_depth = True``; the pipeline then runs depth before tracking instead of beside it.
+    Prompts are checked with :class:`stereotrack.prompt.Prompt` (one rule for every tracker).
+    Backends register with ``stereotrack.registry`` (kind ``tracker``); the factory is called as
+    ``factory(camera, config=<its config>, device=...)``.
     """
 
     def add_object(
@@ -87,15 +90,3 @@ class Tracker(Protocol):
 
     @property
     def object_ids(self) -> list[int]: ...
-
-
-TRACKERS: dict[str, Callable[..., Tracker]] = {}
-"""Tracker backends by name (``sam2``, ``classical``); modules register themselves on import."""
-
-
-def register_tracker(name: str) -> Callable[[Callable[..., Tracker]], Callable[..., Tracker]]:
-    def deco(factory: Callable[..., Tracker]) -> Callable[..., Tracker]:
-        TRACKERS[name] = factory
-        return factory
-
-    return deco

@@ -3,20 +3,26 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal, get_args
 
-PRECISIONS = ("fp32", "bf16", "fp16")
+Precision = Literal["fp32", "bf16", "fp16"]
+PRECISIONS: tuple[str, ...] = get_args(Precision)
+DEFAULT_MODEL = "facebook/sam2.1-hiera-tiny"
+"""The SAM2 checkpoint every default names (CLI, bench, demo, pipeline)."""
 
 
 @dataclass(frozen=True)
 class Sam2Settings:
-    """Speed and memory settings of the SAM2 tracker (``--tracker sam2``)."""
+    """Checkpoint, speed and memory settings of the SAM2 tracker (``--tracker sam2``)."""
+
+    model: str = DEFAULT_MODEL
+    """SAM2 checkpoint: hub id or local folder in transformers format (safetensors)."""
 
     image_size: int | None = None
     """Model input size in pixels, a multiple of 32; None = the checkpoint's own (1024). 512 costs ~4-8x
     less, with coarser masks."""
 
-    precision: str = "fp32"
+    precision: Precision = "fp32"
     """``fp32``, or ``bf16`` / ``fp16`` mixed precision (autocast): for CUDA, and bf16 for CPUs with AMX."""
 
     compile: bool = False

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from typing import Any
 
 from stereotrack.camera import StereoCamera
@@ -76,14 +76,12 @@ class SynthConfig:
     @classmethod
     def from_options(cls, scenario: str, **options: Any) -> SynthConfig:
         """Build from keyword options, naming unknown ones (CLI flags, ``synth:NAME`` specs)."""
-        known = {f.name for f in fields(cls)} - {"scenario"}
-        unknown = sorted(set(options) - known)
-        if unknown:
-            raise TypeError(f"unknown synthetic-scene option(s) {unknown}; known: {sorted(known)}")
+        from stereotrack.config import options as build
+
         if "resolution" in options and isinstance(options["resolution"], str):
             w, _, h = options["resolution"].lower().partition("x")
             options["resolution"] = (int(w), int(h))
-        return cls(scenario=scenario, **options)
+        return build(cls, {**options, "scenario": scenario}, "synthetic scene option")
 
     @property
     def camera(self) -> StereoCamera:

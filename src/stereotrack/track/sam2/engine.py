@@ -17,7 +17,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from stereotrack.track.base import TrackOutput, register_tracker
+from stereotrack.prompt import Prompt as UserPrompt
+from stereotrack.track.base import TrackOutput
 from stereotrack.track.sam2.loading import load_model
 from stereotrack.track.sam2.memory import MemoryConfig, MemoryEntry, ObjectMemory, ResolvedMemoryRule
 from stereotrack.track.sam2.preprocess import (
@@ -48,6 +49,7 @@ class _Object:
     obj_id: int
     memory: ObjectMemory
     pending: Prompt | None = None
+    unchecked: UserPrompt | None = None  # prompted before the frame size was known: validated on step
 
 
 @dataclass(frozen=True)
@@ -299,14 +301,15 @@ class Sam2Tracker:
     ) -> None:
         """Add an object, or correct (re-anchor) an existing one, from the next ``step`` on."""
         obj_id = int(obj_id)
-        prompt = self._make_prompt(obj_id, box, points, labels, mask)
+        checked = UserPrompt.make(obj_id, box=box, points=points, labels=labels, mask=mask)  # the one rule
         if self._hw is not None:
-            self._check_prompt(obj_id, prompt, *self._hw)
+            checked = checked.validate(self._hw[1], self._hw[0])
         obj = self._objects.get(obj_id)
         if obj is None:
             obj = _Object(obj_id, ObjectMemory(self.rule))
             self._objects[obj_id] = obj
-        obj.pending = prompt
+        obj.pending = self._encode(checked)
+        obj.unchecked = checked if self._hw is None else None
 
     def remove_object(self, obj_id: int) -> None:
         self._get(int(obj_id))
@@ -331,8 +334,9 @@ class Sam2Tracker:
             )
         self._hw = (height, width)
         for obj in self._objects.values():
-            if obj.pending is not None:
-                self._check_prompt(obj.obj_id, obj.pending, height, width)
+            if obj.unchecked is not None:  # prompted before the frame size was known
+                obj.pending = self._encode(obj.unchecked.validate(width, height))
+                obj.unchecked = None
         t = self._frame_idx
         self._frame_idx += 1
         # objects that have never been prompted cannot exist (add_object always sets a prompt)
@@ -357,68 +361,19 @@ class Sam2Tracker:
             raise KeyError(f"unknown object id {obj_id}; tracked ids: {self.object_ids}") from None
 
     @staticmethod
-    def _make_prompt(
-        obj_id: int,
-        box: np.ndarray | None,
-        points: np.ndarray | None,
-        labels: np.ndarray | None,
-        mask: np.ndarray | None,
-    ) -> Prompt:
-        if mask is not None:
-            if box is not None or points is not None:
-                raise ValueError(f"object {obj_id}: give a mask alone, not with a box or points")
-            m = np.asarray(mask)
-            if m.ndim != 2:
-                raise ValueError(f"object {obj_id}: mask must be (H, W), got shape {m.shape}")
-            return Prompt(None, None, m.astype(bool))
+    def _encode(prompt: UserPrompt) -> Prompt:
+        """SAM2's prompt encoding: a box is two corner points labelled 2 and 3, before the clicks."""
+        if prompt.mask is not None:
+            return Prompt(None, None, prompt.mask)
         pts: list[np.ndarray] = []
         lbs: list[np.ndarray] = []
-        if box is not None:
-            b = np.asarray(box, dtype=np.float64).reshape(-1)
-            if b.shape != (4,) or not np.all(np.isfinite(b)):
-                raise ValueError(
-                    f"object {obj_id}: box must be 4 finite numbers [x0, y0, x1, y1], got {box!r}"
-                )
-            if b[2] <= b[0] or b[3] <= b[1]:
-                raise ValueError(f"object {obj_id}: box {b.tolist()} has x1 <= x0 or y1 <= y0")
-            pts.append(b.reshape(2, 2))
-            lbs.append(np.array([2, 3], dtype=np.int32))  # SAM2 encodes a box as two labelled corners
-        if points is not None:
-            p = np.asarray(points, dtype=np.float64)
-            if p.ndim == 1 and p.shape == (2,):
-                p = p[None]
-            if p.ndim != 2 or p.shape[1] != 2 or len(p) == 0 or not np.all(np.isfinite(p)):
-                raise ValueError(f"object {obj_id}: points must be (K, 2) finite (x, y), got shape {p.shape}")
-            lab = np.ones(len(p), dtype=np.int32) if labels is None else np.asarray(labels).reshape(-1)
-            if lab.shape != (len(p),) or not np.all(np.isin(lab, (0, 1))):
-                raise ValueError(
-                    f"object {obj_id}: labels must be (K,) of 0/1 matching {len(p)} points, got {labels!r}"
-                )
-            pts.append(p)
-            lbs.append(lab.astype(np.int32))
-        elif labels is not None:
-            raise ValueError(f"object {obj_id}: labels given without points")
-        if not pts:
-            raise ValueError(f"object {obj_id}: give box=, points= (with labels=) or mask=")
+        if prompt.box is not None:
+            pts.append(prompt.box_array.reshape(2, 2))  # type: ignore[union-attr]  # box is set
+            lbs.append(np.array([2, 3], dtype=np.int32))
+        if prompt.points:
+            pts.append(prompt.points_array)
+            lbs.append(prompt.labels_array.astype(np.int32))
         return Prompt(np.concatenate(pts), np.concatenate(lbs), None)
-
-    @staticmethod
-    def _check_prompt(obj_id: int, prompt: Prompt, height: int, width: int) -> None:
-        if prompt.mask is not None:
-            if prompt.mask.shape != (height, width):
-                raise ValueError(
-                    f"object {obj_id}: mask shape {prompt.mask.shape} does not match the {width}x{height} frame"
-                )
-            if not prompt.mask.any():
-                raise ValueError(f"object {obj_id}: mask prompt is empty")
-            return
-        assert prompt.points is not None
-        p = prompt.points
-        outside = (p[:, 0] < 0) | (p[:, 0] > width) | (p[:, 1] < 0) | (p[:, 1] > height)
-        if outside.any():
-            raise ValueError(
-                f"object {obj_id}: prompt coordinates {p[outside].tolist()} lie outside the {width}x{height} image"
-            )
 
     def _vision_features(self, rgb: np.ndarray) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
         pixels = preprocess_frame(rgb, self.image_size, self.device, self.dtype)
@@ -698,10 +653,3 @@ class Sam2Tracker:
                     prompted=o.pending is not None,
                 )
             )
-
-
-@register_tracker("sam2")
-def _make_sam2_tracker(
-    model: str | os.PathLike[str] = "facebook/sam2.1-hiera-tiny", **kwargs: Any
-) -> Sam2Tracker:  # the registry's factory: ``TRACKERS["sam2"](model="...", device="cuda")``
-    return Sam2Tracker.from_pretrained(model, **kwargs)

@@ -1,0 +1,38 @@
+"""`stereotrack demo` end to end on one small scene: the scene prompter through Pipeline(prompter=...)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from stereotrack.demo import ScenePrompter, run_demo
+from stereotrack.prompt import Prompter
+
+
+def test_scene_prompter_is_a_prompter_and_prompts_each_object_once() -> None:
+    from stereotrack.sources.synthetic import SynthConfig, SyntheticSource
+
+    prompter = ScenePrompter()
+    assert isinstance(prompter, Prompter)
+    with SyntheticSource(SynthConfig("fruit-1", frames=2, resolution=(256, 144))) as src:
+        f0, f1 = src[0], src[1]
+    first = prompter.prompts(f0, None)
+    again = prompter.prompts(f1, None)
+    masks = f0.gt.masks
+    for p in first:  # each box is its object's GT bounding box
+        ys, xs = np.nonzero(masks == p.obj_id)
+        assert p.box == (xs.min(), ys.min(), xs.max() + 1, ys.max() + 1) and p.label
+    assert first and not {p.obj_id for p in again} & {p.obj_id for p in first}
+
+
+def test_demo_runs_a_scene_and_writes_its_table(tmp_path: Path, monkeypatch) -> None:
+    import stereotrack.demo as demo
+
+    monkeypatch.setattr(demo, "models_available", lambda: False)  # the classical path, never a download
+    assert run_demo(["apple"], tmp_path, frames=3, resolution=(256, 144), as_json=True) == 0
+    (row,) = json.loads((tmp_path / "summary.json").read_text())
+    assert row["scenario"] == "apple" and row["tracker"] == "classical" and row["frames"] == 3
+    assert row["iou"] > 0.5  # the apple is found from its scene prompt
+    assert len((tmp_path / "apple" / "results.jsonl").read_text().splitlines()) == 3
