@@ -8,8 +8,9 @@ import os
 import numpy as np
 import pytest
 
+from stereotrack import registry
 from stereotrack.eval import iou
-from stereotrack.track.base import TRACKERS, Tracker, TrackOutput
+from stereotrack.track.base import Tracker, TrackOutput
 from stereotrack.track.classical import ClassicalTracker, ClassicalTrackerConfig
 
 
@@ -53,7 +54,7 @@ def _box(m: np.ndarray, pad: int = 3) -> np.ndarray:
 
 
 def test_registered_and_satisfies_protocol() -> None:
-    assert TRACKERS["classical"] is ClassicalTracker
+    assert isinstance(registry.create("tracker", "classical", None), ClassicalTracker)
     assert isinstance(ClassicalTracker(), Tracker)
 
 
@@ -143,14 +144,27 @@ def test_prompt_errors_name_the_problem() -> None:
         ValueError, match=r"box \[400\.0, 10\.0, 500\.0, 60\.0\] lies outside the 320x240 image"
     ):
         tr.step(np.zeros((240, 320, 3), np.uint8))
-    with pytest.raises(ValueError, match="exactly one of"):
+    with pytest.raises(ValueError, match="mask alone"):
         tr.add_object(2, box=np.array([0, 0, 5, 5]), mask=np.ones((4, 4), bool))
-    with pytest.raises(ValueError, match="x1 > x0"):
+    with pytest.raises(ValueError, match="x0 < x1"):
         tr.add_object(2, box=np.array([10, 10, 5, 20]))
     with pytest.raises(ValueError, match="foreground"):
         tr.add_object(2, points=np.array([[3, 3]]), labels=np.array([0]))
     with pytest.raises(KeyError, match="unknown id"):
         tr.remove_object(99)
+
+
+def test_box_with_clicks_is_one_prompt() -> None:
+    """The shared Prompt rule: a box and points together (SAM2 accepts them too)."""
+    images, masks = _disc_scene(frames=1)
+    gt = masks[0] == 1
+    ys, xs = np.nonzero(gt)
+    inside = [float(xs.mean()), float(ys.mean())]
+    tr = ClassicalTracker()
+    tr.add_object(1, box=_box(masks[0]), points=np.array([inside]), labels=np.array([1]))
+    (obj,) = tr.step(images[0])
+    inter = np.count_nonzero(obj.mask & gt)
+    assert obj.mask[int(inside[1]), int(inside[0])] and inter / np.count_nonzero(obj.mask | gt) > 0.8
 
 
 def test_remove_and_reset() -> None:

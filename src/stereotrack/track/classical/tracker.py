@@ -25,7 +25,8 @@ import cv2
 import numpy as np
 
 from stereotrack.camera import StereoCamera
-from stereotrack.track.base import TrackOutput, register_tracker
+from stereotrack.prompt import Prompt
+from stereotrack.track.base import TrackOutput
 from stereotrack.track.classical.appearance import (
     back_project,
     bin_index,
@@ -58,14 +59,6 @@ _FLOW_PRESETS = {
 }
 _MIN_AREA_PX = 20  # below this (working resolution) a mask carries no usable appearance
 _MIN_DEPTH_POINTS = 20  # valid depth pixels needed for a 3-D position
-
-
-@dataclass
-class _Prompt:
-    box: np.ndarray | None = None
-    points: np.ndarray | None = None
-    labels: np.ndarray | None = None
-    mask: np.ndarray | None = None
 
 
 @dataclass
@@ -131,7 +124,6 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
     return np.count_nonzero(a & b) / u if u else float("nan")
 
 
-@register_tracker("classical")
 class ClassicalTracker:
     """Colour + stereo-depth tracker for the CPU: DIS flow warp, GrabCut, histogram re-identification.
 
@@ -150,7 +142,7 @@ class ClassicalTracker:
         self._dis = cv2.DISOpticalFlow_create(_FLOW_PRESETS[self.config.flow_preset])
         self._rng = np.random.default_rng(0)
         self._tracks: dict[int, _Track] = {}
-        self._pending: dict[int, _Prompt] = {}
+        self._pending: dict[int, Prompt] = {}
         self._prev_gray: np.ndarray | None = None
         self._work_size: tuple[int, int] | None = None
         self.last_plane: Plane | None = None
@@ -168,48 +160,15 @@ class ClassicalTracker:
     ) -> None:
         """Prompt a new object or correct an existing one; applied on the next ``step``.
 
-        Exactly one of ``box`` ([x0, y0, x1, y1] px), ``points`` (K, 2) (x, y) with ``labels`` (K,)
-        (1 foreground, 0 background; all foreground when omitted) or ``mask`` (H, W) bool.
+        ``box`` ([x0, y0, x1, y1] px) and/or ``points`` (K, 2) (x, y) with ``labels`` (K,) (1 foreground,
+        0 background; all foreground when omitted), or ``mask`` (H, W) bool: checked by
+        :class:`stereotrack.prompt.Prompt` (the one rule of every tracker). With a box and points the
+        box is segmented and the clicks correct it.
         """
-        given = [name for name, v in (("box", box), ("points", points), ("mask", mask)) if v is not None]
-        if len(given) != 1:
-            raise ValueError(
-                f"add_object({obj_id}): give exactly one of box=, points= (with labels=) or mask=; got {given or 'none'}"
-            )
-        if labels is not None and points is None:
-            raise ValueError(f"add_object({obj_id}): labels= needs points=")
-        prompt = _Prompt()
-        if box is not None:
-            b = np.asarray(box, dtype=np.float64).reshape(-1)
-            if b.size != 4 or not np.isfinite(b).all() or b[2] <= b[0] or b[3] <= b[1]:
-                raise ValueError(
-                    f"add_object({obj_id}): box must be finite [x0, y0, x1, y1] with x1 > x0, y1 > y0; got {np.asarray(box).tolist()}"
-                )
-            prompt.box = b
-        elif points is not None:
-            p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-            lab = (
-                np.ones(len(p), np.int64)
-                if labels is None
-                else np.asarray(labels).reshape(-1).astype(np.int64)
-            )
-            if len(p) == 0 or len(lab) != len(p) or not np.isin(lab, (0, 1)).all():
-                raise ValueError(
-                    f"add_object({obj_id}): need K >= 1 points (K, 2) and K labels in {{0, 1}}; got {len(p)} points, labels {lab.tolist()}"
-                )
-            if not (lab == 1).any():
-                raise ValueError(f"add_object({obj_id}): at least one point must be foreground (label 1)")
-            prompt.points, prompt.labels = p, lab
-        else:
-            m = np.asarray(mask)
-            if m.ndim != 2:
-                raise ValueError(f"add_object({obj_id}): mask must be 2-D (H, W), got shape {m.shape}")
-            if not m.any():
-                raise ValueError(f"add_object({obj_id}): mask is empty")
-            prompt.mask = m.astype(bool)
+        checked = Prompt.make(obj_id, box=box, points=points, labels=labels, mask=mask)
         if self.camera is not None:  # frame size known now: fail at the call, not a frame later
-            self._check_prompt(obj_id, prompt, self.camera.width, self.camera.height)
-        self._pending[int(obj_id)] = prompt
+            checked = checked.validate(self.camera.width, self.camera.height)
+        self._pending[int(obj_id)] = checked
 
     def remove_object(self, obj_id: int) -> None:
         if obj_id not in self._tracks and obj_id not in self._pending:
@@ -229,26 +188,6 @@ class ClassicalTracker:
     def object_ids(self) -> list[int]:
         return sorted(set(self._tracks) | set(self._pending))
 
-    @staticmethod
-    def _check_prompt(obj_id: int, p: _Prompt, width: int, height: int) -> None:
-        if p.box is not None:
-            x0, y0, x1, y1 = p.box
-            if x1 <= 0 or y1 <= 0 or x0 >= width or y0 >= height:
-                raise ValueError(
-                    f"object {obj_id}: box {p.box.tolist()} lies outside the {width}x{height} image"
-                )
-        if p.points is not None:
-            out = (p.points[:, 0] < 0) | (p.points[:, 1] < 0) | (p.points[:, 0] > width - 1)
-            out |= p.points[:, 1] > height - 1
-            if out.any():
-                raise ValueError(
-                    f"object {obj_id}: point(s) {p.points[out].tolist()} outside the {width}x{height} image"
-                )
-        if p.mask is not None and p.mask.shape != (height, width):
-            raise ValueError(
-                f"object {obj_id}: mask is {p.mask.shape[1]}x{p.mask.shape[0]}, the image is {width}x{height}"
-            )
-
     # ---- frame ------------------------------------------------------------------------------------
     def step(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> TrackOutput:
         """Track every object into this (H, W, 3) uint8 RGB frame (depth in m, NaN unknown, optional)."""
@@ -258,8 +197,7 @@ class ClassicalTracker:
         H, W = rgb.shape[:2]
         if depth is not None and np.asarray(depth).shape != (H, W):
             raise ValueError(f"step: depth is {np.asarray(depth).shape}, the image is {(H, W)}")
-        for obj_id, p in self._pending.items():
-            self._check_prompt(obj_id, p, W, H)
+        self._pending = {i: p.validate(W, H) for i, p in self._pending.items()}
         cfg = self.config
         for t in self._tracks.values():
             t.frames_lost += int(t.lost)
@@ -469,7 +407,7 @@ class ClassicalTracker:
 
     # ---- prompts -> masks -----------------------------------------------------------------------
     def _segment_prompt(
-        self, p: _Prompt, frame: _Frame, s: float, W: int, H: int
+        self, p: Prompt, frame: _Frame, s: float, W: int, H: int
     ) -> tuple[np.ndarray, tuple[int, int, int, int] | None]:
         """Working-resolution mask of a prompt, and the box (working px) when it was a box."""
         cfg = self.config
@@ -480,7 +418,7 @@ class ClassicalTracker:
             return cv2.resize(p.mask.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0, None
         if p.box is not None:
             # Box corners to working pixels (pixel-centre convention), clipped to the image.
-            x0, y0, x1, y1 = ((p.box + 0.5) * s - 0.5).tolist()
+            x0, y0, x1, y1 = ((p.box_array + 0.5) * s - 0.5).tolist()
             b = (
                 int(np.clip(np.floor(x0), 0, w - 1)),
                 int(np.clip(np.floor(y0), 0, h - 1)),
@@ -492,20 +430,34 @@ class ClassicalTracker:
             if not m.any():  # GrabCut found nothing: the box itself is the honest fallback
                 m = np.zeros((h, w), bool)
                 m[b[1] : b[3], b[0] : b[2]] = True
+            if p.points:  # box + clicks: foreground clicks are sure object, background clicks sure not
+                pts = np.clip(np.round((p.points_array + 0.5) * s - 0.5), 0, [w - 1, h - 1]).astype(int)
+                fg, bg = np.zeros((h, w), np.uint8), np.zeros((h, w), np.uint8)
+                for (x, y), lab in zip(pts, p.labels, strict=True):
+                    cv2.circle(fg if lab == 1 else bg, (int(x), int(y)), 3, 1, -1)
+                m = refine_mask(
+                    frame.image,
+                    (m | (fg > 0)) & ~(bg > 0),
+                    core_px=0,
+                    band_px=self._band_px(m),
+                    iterations=cfg.init_iterations,
+                    sure_bg=bg > 0,
+                    sure_fg=fg > 0,
+                )
             return m, b
-        assert p.points is not None and p.labels is not None
-        pts = (p.points + 0.5) * s - 0.5
+        pts = (p.points_array + 0.5) * s - 0.5
+        labels = p.labels_array
         pts = np.clip(np.round(pts), 0, [w - 1, h - 1])
         z = None if frame.points is None else frame.points[..., 2]
-        region = grow_from_points(frame.image, pts, p.labels, z, colour_tol=20.0, depth_tol_m=0.05)
+        region = grow_from_points(frame.image, pts, labels, z, colour_tol=20.0, depth_tol_m=0.05)
         seeds = np.zeros((h, w), np.uint8)
-        for x, y in pts[p.labels == 1].astype(int):
+        for x, y in pts[labels == 1].astype(int):
             cv2.circle(seeds, (int(x), int(y)), 3, 1, -1)
         region |= seeds > 0
         if np.count_nonzero(region) < 4 * _MIN_AREA_PX:
             region = dilate(region, 10)
         bg = np.zeros((h, w), np.uint8)
-        for x, y in pts[p.labels == 0].astype(int):
+        for x, y in pts[labels == 0].astype(int):
             cv2.circle(bg, (int(x), int(y)), 3, 1, -1)
         # The grown region usually under-covers a textured object: let GrabCut grow it in rounds
         # (each round's band scales with the mask) until the mask stops growing.
