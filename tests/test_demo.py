@@ -6,17 +6,19 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from stereotrack.demo import ScenePrompter, run_demo
 from stereotrack.prompt import Prompter
 
 
+@pytest.mark.slow
 def test_scene_prompter_is_a_prompter_and_prompts_each_object_once() -> None:
     from stereotrack.sources.synthetic import SynthConfig, SyntheticSource
 
     prompter = ScenePrompter()
     assert isinstance(prompter, Prompter)
-    with SyntheticSource(SynthConfig("fruit-1", frames=2, resolution=(256, 144))) as src:
+    with SyntheticSource(SynthConfig("fruit-1", frames=2, resolution=(640, 360))) as src:
         f0, f1 = src[0], src[1]
     first = prompter.prompts(f0, None)
     again = prompter.prompts(f1, None)
@@ -27,6 +29,7 @@ def test_scene_prompter_is_a_prompter_and_prompts_each_object_once() -> None:
     assert first and not {p.obj_id for p in again} & {p.obj_id for p in first}
 
 
+@pytest.mark.slow
 def test_demo_runs_a_scene_and_writes_its_table(tmp_path: Path, monkeypatch) -> None:
     import stereotrack.demo as demo
 
