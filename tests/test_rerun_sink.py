@@ -59,7 +59,7 @@ def _frames_in(path) -> int:
 
 def _run_into(sink: RerunSink, n: int = 3) -> None:
     frames = [textured_frame(i) for i in range(n)]
-    config = PipelineConfig(prompts=(PromptSpec(1, box=(50, 40, 80, 70), label="box"),))
+    config = PipelineConfig(prompts=(Prompt(1, box=(50, 40, 80, 70), label="box"),))
     with Pipeline(
         config,
         source=ListSource(frames),
