@@ -194,7 +194,9 @@ def prompt_specs(prompts: Any, objects: int | None, first_frame: Any) -> tuple[A
         if isinstance(p, dict):
             p = dict(p)
             p.setdefault("obj_id", k + 1)
-            for key in ("box", "points", "point_labels"):
+            if "point_labels" in p:  # the older name of Prompt.labels
+                p["labels"] = p.pop("point_labels")
+            for key in ("box", "points", "labels"):
                 if p.get(key) is not None:
                     p[key] = tuple(tuple(v) if isinstance(v, list) else v for v in p[key])
             out.append(PromptSpec(**p))
