@@ -18,8 +18,8 @@ from stereotrack.detect.base import (
     format_text_prompt,
     nms_per_phrase,
     parse_text_prompt,
-    register_detector,
 )
+from stereotrack.registry import register
 
 if TYPE_CHECKING:
     from stereotrack.frame import StereoFrame
@@ -57,7 +57,13 @@ class GroundingDinoDetectorConfig:
     """Also load pickle-based weights (pytorch_model.bin) when no safetensors exist; pickle runs code."""
 
 
-@register_detector("grounding-dino")
+@register(
+    "detector",
+    "grounding-dino",
+    help="GroundingDINO open-vocabulary boxes (transformers)",
+    extra="models",
+    config=GroundingDinoDetectorConfig,
+)
 class GroundingDinoDetector(TransformersDetector):
     """Open-vocabulary boxes with GroundingDINO.
 
