@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -202,12 +203,7 @@ def build_sinks(args: argparse.Namespace, config_dict: dict[str, Any], pipeline:
     from stereotrack import registry
 
     sinks: list[Any] = []
-    if args.video:
-        sinks.append(registry.create("sink", "video", args.video))
-    if args.viewer == "rerun" or args.rrd:
-        sinks.append(registry.create("sink", "rerun", save=args.rrd))
-    if args.viewer == "window":
-        sinks.append(registry.create("sink", "window", pipeline))
+    # The recorder first: it creates OUT, where a viewer without a display falls back to viewer.rrd.
     if args.out:
         sinks.append(
             registry.create(
@@ -220,6 +216,34 @@ def build_sinks(args: argparse.Namespace, config_dict: dict[str, Any], pipeline:
                 overwrite=args.overwrite,
             )
         )
+    if args.video:
+        sinks.append(registry.create("sink", "video", args.video))
+    if args.viewer.startswith("rerun"):
+        from stereotrack.sinks.rerun_sink import parse_viewer
+
+        mode, path = parse_viewer(args.viewer)
+        if mode == "save" or args.rrd:
+            sinks.append(registry.create("sink", "rerun", mode="save", save=path or args.rrd))
+        else:
+            fallback = (
+                Path(args.out) / "viewer.rrd"
+                if args.out
+                else Path(f"stereotrack-{time.strftime('%Y%m%d-%H%M%S')}.rrd")
+            )
+            sinks.append(
+                registry.create(
+                    "sink",
+                    "rerun",
+                    mode=mode,
+                    host=args.viewer_host,
+                    port=args.viewer_port or 9876,
+                    fallback=fallback,
+                )
+            )
+    elif args.rrd:
+        sinks.append(registry.create("sink", "rerun", mode="save", save=args.rrd))
+    if args.viewer == "window":
+        sinks.append(registry.create("sink", "window", pipeline))
     return sinks
 
 
@@ -285,6 +309,44 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 
 # ---- parser --------------------------------------------------------------------------------------
+VIEWERS = ("none", "window", "rerun", "rerun+serve", "rerun:FILE.rrd")
+
+
+def _viewer(text: str) -> str:
+    if text in VIEWERS[:-1] or (text.startswith("rerun:") and len(text) > len("rerun:")):
+        return text
+    raise argparse.ArgumentTypeError(f"--viewer {text!r}: choose one of {', '.join(VIEWERS)}")
+
+
+def _one_line_warnings(prefix: str) -> None:
+    """Warnings as one line each ("stereotrack run: warning: ..."), not file:line plus source code."""
+    import warnings
+
+    def show(message: Warning | str, category: type[Warning], *_: object, **__: object) -> None:
+        print(f"{prefix}: warning: {message}", file=sys.stderr)
+
+    warnings.showwarning = show  # type: ignore[assignment]  # same call shape, fewer lines
+
+
+MAX_FRAMES_ENV = "STEREOTRACK_MAX_FRAMES"
+"""Caps every --frames (synth, run, demo, record, bench) for smoke tests, e.g. the README example test."""
+
+
+def _cap_frames(args: argparse.Namespace) -> None:
+    import os
+
+    text = os.environ.get(MAX_FRAMES_ENV, "").strip()
+    if not text or args.command not in ("synth", "run", "demo", "record", "bench"):
+        return
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"${MAX_FRAMES_ENV}={text!r}: expected a positive integer")
+    cap = int(text)
+    if hasattr(args, "frames"):
+        args.frames = cap if args.frames is None else min(args.frames, cap)
+    if getattr(args, "warmup", None):
+        args.warmup = min(args.warmup, 1)
+
+
 def _add_run_parser(sub: Any, fmt: Any) -> None:
     p = sub.add_parser(
         "run", help="track prompted objects on a source", epilog=EPILOG_RUN, formatter_class=fmt
@@ -318,7 +380,20 @@ def _add_run_parser(sub: Any, fmt: Any) -> None:
     )
     p.add_argument("--ply", action="store_true", help="also write a PLY point cloud per object and frame")
     p.add_argument("--video", help="annotated MP4 to write")
-    p.add_argument("--viewer", default="none", choices=["none", "rerun", "window"])
+    p.add_argument(
+        "--viewer",
+        default="none",
+        type=_viewer,
+        metavar="VIEWER",
+        help="none (default), window (OpenCV), rerun (a local viewer; without a display: OUT/viewer.rrd), "
+        "rerun+serve (a rerun server for remote viewers), rerun:FILE.rrd",
+    )
+    p.add_argument(
+        "--viewer-host",
+        default="127.0.0.1",
+        help="address viewer servers bind (default 127.0.0.1: this machine only; 0.0.0.0 = every interface)",
+    )
+    p.add_argument("--viewer-port", type=int, help="viewer server port (default: the viewer's own)")
     p.add_argument("--rrd", help="save the rerun log to this .rrd file")
     p.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar / status line")
@@ -390,7 +465,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    _one_line_warnings(f"stereotrack {args.command}")
     try:
+        _cap_frames(args)
         return int(args.fn(args) or 0)
     except (FileNotFoundError, FileExistsError, ValueError, ImportError, OSError) as err:
         print(f"stereotrack {args.command}: error: {err}", file=sys.stderr)

@@ -192,13 +192,13 @@ def cmd_eval_seg(args: argparse.Namespace) -> int:
     single = not args.case and args.pred is not None and len(args.pred) == 1 and "@" not in args.pred[0]
     if single and not (args.csv or args.md or args.plot):
         # One run against one GT: the original per-object table / JSON (keys per_object, mean, ...).
-        result = evaluate_segmentation(args.pred[0], args.gt, frames=frames, only=only)
+        result = evaluate_segmentation(args.pred[0], args.gt, frames=frames, only=only, match=args.match)
         print(json_dumps(result) if args.json else format_seg_table(result))
         return 0
     cases, names = _seg_cases(args)
-    table = evaluate_cases(cases, frames=frames, runs=names, only=only)
+    table = evaluate_cases(cases, frames=frames, runs=names, only=only, match=args.match)
     if single:  # keep the single-run JSON keys alongside the table
-        table.update(evaluate_segmentation(args.pred[0], args.gt, frames=frames, only=only))
+        table.update(evaluate_segmentation(args.pred[0], args.gt, frames=frames, only=only, match=args.match))
     _emit_tables(args, table, format_cases_markdown(table), cases_csv, plot_cases)
     return 0
 
@@ -287,6 +287,13 @@ def add_parsers(sub: Any, fmt: Any) -> None:
     )
     e.add_argument(
         "--only", help="score only these GT objects: ids or labels, e.g. 1,2 or apple (the tracked targets)"
+    )
+    e.add_argument(
+        "--match",
+        default="overlap",
+        choices=["overlap", "id"],
+        help="pair predicted objects with GT objects by overlap (Hungarian on IoU; default) or by id number "
+        "(runs prompted with GT ids)",
     )
     e.add_argument("--md", help="write the per-case table as markdown to this file")
     e.add_argument("--csv", help="write the per-case table as CSV to this file")
