@@ -189,6 +189,8 @@ def _run_config(args: argparse.Namespace) -> PipelineConfig:
         changes["max_frames"] = args.frames
     if args.calib:
         source_options["calib"] = args.calib
+    if args.zed_section:
+        source_options["zed_section"] = args.zed_section
     for text in args.source_option or []:
         key, value = parse_assignment(text, "--source-option")
         source_options[key] = value
@@ -302,6 +304,8 @@ def cmd_record(args: argparse.Namespace) -> int:
     from stereotrack.sources.record import record
 
     opts: dict[str, Any] = {"calib": args.calib} if args.calib else {}
+    if args.zed_section:
+        opts["zed_section"] = args.zed_section
     source = open_source(args.source, **opts)
     n = record(source, args.out, frames=args.frames, seconds=args.seconds)
     print(f"recorded {n} frames to {args.out}")
@@ -347,6 +351,12 @@ def _cap_frames(args: argparse.Namespace) -> None:
         args.warmup = min(args.warmup, 1)
 
 
+ZED_SECTION_HELP = (
+    "ZED SN<serial>.conf: the section the stream was scaled from (HD, FHD, 2K, VGA...); default: the one "
+    "the frame size derives from by a whole-number factor (640x360 = HD/2)"
+)
+
+
 def _add_run_parser(sub: Any, fmt: Any) -> None:
     p = sub.add_parser(
         "run", help="track prompted objects on a source", epilog=EPILOG_RUN, formatter_class=fmt
@@ -371,6 +381,7 @@ def _add_run_parser(sub: Any, fmt: Any) -> None:
         "--source-option", action="append", metavar="K=V", help="source option, e.g. stream=ir (repeatable)"
     )
     p.add_argument("--calib", help="calibration file for stereo video / UVC sources")
+    p.add_argument("--zed-section", metavar="SECTION", help=ZED_SECTION_HELP)
     p.add_argument("--frames", type=int, help="stop after N frames (synth: scene length)")
     p.add_argument("--resolution", type=resolution, help="synth sources: WxH")
     p.add_argument("--seed", type=int, help="synth sources: scene seed")
@@ -456,6 +467,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", type=int)
     p.add_argument("--seconds", type=float)
     p.add_argument("--calib")
+    p.add_argument("--zed-section", metavar="SECTION", help=ZED_SECTION_HELP)
     p.set_defaults(fn=cmd_record)
 
     cli_eval.add_parsers(sub, fmt)
