@@ -68,7 +68,8 @@ class ArucoConfig:
     """What to detect and how to bin."""
 
     dictionary: str = "DICT_6X6_250"
-    """OpenCV predefined dictionary of the markers (or of the ChArUco board's markers)."""
+    """OpenCV predefined dictionary of the markers (or of the ChArUco board's markers), or a dictionary file
+    (cv2.aruco readDictionary format: nmarkers, markersize, marker_0...)."""
     marker_size_m: float = 0.06
     """Side of a marker's black square, metres (for ChArUco: the marker inside a square)."""
     bin_m: float = 0.02
