@@ -173,3 +173,30 @@ def test_run_at_a_size_no_zed_section_fits_is_one_clear_error(
     assert (
         str(conf) in err[0] and "800x450" in err[0] and "HD 1280x720" in err[0] and "--zed-section" in err[0]
     )
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("flag", [["--zed-section", "2K"], ["--source-option", "zed_section=2K"]])
+def test_zed_section_flag_reaches_the_source(zed_video: dict, tmp_path: Path, flag: list[str]) -> None:
+    """Naming the 2K section scales it (the user's call): the run then shows the 16 % error."""
+    from stereotrack.cli import main
+
+    run = tmp_path / "run"
+    argv = [
+        "run",
+        "--source",
+        str(zed_video["video"]),
+        "--calib",
+        str(zed_video["conf"]),
+        "--box",
+        "260,150,380,250",
+    ]
+    assert main([*argv, *flag, "--out", str(run), "--save-depth", "--quiet"]) == 0
+    depths = [
+        decode_depth(cv2.imread(str(f), cv2.IMREAD_UNCHANGED)) for f in sorted((run / "depth").glob("*.png"))
+    ]
+    from stereotrack.sources.calibration import load_calibration
+
+    cam = load_calibration(zed_video["conf"], image_size=SIZE, zed_section="2K").rectify().camera
+    median, _ = _table_error(depths, {**zed_video, "cam": cam})
+    assert median > 0.1
