@@ -462,11 +462,11 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="examples:\n  stereotrack record --source zed: --out data/rec1 --seconds 20\n"
         "  stereotrack record --source video.avi --calib SN12345.conf --out data/rec2 --frames 300\n",
     )
-    p.add_argument("--source", required=True)
-    p.add_argument("--out", required=True)
-    p.add_argument("--frames", type=int)
-    p.add_argument("--seconds", type=float)
-    p.add_argument("--calib")
+    p.add_argument("--source", required=True, help="any source spec (see README 'Sources'), e.g. zed:, uvc:0")
+    p.add_argument("--out", required=True, help="recording folder to write (replayable with run --source)")
+    p.add_argument("--frames", type=int, help="stop after N frames (default: until the source ends)")
+    p.add_argument("--seconds", type=float, help="stop after this many seconds of recording")
+    p.add_argument("--calib", help="calibration file for stereo video / UVC sources")
     p.add_argument("--zed-section", metavar="SECTION", help=ZED_SECTION_HELP)
     p.set_defaults(fn=cmd_record)
 

@@ -11,6 +11,12 @@ from stereotrack.cli_flags import Flag, add_flags, comma_list, given, resolution
 from stereotrack.eval.aruco import ArucoConfig
 from stereotrack.eval.bench import BenchConfig
 
+EPILOG_EVAL_DEPTH = """examples:
+  stereotrack eval depth --pred sgbm --gt data/fruit-1
+  stereotrack eval depth --pred bm --gt data/fruit-1 --z-range 0.2,0.8 --json
+  stereotrack eval depth --pred runs/bottle --gt data/bottle     # a run saved with --save-depth
+"""
+
 EPILOG_EVAL = """examples:
   stereotrack eval seg --pred runs/fruit-1 --gt data/fruit-1
   stereotrack eval seg --pred runs/fruit-1 --gt data/fruit-1 --frames every:5 --json
@@ -300,7 +306,9 @@ def add_parsers(sub: Any, fmt: Any) -> None:
     e.add_argument("--plot", help="write IoU/BIoU bars per case to this PNG")
     e.add_argument("--json", action="store_true", help="machine-readable output (see README)")
     e.set_defaults(fn=cmd_eval_seg)
-    e = esub.add_parser("depth", help="depth errors vs ground truth", epilog=EPILOG_EVAL, formatter_class=fmt)
+    e = esub.add_parser(
+        "depth", help="depth errors vs ground truth", epilog=EPILOG_EVAL_DEPTH, formatter_class=fmt
+    )
     e.add_argument(
         "--pred",
         required=True,

@@ -85,6 +85,12 @@ def open_source(spec: str, **options: object) -> Source:
     entry = registry.by_suffix("source", Path(spec.split(",", 1)[0]).suffix)
     if entry is not None:
         return entry.load()(spec, **options)  # type: ignore[no-any-return]
+    if not sep or len(scheme) <= 1:  # a path (C:\\... included), not a scheme
+        raise FileNotFoundError(
+            f"source {spec!r} does not exist; give a recording folder (written by `stereotrack synth` or "
+            f"`record`), a file ({', '.join(sorted({x for e in registry.entries('source') for x in e.suffixes}))}) or one of "
+            f"{[k + ':...' for k in known if k != 'recording']}"
+        )
     raise FileNotFoundError(
         f"source {spec!r}: not a recording folder and not a known scheme; use a folder written by "
         f"`stereotrack synth`/`record`, or one of {[k + ':...' for k in known if k != 'recording']}"
