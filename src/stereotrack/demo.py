@@ -9,6 +9,7 @@ the objects, 3-D centroid error against ground truth, FPS and per-stage millisec
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 import sys
@@ -137,22 +138,26 @@ class ScenarioScore:
         }
 
 
+def models_missing() -> str | None:
+    """Why the model path cannot run here (None when SAM2 and GroundingDINO are installed and cached)."""
+    missing = [m for m in ("torch", "transformers") if importlib.util.find_spec(m) is None]
+    if missing:
+        return f"{' and '.join(missing)} not installed (pip install 'stereotrack[models]')"
+    from huggingface_hub import try_to_load_from_cache
+
+    absent = [
+        repo
+        for repo in (SAM2_ID, GDINO_ID)
+        if not isinstance(try_to_load_from_cache(repo, "config.json"), str)
+    ]
+    if absent:
+        return "weights not in the local cache (" + " + ".join(f"`hf download {r}`" for r in absent) + ")"
+    return None
+
+
 def models_available() -> bool:
     """True when SAM2 and GroundingDINO checkpoints are in the local Hugging Face cache."""
-    try:
-        from huggingface_hub import try_to_load_from_cache
-    except ImportError:
-        return False
-    for repo in (SAM2_ID, GDINO_ID):
-        hit = try_to_load_from_cache(repo, "config.json")
-        if not isinstance(hit, str):
-            return False
-    try:
-        import torch  # noqa: F401
-        import transformers  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    return models_missing() is None
 
 
 def format_table(rows: list[dict[str, Any]]) -> str:
@@ -189,20 +194,21 @@ def run_demo(
 
     # Fiducial scenes are for `eval aruco`: paper sheets, nothing to track.
     names = scenarios or [name for name, _ in list_scenarios() if name not in FIDUCIAL_SCENES]
-    use_models = models_available()
+    missing = models_missing()
+    use_models = missing is None
     tracker = "sam2" if use_models else "classical"
     log = sys.stderr
     if use_models:
         print(f"demo: {SAM2_ID} and {GDINO_ID} found locally: SAM2 tracker with text prompts", file=log)
     else:
         print(
-            "demo: SAM2/GroundingDINO weights not found locally (or torch/transformers not installed): using "
-            "the classical CPU tracker, prompted with a box per object from the scene when it comes into view.\n"
-            f"      For the model path: pip install 'stereotrack[models]' and `hf download {SAM2_ID}` + "
-            f"`hf download {GDINO_ID}`.",
+            f"demo: the model path (SAM2 + GroundingDINO) needs what is missing here: {missing}; using the "
+            "classical CPU tracker, prompted with a box per object from the scene when it comes into view.",
             file=log,
         )
     rows = []
+    if (out / "summary.md").exists():
+        print(f"demo: replacing the previous demo results in {out} (pass --out DIR to keep them)", file=log)
     out.mkdir(parents=True, exist_ok=True)
     for name in names:
         source = SyntheticSource(SynthConfig(name, frames=frames, resolution=resolution))
