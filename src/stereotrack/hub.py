@@ -99,26 +99,14 @@ def check_hub_weights(
     if is_cached(model_id):
         return True
     offline = offline_from_env() if local_files_only is None else local_files_only
+    why = None
     if offline:
-        why = "local_files_only=True" if local_files_only else "HF_HUB_OFFLINE/TRANSFORMERS_OFFLINE is set"
-        raise WeightsNotFoundError(
-            how_to_get(
-                model_id,
-                what=what,
-                flag=flag,
-                without=without,
-                reason=f"not in the local cache ({cache_dir()}) and downloads are off ({why})",
-            )
-        )
-    if not hub_reachable(timeout_s):
-        raise WeightsNotFoundError(
-            how_to_get(
-                model_id,
-                what=what,
-                flag=flag,
-                without=without,
-                reason=f"not in the local cache ({cache_dir()}) and {endpoint()} cannot be reached",
-            )
-        )
+        off = "local_files_only=True" if local_files_only else "HF_HUB_OFFLINE/TRANSFORMERS_OFFLINE is set"
+        why = f"downloads are off ({off})"
+    elif not hub_reachable(timeout_s):
+        why = f"{endpoint()} cannot be reached"
+    if why is not None:
+        reason = f"not in the local cache ({cache_dir()}) and {why}"
+        raise WeightsNotFoundError(how_to_get(model_id, what=what, flag=flag, without=without, reason=reason))
     print(f"{what}: downloading {model_id!r} from {endpoint()} into {cache_dir()}", file=sys.stderr)
     return False
