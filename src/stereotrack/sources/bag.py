@@ -305,4 +305,5 @@ register(
     help="ROS bag: rosbag2 folder, .mcap, .db3 or ROS 1 .bag (ZED / RealSense topics)",
     extra="ros",
     config=BagConfig,
+    suffixes=(".mcap", ".bag", ".db3"),  # librealsense's own .bag/.db3 are handed on to `realsense`
 )
