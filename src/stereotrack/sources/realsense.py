@@ -368,12 +368,12 @@ class RealSenseSource(DeviceSource):
         self._rs.close()
 
 
+# Bare .bag/.db3 paths go to the bag source, which hands librealsense recordings (/device_0/ topics) here.
 @register(
     "source",
     "realsense",
     help="RealSense: realsense:, realsense:SERIAL, realsense:FILE.db3 (options: stream=ir, width, ...)",
     extra="realsense",
-    suffixes=(".bag", ".db3"),
 )
 def open_realsense(arg: str = "", **opts: object) -> RealSenseSource:
     """``open_source`` factory: '' (first camera), a serial number, or a .db3/.bag recording.
