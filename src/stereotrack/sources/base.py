@@ -70,7 +70,8 @@ def open_source(spec: str, **options: object) -> Source:
     """Open a source from a CLI-style spec: a recording folder, or ``scheme:argument``.
 
     Examples: ``runs/rec1`` (recording folder), ``synth:fruit-1`` (synthetic scenario), ``zed:`` /
-    ``zed:12345678`` / ``cap.svo2`` (ZED SDK), ``realsense:`` / ``rec.db3`` / ``rec.bag`` (RealSense),
+    ``zed:12345678`` / ``cap.svo2`` (ZED SDK), ``realsense:`` (RealSense), ``take.mcap`` / ``bag_dir/`` /
+    ``take.bag`` / ``take.db3`` (ROS bags; librealsense recordings go on to RealSense),
     ``uvc:0`` + ``calib=SN123.conf`` (side-by-side UVC device), ``video.mkv`` + ``calib=stereo.yaml``
     (side-by-side video), ``left.mp4,right.mp4`` + ``calib=...`` (two files).
     """
@@ -80,6 +81,8 @@ def open_source(spec: str, **options: object) -> Source:
         return registry.create("source", scheme, arg, **options)  # type: ignore[no-any-return]
     path = Path(spec)
     if path.is_dir():
+        if (path / "metadata.yaml").is_file():  # a rosbag2 folder
+            return registry.create("source", "bag", spec, **options)  # type: ignore[no-any-return]
         return registry.create("source", "recording", path, **options)  # type: ignore[no-any-return]
     # "left.mp4,right.mp4" is a pair of files; the suffix of the first one picks the backend.
     entry = registry.by_suffix("source", Path(spec.split(",", 1)[0]).suffix)
