@@ -264,3 +264,17 @@ def test_string_options_from_the_cli(recording: Path, tmp_path: Path) -> None:
         open_bag(str(bag), stream="ir")
     with pytest.raises(ValueError, match="use true, false"):
         open_bag(str(bag), rectify="maybe")
+
+
+def test_open_source_dispatches_bags(recording: Path, tmp_path: Path) -> None:
+    """--source take.mcap / bag_dir/ / take.bag open with the bag source; a recording folder stays one."""
+    from stereotrack.sources import open_source
+
+    frames = list(RecordingSource(recording))[:2]
+    folder = write_bag(tmp_path / "take", frames, ZED, "mcap")
+    ros1 = write_bag(tmp_path / "take.bag", frames, ZED, "ros1")
+    for spec in (str(folder), str(next(folder.glob("*.mcap"))), str(ros1), f"bag:{ros1}"):
+        src = open_source(spec)
+        assert isinstance(src, BagSource), spec
+        assert len(list(src)) == 2
+    assert isinstance(open_source(str(recording)), RecordingSource)
