@@ -1,4 +1,4 @@
-"""`stereotrack` command line: synth, run, demo, record, eval seg|depth|aruco, bench.
+"""`stereotrack` command line: synth, run, demo, record, ros2, eval seg|depth|aruco, bench.
 
 Config flags are generated from the dataclass fields (``stereotrack.cli_flags``): type, choices, help
 and default come from the config, which stays the one source of defaults. Hand-written here: the
@@ -191,6 +191,8 @@ def _run_config(args: argparse.Namespace) -> PipelineConfig:
         source_options["calib"] = args.calib
     if args.zed_section:
         source_options["zed_section"] = args.zed_section
+    if getattr(args, "topics", None):
+        source_options["topics"] = args.topics
     for text in args.source_option or []:
         key, value = parse_assignment(text, "--source-option")
         source_options[key] = value
@@ -246,6 +248,17 @@ def build_sinks(args: argparse.Namespace, config_dict: dict[str, Any], pipeline:
         sinks.append(registry.create("sink", "rerun", mode="save", save=args.rrd))
     if args.viewer == "window":
         sinks.append(registry.create("sink", "window", pipeline))
+    if args.mcap:
+        sinks.append(registry.create("sink", "mcap", args.mcap, overwrite=args.overwrite))
+    if args.viewer == "foxglove":
+        from stereotrack.sinks.foxglove_sink import FoxgloveConfig
+
+        port = args.viewer_port if args.viewer_port is not None else FoxgloveConfig().port
+        fox = registry.create("sink", "foxglove", host=args.viewer_host, port=port)
+        if pipeline is not None:
+            fox.attach(pipeline)  # points published on /clicked_point become prompts
+        sinks.append(fox)
+        print(f"Foxglove: connect to ws://{fox.host}:{fox.port} (layout: {fox.layout_path})", file=sys.stderr)
     return sinks
 
 
@@ -313,7 +326,7 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 
 # ---- parser --------------------------------------------------------------------------------------
-VIEWERS = ("none", "window", "rerun", "rerun+serve", "rerun:FILE.rrd")
+VIEWERS = ("none", "window", "rerun", "rerun+serve", "foxglove", "rerun:FILE.rrd")
 
 
 def _viewer(text: str) -> str:
@@ -397,7 +410,8 @@ def _add_run_parser(sub: Any, fmt: Any) -> None:
         type=_viewer,
         metavar="VIEWER",
         help="none (default), window (OpenCV), rerun (a local viewer; without a display: OUT/viewer.rrd), "
-        "rerun+serve (a rerun server for remote viewers), rerun:FILE.rrd",
+        "rerun+serve (a rerun server for remote viewers), foxglove (a Foxglove WebSocket server, port 8765), "
+        "rerun:FILE.rrd",
     )
     p.add_argument(
         "--viewer-host",
@@ -406,9 +420,69 @@ def _add_run_parser(sub: Any, fmt: Any) -> None:
     )
     p.add_argument("--viewer-port", type=int, help="viewer server port (default: the viewer's own)")
     p.add_argument("--rrd", help="save the rerun log to this .rrd file")
+    _add_ros_flags(p)
     p.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar / status line")
     p.set_defaults(fn=cmd_run)
+
+
+def _add_ros_flags(p: argparse.ArgumentParser) -> None:
+    """--mcap and --topics (bag sources); --viewer foxglove shares --viewer-host / --viewer-port."""
+    from stereotrack.config import field_docs
+    from stereotrack.sources.bag import BagConfig
+
+    p.add_argument(
+        "--mcap", metavar="OUT.mcap", help="also write the results as ROS 2 messages to this MCAP file"
+    )
+    p.add_argument(
+        "--topics",
+        metavar="left=/a,right=/b,...",
+        help=f"bag sources: {field_docs(BagConfig)['topics'].replace('``', '')} (roles: left, right, left_info, "
+        "right_info, depth; infos default to the image's camera_info, depth= turns depth off)",
+    )
+
+
+def cmd_ros2(args: argparse.Namespace) -> int:
+    """Run as a ROS 2 node; the pipeline config comes from --config / flags / --set as for `run`."""
+    import dataclasses
+
+    from stereotrack.config import parse_assignment
+
+    config = PipelineConfig()
+    if args.config:
+        import yaml
+
+        data = yaml.safe_load(Path(args.config).read_text()) or {}
+        config = PipelineConfig.from_dict(data.get("config", data), where=args.config)
+    overrides: dict[str, Any] = dict(given(args))
+    for text in args.set or []:
+        key, value = parse_assignment(text, "--set")
+        overrides[key] = value
+    config = dataclasses.replace(config.override(overrides), prompts=())
+    from stereotrack.ros2_node import main as node_main  # ImportError without rclpy: one line, exit 1
+
+    ros_args = list(args.ros_args)
+    return node_main(["stereotrack", *ros_args], config)
+
+
+def _add_ros2_parser(sub: Any, fmt: Any) -> None:
+    p = sub.add_parser(
+        "ros2",
+        help="run as a ROS 2 node (needs rclpy: a sourced ROS 2 Humble/Jazzy; see README)",
+        formatter_class=fmt,
+        epilog="examples:\n  stereotrack ros2 --ros-args -p depth_topic:=/zed/zed_node/depth/depth_registered\n"
+        "  stereotrack ros2 --tracker sam2 --device cuda --ros-args -p left_topic:=/camera/camera/infra1/"
+        "image_rect_raw -p right_topic:=/camera/camera/infra2/image_rect_raw\n",
+    )
+    p.add_argument("--config", help="a run.json or PipelineConfig JSON/YAML (the source part is ignored)")
+    add_flags(p, PipelineConfig, [f for f in RUN_FLAGS if f.path != "source"])
+    p.add_argument(
+        "--set", action="append", metavar="SECTION.FIELD=VALUE", help="set any config field (repeatable)"
+    )
+    p.add_argument(
+        "ros_args", nargs=argparse.REMAINDER, help="--ros-args ... (node parameters: README 'ROS 2 node')"
+    )
+    p.set_defaults(fn=cmd_ros2)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -470,14 +544,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--zed-section", metavar="SECTION", help=ZED_SECTION_HELP)
     p.set_defaults(fn=cmd_record)
 
+    _add_ros2_parser(sub, fmt)
     cli_eval.add_parsers(sub, fmt)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args: list[str] = []
+    if "--ros-args" in argv:  # ROS 2's own arguments (-p name:=value ...) are rclpy's to parse
+        cut = argv.index("--ros-args")
+        argv, ros_args = argv[:cut], argv[cut:]
     args = parser.parse_args(argv)
     _one_line_warnings(f"stereotrack {args.command}")
+    if ros_args:
+        if args.command != "ros2":
+            parser.error("--ros-args belongs to `stereotrack ros2`")
+        args.ros_args = ros_args
     try:
         _cap_frames(args)
         return int(args.fn(args) or 0)
