@@ -220,6 +220,10 @@ def test_node_subscribes_publishes_and_serves_the_pipeline(node_module: ModuleTy
             srv.Response(),
         )
         assert resp.success and resp.id == 1
+        text_only = add(
+            SimpleNamespace(id=0, label="", box=[], points=[], point_labels=[], text="apple."), srv.Response()
+        )
+        assert not text_only.success and "text prompts need a detector" in text_only.message
         bad = add(
             SimpleNamespace(id=0, label="", box=[], points=[1.0, 2.0, 3.0], point_labels=[], text=""),
             srv.Response(),
@@ -264,6 +268,42 @@ def test_node_subscribes_publishes_and_serves_the_pipeline(node_module: ModuleTy
         feed(7)
         _wait(after(len(published)))
         assert tracker.object_ids == [] and node.pipeline.labels == {}
+    finally:
+        node.shutdown()
+
+
+class PhrasePrompter:
+    """A text prompter stand-in: records the phrases the add_object service hands it."""
+
+    def __init__(self) -> None:
+        self.phrases: list[str] = ["cup"]
+
+    def prompts(self, frame: object, previous: object) -> list:
+        return []
+
+    def reset(self) -> None:
+        pass
+
+    def remove_object(self, obj_id: int) -> None:
+        pass
+
+
+def test_add_object_with_text_extends_the_detector_phrases(node_module: ModuleType) -> None:
+    frames = [textured_frame(0)]
+    prompter = PhrasePrompter()
+    stages = {"tracker": ReplayTracker(frames), "depth": CameraDepth(), "prompter": prompter}
+    node = node_module.StereotrackNode(PipelineConfig(), stage_objects=stages)
+    try:
+        ts = _store(False)
+        for topic, typ, msg in frame_messages(ts, frames[0], ZED, ros1=False):
+            if typ.endswith("CameraInfo"):
+                node.subs[topic][1](bytes(ts.serialize_cdr(msg, typ)))
+        srv, add = node.services["~/add_object"]
+        req = SimpleNamespace(
+            id=0, label="", box=[], points=[], point_labels=[], text="apple. single banana."
+        )
+        resp = add(req, srv.Response())
+        assert resp.success and prompter.phrases == ["cup", "apple", "single banana"]
     finally:
         node.shutdown()
 

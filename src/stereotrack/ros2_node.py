@@ -34,7 +34,8 @@ except ImportError as err:  # pragma: no cover - exercised only without ROS 2
     ) from err
 
 from stereotrack.frame import FrameResult, StereoFrame
-from stereotrack.pipeline import Pipeline, PipelineConfig
+from stereotrack.pipeline import Pipeline
+from stereotrack.pipeline_config import PipelineConfig
 from stereotrack.sinks import ros_msgs
 from stereotrack.sources.bag import info_topic_of
 from stereotrack.sources.stereo_sync import FrameBuilder, Pair, StereoSync
@@ -234,15 +235,14 @@ class StereotrackNode(Node):  # type: ignore[misc]  # rclpy is untyped here
             box: Sequence[float] = list(request.box)
             pts = np.asarray(list(request.points), dtype=np.float64)
             if text and not len(box) and not len(pts):
-                if pipe.prompter is None:
+                phrases = getattr(pipe.prompter, "phrases", None)
+                if not isinstance(phrases, list):
                     raise ValueError(
                         "text prompts need a detector: start the node with a text prompt (--text)"
                     )
                 from stereotrack.detect.base import parse_text_prompt
 
-                pipe.prompter.phrases.extend(
-                    parse_text_prompt(text)
-                )  # the next detection round looks for them
+                phrases.extend(parse_text_prompt(text))  # the next detection round looks for them too
                 response.id = 0
             else:
                 if len(pts) % 2:

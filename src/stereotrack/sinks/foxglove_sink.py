@@ -91,6 +91,7 @@ class FoxgloveSink:
                 f"Foxglove view: cannot serve on {host}:{port} ({err}); pick another --viewer-port or --viewer-host"
             ) from err
         self.port = int(self.server.port)
+        self.layout_path = LAYOUT_PATH
         self.host = host
         self._closed = False
 
