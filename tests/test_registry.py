@@ -51,7 +51,7 @@ def test_sam2_without_torch_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> 
 
 def test_source_suffixes_dispatch_to_their_backend() -> None:
     assert registry.by_suffix("source", ".SVO2").name == "zed"
-    assert registry.by_suffix("source", ".db3").name == "bag"  # librealsense files are handed on by the bag source
+    assert registry.by_suffix("source", ".db3").name == "bag"  # it hands librealsense files on
     assert registry.by_suffix("source", ".mkv").name == "video"
     assert registry.by_suffix("source", ".txt") is None
 
