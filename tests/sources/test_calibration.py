@@ -228,3 +228,25 @@ def test_scaled_and_bad_inputs() -> None:
     swapped = StereoCalibration(c.K1, c.D1, c.K2, c.D2, c.R, -c.T, 640, 360)
     with pytest.raises(ValueError, match="swap the left and right"):
         swapped.rectify()
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "says"),
+    [
+        ("empty.yaml", b"", "the file is empty"),
+        ("list.yaml", b"- 1\n- 2\n", "expected a mapping of calibration keys, got list"),
+        ("text.yml", b"hello world\n", "expected a mapping of calibration keys, got str"),
+        ("binary.yaml", bytes(range(1, 40)) * 5, "cannot parse it as OpenCV FileStorage"),
+        ("nosections.conf", b"fx=700\n", "not a ZED calibration INI file"),
+        ("one_cam.conf", b"[LEFT_CAM_HD]\nfx=700\n", "lacks fy, cx, cy"),
+    ],
+)
+def test_unreadable_files_are_one_line_naming_the_file(
+    tmp_path: Path, name: str, content: bytes, says: str
+) -> None:
+    path = tmp_path / name
+    path.write_bytes(content)
+    with pytest.raises(ValueError) as info:
+        load_calibration(path)
+    msg = str(info.value)
+    assert msg.startswith(str(path)) and says in msg and "\n" not in msg

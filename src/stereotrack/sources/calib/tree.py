@@ -57,15 +57,20 @@ def _fs_value(node: cv2.FileNode) -> Any:
     return None
 
 
-def _read_filestorage(path: Path) -> Any:
+def _read_filestorage(path: Path, yaml_error: str = "") -> Any:
+    def fail(reason: str) -> ValueError:
+        also = f"; as YAML: {' '.join(yaml_error.split())[:200]}" if yaml_error else ""
+        return ValueError(f"{path}: cannot parse it as OpenCV FileStorage ({reason}){also}")
+
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     except (cv2.error, SystemError) as err:
-        first = str(err).strip().splitlines()[-1] if str(err).strip() else type(err).__name__
-        raise ValueError(f"{path}: neither YAML nor OpenCV FileStorage can parse it ({first[:160]})") from err
+        cause = err.__cause__ if isinstance(err, SystemError) and err.__cause__ else err
+        lines = [ln for ln in str(cause).strip().splitlines() if ln.strip()]
+        raise fail(lines[-1][:200] if lines else type(cause).__name__) from err
     try:
         if not fs.isOpened():
-            raise ValueError(f"{path}: cv2.FileStorage cannot open it")
+            raise fail("cv2.FileStorage cannot open it")
         return _fs_value(fs.root())
     finally:
         fs.release()
@@ -77,6 +82,8 @@ def read_tree(path: str | Path) -> dict[str, Any]:
     if not path.is_file():
         raise FileNotFoundError(f"calibration file not found: {path}")
     text = path.read_text(errors="replace")
+    if not text.strip():
+        raise ValueError(f"{path}: the file is empty")
     data: Any
     if path.suffix.lower() == ".xml" or text.lstrip().startswith("<?xml"):
         data = _read_filestorage(path)
@@ -88,20 +95,13 @@ def read_tree(path: str | Path) -> dict[str, Any]:
     else:
         try:
             data = yaml.load(_DIRECTIVE.sub("", text, count=1), Loader=_Loader)
-            if not isinstance(data, dict) or _has_bad_scalar(data):
-                raise yaml.YAMLError("not a mapping")
-        except yaml.YAMLError:
-            data = _read_filestorage(path)
+        except yaml.YAMLError as err:  # OpenCV's own YAML dialect (``data:[1, 2]``), or not YAML at all
+            mark = getattr(err, "problem_mark", None)
+            where = f"line {mark.line + 1}: " if mark is not None else ""
+            data = _read_filestorage(path, f"{where}{getattr(err, 'problem', None) or err}")
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a mapping of calibration keys, got {type(data).__name__}")
     return data
-
-
-def _has_bad_scalar(data: dict[str, Any]) -> bool:
-    """PyYAML reads OpenCV's ``data:[1, 2]`` as a string key; FileStorage reads it as intended."""
-    return any(
-        isinstance(v, dict) and any(str(k).startswith("data:[") for k in v) for v in data.values()
-    ) or any(isinstance(v, str) and v.startswith("data:[") for v in data.values())
 
 
 def get(tree: dict[str, Any], *names: str) -> Any:
