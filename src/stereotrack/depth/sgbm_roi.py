@@ -191,20 +191,21 @@ class SGBMRoiDepth:
         for obj_id, m, p in zip(ids, masks, present, strict=True):
             if not p or not m.any():
                 continue
-            ys, xs = np.nonzero(m.any(axis=1))[0], np.nonzero(m.any(axis=0))[0]
-            box = (float(xs[0]), float(ys[0]), float(xs[-1] + 1), float(ys[-1] + 1))
+            bx, by, bw, bh = cv2.boundingRect(m.view(np.uint8))
+            box = (float(bx), float(by), float(bx + bw), float(by + bh))
             old = self._objects.get(obj_id)
             band, median_d, d_change, valid = None, float("nan"), 0.0, 0.0
             if disp is not None:
-                x0, y0, x1, y1 = (int(v) for v in box)
-                crop = disp[y0:y1, x0:x1]
-                vals = crop[np.isfinite(crop)]
-                inside = disp[m]
+                crop = disp[by : by + bh, bx : bx + bw]
+                finite = np.isfinite(crop)
+                vals = crop[finite]
+                inside = crop[m[by : by + bh, bx : bx + bw]]
                 valid = float(np.isfinite(inside).mean())
                 inside = inside[np.isfinite(inside)]
                 if len(vals) >= 20:
                     q = self.config.band_percentile
-                    band = (float(np.percentile(vals, q)), float(np.percentile(vals, 100 - q)))
+                    lo, hi = np.percentile(vals, [q, 100 - q])
+                    band = (float(lo), float(hi))
                 if len(inside) >= 20:
                     median_d = float(np.median(inside))
                 if old is not None and math.isfinite(old.median_d) and math.isfinite(median_d):
@@ -343,11 +344,12 @@ class SGBMRoiDepth:
                 reason = "area"
         if reason is not None:
             disp = self.full.disparity(frame.left, frame.right)
+            depth = self.camera.depth_from_disparity(disp)
             self.computed = np.ones((H, W), bool)
             self.stats = RoiStats(full=True, reason=reason, computed_fraction=1.0)
             self._force_full, self._since_full = None, 0
         else:
-            disp, retries = self._match_regions(frame, regions)
+            disp, depth, retries = self._match_regions(frame, regions)
             self._since_full += 1
             self.stats = RoiStats(
                 full=False,
@@ -357,12 +359,13 @@ class SGBMRoiDepth:
                 computed_fraction=float(self.computed.mean()),
             )
         self._last_disp = disp
-        return self.camera.depth_from_disparity(disp)
+        return depth
 
-    def _match_regions(self, frame: StereoFrame, regions: list[Region]) -> tuple[np.ndarray, int]:
+    def _match_regions(self, frame: StereoFrame, regions: list[Region]) -> tuple[np.ndarray, np.ndarray, int]:
         H, W = self.camera.height, self.camera.width
         gl, gr, pad = self.full.grey_pair(frame.left, frame.right)
         disp = np.full((H, W), np.nan, np.float32)
+        depth = np.full((H, W), np.nan, np.float32)
         computed = np.zeros((H, W), bool)
         retries = 0
         done: list[Region] = []
@@ -375,12 +378,14 @@ class SGBMRoiDepth:
                 retries += 1
                 region = self._widen(region, side, full=attempt >= self.config.retries)
             sl = np.s_[region.y0 : region.y1, region.x0 : region.x1]
-            disp[sl] = self.full.finish(d, region.x0)
+            d = self.full.finish(d, region.x0)
+            disp[sl] = d
+            depth[sl] = self.camera.depth_from_disparity(d)
             computed[sl] = True
             done.append(region)
         self.computed = computed
         self._last_regions = done
-        return disp, retries
+        return disp, depth, retries
 
     def _clipped_side(
         self, region: Region, disp: np.ndarray, low_edge: np.ndarray, high_edge: np.ndarray
