@@ -122,16 +122,27 @@ def test_full_passes_on_new_lost_and_periodic_frames() -> None:
     assert reasons == ["first", "none", "none", "none", "objects", "none", "lost", "none"]
 
 
-def test_periodic_full_pass() -> None:
+def test_periodic_pass_is_coarse_outside_the_boxes_and_full_resolution_inside() -> None:
     cam = StereoCamera.from_fov(320, 200, 100.0, 0.1)
     box = (150, 60, 230, 140)
     mask = np.zeros((1, cam.height, cam.width), bool)
     mask[0, box[1] : box[3], box[0] : box[2]] = True
-    roi = SGBMRoiDepth(cam, config=SGBMRoiConfig(full_every=2))
+    roi = SGBMRoiDepth(cam, config=SGBMRoiConfig(full_every=2, max_area_fraction=1.0))
     reasons = []
     for i in range(6):
-        roi.estimate(_plane_frame(cam, 20, i, box))
+        frame = _plane_frame(cam, 20, i, box)
+        z = roi.estimate(frame)
         reasons.append(roi.stats.reason)
+        if roi.stats.reason == "periodic":
+            assert roi.computed.all() and roi.stats.regions  # the whole frame, the box matched on its own
+            d = cam.disparity_from_depth(z)
+            inner = d[box[1] + 8 : box[3] - 8, box[0] + 8 : box[2] - 8]
+            assert np.mean(np.abs(inner - 20) <= 0.5) > 0.9
+            region = roi.stats.regions[0]
+            outside = np.ones(d.shape, bool)
+            outside[region.y0 : region.y1, region.x0 : region.x1] = False
+            outside[:, :40] = False  # x < d: no match in the right image
+            assert np.mean(np.abs(d[outside] - 12) <= 1.0) > 0.8  # the half-resolution pass
         roi.observe(_result(i, [1], mask))
     assert reasons == ["first", "none", "none", "periodic", "none", "none"]
 

@@ -16,8 +16,10 @@ path costs carry information along whole scanlines and columns, so cropping chan
 however much context is kept (apple scene, 720p: 24 px context 89 % of mask pixels bit-equal, 99.5 %
 within 1 px, median |dz| 0; 400 px 99 % bit-equal). tests/depth/test_sgbm_roi.py pins the tolerance
 against full-frame ``SGBMDepth``: >= 99 % of mask pixels within 1 px where both are valid, the valid
-sets differ on <= 4 % of them, median |dz| inside the masks <= 0.5 mm. A full-frame pass runs on the first frame, when the set
-of objects changes or one is lost, and every ``full_every`` frames. Depth outside the computed boxes
+sets differ on <= 4 % of them, median |dz| inside the masks <= 0.5 mm. A full-frame pass runs on the first frame and when the set
+of objects changes (full resolution), and while an object is lost and every ``full_every`` frames
+(at ``coarse_scale``, default half resolution, outside the boxes: re-identification gates and the
+tracker's support plane need no more; the boxes are still matched at full resolution). Depth outside the computed boxes
 is NaN and :attr:`SGBMRoiDepth.computed` says which pixels were computed.
 
 The pipeline tells it where objects are with :meth:`SGBMRoiDepth.observe` after each frame and may
@@ -67,6 +69,11 @@ class SGBMRoiConfig:
     """Full-frame pass every N frames (scene statistics: the tracker's support plane); 0 = never."""
     full_while_lost: bool = True
     """Full-frame pass while any object is lost (re-identification searches the whole frame)."""
+    coarse_scale: float = 0.5
+    """Periodic and while-lost full passes match the frame at this scale (scene statistics and
+    re-identification gates need no full resolution) and the object boxes at full resolution, so
+    depth inside the masks stays full-frame SGBM's; 1.0 = full resolution everywhere. The first
+    frame and frames whose set of objects changed always get a full-resolution pass."""
     max_area_fraction: float = 0.5
     """When the boxes cover more than this fraction of the frame, one full-frame pass is cheaper."""
 
@@ -162,6 +169,7 @@ class SGBMRoiDepth:
         self._last_disp: np.ndarray | None = None
         self.computed = np.zeros((camera.height, camera.width), bool)
         self._last_regions: list[Region] = []
+        self._coarse: SGBMDepth | None = None
         self.stats = RoiStats()
 
     # ---- what the pipeline tells it -------------------------------------------------------------
@@ -342,24 +350,51 @@ class SGBMRoiDepth:
             regions = self._merge(regions, 2 * self.config.context_px)
             if sum(r.area for r in regions) > self.config.max_area_fraction * W * H:
                 reason = "area"
-        if reason is not None:
+        coarse = reason in ("periodic", "lost") and self.config.coarse_scale < 1.0
+        if reason is not None and not coarse:
             disp = self.full.disparity(frame.left, frame.right)
             depth = self.camera.depth_from_disparity(disp)
             self.computed = np.ones((H, W), bool)
             self.stats = RoiStats(full=True, reason=reason, computed_fraction=1.0)
-            self._force_full, self._since_full = None, 0
         else:
+            if coarse:
+                regions = self._merge(
+                    [self._region(*self._predict(o), (i,)) for i, o in self._objects.items()], 0
+                )
             disp, depth, retries = self._match_regions(frame, regions)
-            self._since_full += 1
+            if coarse:
+                self._fill_coarse(frame, disp, depth)
             self.stats = RoiStats(
-                full=False,
-                reason="none",
+                full=coarse,
+                reason=reason or "none",
                 regions=self._last_regions,
                 retries=retries,
                 computed_fraction=float(self.computed.mean()),
             )
+        if reason is not None:
+            self._force_full, self._since_full = None, 0
+        else:
+            self._since_full += 1
         self._last_disp = disp
         return depth
+
+    def _fill_coarse(self, frame: StereoFrame, disp: np.ndarray, depth: np.ndarray) -> None:
+        """Fill the pixels outside the boxes from a reduced-resolution full-frame pass."""
+        H, W = self.camera.height, self.camera.width
+        sc = self.config.coarse_scale
+        size = (max(16, round(W * sc)), max(16, round(H * sc)))
+        if self._coarse is None or self._coarse.camera.size != size:
+            sg = self.config.sgbm
+            self._coarse = SGBMDepth(
+                self.camera.resized(*size), z_min_m=sg.z_min_m, z_max_m=sg.z_max_m, config=sg
+            )
+        small = [cv2.resize(im, size, interpolation=cv2.INTER_AREA) for im in (frame.left, frame.right)]
+        d_small = self._coarse.disparity(small[0], small[1])
+        d_full = cv2.resize(d_small, (W, H), interpolation=cv2.INTER_NEAREST) * np.float32(W / size[0])
+        outside = ~self.computed
+        disp[outside] = d_full[outside]
+        depth[outside] = self.camera.depth_from_disparity(d_full)[outside]
+        self.computed[:] = True
 
     def _match_regions(self, frame: StereoFrame, regions: list[Region]) -> tuple[np.ndarray, np.ndarray, int]:
         H, W = self.camera.height, self.camera.width
