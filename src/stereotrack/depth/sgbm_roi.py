@@ -16,11 +16,13 @@ path costs carry information along whole scanlines and columns, so cropping chan
 however much context is kept (apple scene, 720p: 24 px context 89 % of mask pixels bit-equal, 99.5 %
 within 1 px, median |dz| 0; 400 px 99 % bit-equal). tests/depth/test_sgbm_roi.py pins the tolerance
 against full-frame ``SGBMDepth``: >= 99 % of mask pixels within 1 px where both are valid, the valid
-sets differ on <= 4 % of them, median |dz| inside the masks <= 0.5 mm. A full-frame pass runs on the first frame and when the set
-of objects changes (full resolution), and while an object is lost and every ``full_every`` frames
-(at ``coarse_scale``, default half resolution, outside the boxes: re-identification gates and the
-tracker's support plane need no more; the boxes are still matched at full resolution). Depth outside the computed boxes
-is NaN and :attr:`SGBMRoiDepth.computed` says which pixels were computed.
+sets differ on <= 4 % of them, median |dz| inside the masks <= 0.5 mm.
+
+A full-frame pass runs on the first frame and when the set of objects changes (full resolution), and
+while an object is lost and every ``full_every`` frames (at ``coarse_scale``, default half
+resolution, outside the boxes: re-identification gates and the tracker's support plane need no more;
+the boxes are still matched at full resolution). Depth outside the computed boxes is NaN and
+:attr:`SGBMRoiDepth.computed` says which pixels were computed.
 
 The pipeline tells it where objects are with :meth:`SGBMRoiDepth.observe` after each frame and may
 call :meth:`SGBMRoiDepth.complete` after tracking so that every pixel of the final masks has depth.
