@@ -177,3 +177,21 @@ def test_wrong_camera_is_one_clear_error(fruit_frames: list[StereoFrame]) -> Non
     roi = SGBMRoiDepth(StereoCamera.from_fov(320, 200, 100.0, 0.1))
     with pytest.raises(ValueError, match="camera"):
         roi.estimate(fruit_frames[0])
+
+
+def test_without_left_padding_a_box_at_the_left_border(fruit_frames: list[StereoFrame]) -> None:
+    """pad_left=False: columns whose band lies left of the right image stay NaN, the rest matches."""
+    cam = StereoCamera.from_fov(320, 200, 100.0, 0.1)
+    box = (4, 60, 90, 140)
+    mask = np.zeros((1, cam.height, cam.width), bool)
+    mask[0, box[1] : box[3], box[0] : box[2]] = True
+    cfg = SGBMRoiConfig(sgbm=SGBMConfig(pad_left=False), full_every=0, max_area_fraction=1.0)
+    roi = SGBMRoiDepth(cam, config=cfg)
+    roi.estimate(_plane_frame(cam, 20, 0, box))
+    roi.observe(_result(0, [1], mask))
+    z = roi.estimate(_plane_frame(cam, 20, 1, box))
+    assert not roi.stats.full
+    d = cam.disparity_from_depth(z)
+    assert np.isnan(d[:, :20]).all()  # x < d: nothing to match in the right image
+    inner = d[box[1] + 8 : box[3] - 8, 40 : box[2] - 8]
+    assert np.mean(np.abs(inner - 20) <= 0.5) > 0.9

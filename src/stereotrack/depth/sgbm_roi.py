@@ -317,8 +317,11 @@ class SGBMRoiDepth:
         xb = min(Wp, region.x1 + pad + ctx)
         left = np.ascontiguousarray(gl[ya:yb, xa:xb])
         right = np.ascontiguousarray(gr[ya:yb, xa - lo : xb - lo])
-        raw = self._matcher(n).compute(left, right)
-        raw = raw[region.y0 - ya : region.y1 - ya, region.x0 + pad - xa : region.x1 + pad - xa]
+        crop = self._matcher(n).compute(left, right)[region.y0 - ya : region.y1 - ya]
+        # Columns left of the crop (no padding and a band beyond x) have no match: invalid (-16).
+        raw = np.full((region.y1 - region.y0, region.x1 - region.x0), -16, np.int16)
+        start = max(0, xa - (region.x0 + pad))
+        raw[:, start:] = crop[:, region.x0 + pad + start - xa : region.x1 + pad - xa]
         rel = raw.astype(np.float32) / 16.0  # 0..n-1 in band coordinates; -1 marks invalid
         low_edge = (rel >= 0) & (rel < 1.0)
         high_edge = rel > n - 2
