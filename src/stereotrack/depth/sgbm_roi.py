@@ -167,6 +167,7 @@ class SGBMRoiDepth:
         self._masks: dict[int, np.ndarray] = {}
         self._force_full: str | None = "first"
         self._seen_ids: set[int] | None = None
+        self._full_res_pass = False
         self._since_full = 0
         self._last_disp: np.ndarray | None = None
         self.computed = np.zeros((camera.height, camera.width), bool)
@@ -190,8 +191,8 @@ class SGBMRoiDepth:
         masks = result.masks if result.masks is not None else np.zeros((0, 1, 1), bool)
         present = np.asarray(result.present if result.present is not None else masks.any(axis=(1, 2)), bool)
         ids = [int(i) for i in result.ids]
-        if self._seen_ids is not None and set(ids) != self._seen_ids:
-            self.request_full("objects")
+        if self._seen_ids is not None and set(ids) != self._seen_ids and not self._full_res_pass:
+            self.request_full("objects")  # (a prompt the pipeline announced got its full pass already)
         self._seen_ids = set(ids)
         if self.config.full_while_lost and not all(bool(p) for p in present):
             self.request_full("lost")
@@ -356,6 +357,7 @@ class SGBMRoiDepth:
             if sum(r.area for r in regions) > self.config.max_area_fraction * W * H:
                 reason = "area"
         coarse = reason in ("periodic", "lost") and self.config.coarse_scale < 1.0
+        self._full_res_pass = reason is not None and not coarse
         if reason is not None and not coarse:
             disp = self.full.disparity(frame.left, frame.right)
             depth = self.camera.depth_from_disparity(disp)
