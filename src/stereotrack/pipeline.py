@@ -2,8 +2,11 @@
 
 Threads: a capture thread reads the source into a bounded queue (live sources keep only the newest
 frame and count drops; recordings block, so every frame is processed); depth runs in a worker thread
-while the tracker runs on the calling thread (OpenCV and torch release the GIL); sinks run after each
-frame. Runtime commands (reset, prompts, refinement toggle, pause, stop) are queued from any thread
+while the tracker runs on the calling thread (OpenCV and torch release the GIL), or before it when the
+tracker reads depth; the run-folder recorder writes frame k on a sink thread while frame k+1 is
+processed (other sinks run after each frame). An object-focused depth backend (one with ``observe``,
+``sgbm-roi``) learns where the objects are from each result, and the prompts of a frame are known
+before its depth so that a frame that brings a new object gets a full pass. Runtime commands (reset, prompts, refinement toggle, pause, stop) are queued from any thread
 and applied between frames.
 """
 
@@ -90,6 +93,8 @@ class Pipeline:
         )
         self._capture: threading.Thread | None = None
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="stereotrack-depth")
+        self._sink_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="stereotrack-sinks")
+        self._sink_job: Any = None
         self._closed = False
         self._previous: FrameResult | None = None
         self.stop_reason: str | None = None
@@ -149,6 +154,8 @@ class Pipeline:
 
     def _apply_prompt(self, prompt: Prompt) -> None:
         self.tracker.add_object(prompt.obj_id, **prompt.tracker_kwargs())
+        if hasattr(self.depth, "request_full"):  # object-focused depth: the new object's region is unknown
+            self.depth.request_full("objects")
         self.labels[prompt.obj_id] = prompt.label or self.labels.get(prompt.obj_id, "")
 
     def remove_object(self, obj_id: int) -> None:
@@ -165,6 +172,8 @@ class Pipeline:
 
         def apply() -> None:
             self.tracker.reset()
+            if hasattr(self.depth, "reset"):
+                self.depth.reset()
             self.labels.clear()
             self._previous = None
             if self.prompter is not None:
@@ -252,6 +261,9 @@ class Pipeline:
         timings: dict[str, float] = {"capture": capture_ms}
         t_frame = time.perf_counter()
         needs_depth = bool(getattr(self.tracker, "uses_depth", False))
+        focused = hasattr(self.depth, "observe")  # object-focused depth: this frame's prompts come first
+        if focused:
+            self._detect(frame, timings)
         depth_future = None
         depth: np.ndarray | None = None
         if needs_depth:
@@ -261,11 +273,8 @@ class Pipeline:
         else:
             depth_future = self._pool.submit(_timed, self.depth.estimate, frame)
 
-        t = time.perf_counter()
-        if self.prompter is not None:
-            for prompt in self.prompter.prompts(frame, self._previous):
-                self._apply_prompt(prompt.validate(frame.camera.width, frame.camera.height))
-        timings["detect"] = (time.perf_counter() - t) * 1e3
+        if not focused:
+            self._detect(frame, timings)
 
         t = time.perf_counter()
         out: TrackOutput = self.tracker.step(frame.left, depth)
@@ -274,8 +283,13 @@ class Pipeline:
             depth, timings["depth"] = depth_future.result()
         assert depth is not None
 
-        t = time.perf_counter()
         masks = out.masks if len(out) else np.zeros((0, self.camera.height, self.camera.width), bool)
+        if hasattr(self.depth, "complete") and len(out):  # mask pixels outside the predicted regions
+            t = time.perf_counter()
+            depth = self.depth.complete(frame, depth, masks)
+            timings["depth"] += (time.perf_counter() - t) * 1e3
+
+        t = time.perf_counter()
         if self.refine_method != "none" and len(out):
             from stereotrack.refine import refine_depth
 
@@ -308,12 +322,24 @@ class Pipeline:
             result.extents_m = fields3d["extents_m"]
             result.n_points = fields3d["n_points"]
         timings["3d"] = (time.perf_counter() - t) * 1e3
+        if focused:
+            t = time.perf_counter()
+            self.depth.observe(result)  # where each object is: the next frame's regions
+            timings["depth"] += (time.perf_counter() - t) * 1e3
         timings["total"] = (time.perf_counter() - t_frame) * 1e3
         return result
+
+    def _detect(self, frame: StereoFrame, timings: dict[str, float]) -> None:
+        t = time.perf_counter()
+        if self.prompter is not None:
+            for prompt in self.prompter.prompts(frame, self._previous):
+                self._apply_prompt(prompt.validate(frame.camera.width, frame.camera.height))
+        timings["detect"] = (time.perf_counter() - t) * 1e3
 
     def _emit(self, result: FrameResult) -> None:
         # Sinks that record results see every stage's time except their own; 'sinks' is the time the
         # non-recording sinks (video, viewer, callbacks) took, measured before the recorder writes.
+        # Recorders write on the sink thread, one frame behind: PNG/JSON encoding beside the next frame.
         from stereotrack.sinks.recorder import RunRecorder
 
         t = time.perf_counter()
@@ -322,8 +348,15 @@ class Pipeline:
             if not isinstance(sink, RunRecorder):
                 sink.write(result)
         result.timings_ms["sinks"] = (time.perf_counter() - t) * 1e3
-        for sink in recorders:
-            sink.write(result)
+        self._wait_sinks()
+        if recorders:
+            self._sink_job = self._sink_pool.submit(lambda: [s.write(result) for s in recorders])
+
+    def _wait_sinks(self) -> None:
+        """Finish the recorder's previous frame; its error surfaces here, one frame late."""
+        job, self._sink_job = self._sink_job, None
+        if job is not None:
+            job.result()
 
     def __iter__(self) -> Iterator[FrameResult]:
         if self._closed:
@@ -388,6 +421,11 @@ class Pipeline:
                 self._capture.join(timeout=0.05)
         self._pool.shutdown(wait=True)
         errors = []
+        try:
+            self._wait_sinks()
+        except Exception as err:
+            errors.append(f"recorder: {err}")
+        self._sink_pool.shutdown(wait=True)
         for sink in self.sinks:
             try:
                 sink.close()
