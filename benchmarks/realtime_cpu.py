@@ -25,9 +25,9 @@ gets its GT box when it comes into view) at 640x360, 20 frames, full-frame SGBM 
 ``--seeds`` OpenCV RNG seeds (GrabCut's k-means draws): on dark scenes the classical tracker's IoU
 moves by 0.1 between seeds, which a single run would read as a depth effect.
 
-Until the pipeline calls ``depth.observe(result)`` itself (#16 pipeline hook), a sink here does; the
-scene prompter is asked before depth so that a frame that brings a new object gets a full pass, as
-the pipeline hook will do.
+The pipeline itself tells sgbm-roi where the objects are (``observe`` after each frame) and asks the
+prompter before depth, so a frame that brings a new object gets a full pass; the run-folder recorder
+writes each frame on a sink thread while the next one is processed.
 """
 
 from __future__ import annotations
@@ -65,42 +65,6 @@ class MemorySource:
 
     def close(self) -> None:
         pass
-
-
-class ObserveSink:
-    """Hands each result back to the depth stage (where the next frame's objects will be)."""
-
-    def __init__(self, depth: Any) -> None:
-        self.depth = depth
-
-    def write(self, result: FrameResult) -> None:
-        self.depth.observe(result)
-
-    def close(self) -> None:
-        pass
-
-
-class PromptAwareDepth:
-    """Asks the scene prompter, before depth, whether this frame brings a new object (then the
-    object-focused backend runs a full pass), as the pipeline hook will."""
-
-    def __init__(self, depth: Any, prompter: Any) -> None:
-        self.depth, self.prompter = depth, prompter
-
-    def estimate(self, frame: StereoFrame) -> np.ndarray:
-        if hasattr(self.depth, "request_full") and _will_prompt(self.prompter, frame):
-            self.depth.request_full("objects")
-        return self.depth.estimate(frame)  # type: ignore[no-any-return]
-
-    def observe(self, result: FrameResult) -> None:
-        if hasattr(self.depth, "observe"):
-            self.depth.observe(result)
-
-
-def _will_prompt(prompter: Any, frame: StereoFrame) -> bool:
-    import copy
-
-    return bool(copy.deepcopy(prompter).prompts(frame, None))
 
 
 def make_depth(name: str, camera: StereoCamera) -> Any:
@@ -187,12 +151,7 @@ def _pipeline(
         prompts=tuple(PromptSpec(obj_id=i, box=b) for i, b in prompts),
     )
     sinks: list[Any] = [RunRecorder(out, {"benchmark": "realtime_cpu"}, overwrite=True)]
-    if hasattr(depth, "observe"):
-        sinks.insert(0, ObserveSink(depth))
-    pipe = Pipeline(cfg, source=MemorySource(frames), depth=depth, sinks=sinks)
-    if prompter is not None:
-        pipe.prompter = prompter
-    return pipe
+    return Pipeline(cfg, source=MemorySource(frames), depth=depth, sinks=sinks, prompter=prompter)
 
 
 def interleave(
@@ -265,7 +224,7 @@ def accuracy_rows(
             pipes = {}
             for v in ("sgbm", "sgbm-roi"):
                 prompter = ScenePrompter()
-                depth = PromptAwareDepth(make_depth(v, seq[0].camera), prompter)
+                depth = make_depth(v, seq[0].camera)
                 pipes[v] = _pipeline(seq, depth, tmp / f"acc-{name}-{v}", prompter=prompter)
                 scores[v] = ScenarioScore(name, "classical")
             interleave(pipes, 0, lambda v, r, _w, _c, s=scores: s[v].add(r), seed=seed)
