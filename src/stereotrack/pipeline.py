@@ -112,7 +112,12 @@ class Pipeline:
         entry = registry.get("depth", cfg.depth)
         if entry.config is None:
             return entry.load()(self.camera)
-        return entry.load()(self.camera, config=cfg.backend_config("depth", cfg.depth))
+        conf = cfg.backend_config("depth", cfg.depth)
+        if "sgbm" in {f.name for f in dataclasses.fields(conf)} and "sgbm" not in cfg.backends.get(
+            cfg.depth, {}
+        ):
+            conf = dataclasses.replace(conf, sgbm=cfg.sgbm)  # sgbm-roi matches with the run's SGBM settings
+        return entry.load()(self.camera, config=conf)
 
     def _build_prompter(self, detector: Any | None) -> Prompter:
         from stereotrack.detect.prompter import TextPrompter
