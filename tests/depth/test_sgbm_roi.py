@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -195,3 +197,57 @@ def test_without_left_padding_a_box_at_the_left_border(fruit_frames: list[Stereo
     assert np.isnan(d[:, :20]).all()  # x < d: nothing to match in the right image
     inner = d[box[1] + 8 : box[3] - 8, 40 : box[2] - 8]
     assert np.mean(np.abs(inner - 20) <= 0.5) > 0.9
+
+
+def _run(
+    depth: str, frames: list[StereoFrame], boxes: dict[int, tuple[float, ...]], late: int | None = None
+) -> Any:
+    """Classical tracker through the Pipeline on in-memory frames; the last box is prompted at ``late``."""
+    from stereotrack.pipeline import Pipeline, PipelineConfig
+    from stereotrack.prompt import Prompt
+
+    class Memory:
+        is_live = False
+
+        def __init__(self) -> None:
+            self.camera = frames[0].camera
+
+        def __iter__(self) -> Any:
+            return iter(frames)
+
+        def close(self) -> None:
+            pass
+
+    items = list(boxes.items())
+    first = items if late is None else items[:-1]
+    cfg = PipelineConfig(source="memory", depth=depth, prompts=tuple(Prompt.make(i, box=b) for i, b in first))
+    out = []
+    with Pipeline(cfg, source=Memory()) as pipe:  # type: ignore[arg-type]
+        for k, result in enumerate(pipe):
+            stats = getattr(pipe.depth, "stats", None)
+            out.append((result, None if stats is None else (stats.full, stats.reason)))
+            if late is not None and k == late - 1:
+                obj, box = items[-1]
+                pipe.add_prompt(obj, box=box)
+    return out
+
+
+def test_pipeline_feeds_sgbm_roi_and_depth_in_masks_matches_full_frame(
+    fruit_frames: list[StereoFrame],
+) -> None:
+    ids, masks = _gt_masks(fruit_frames[0])
+    boxes = {}
+    for i, m in zip(ids[:3], masks[:3], strict=True):
+        ys, xs = np.nonzero(m)
+        boxes[i] = (float(xs.min()), float(ys.min()), float(xs.max() + 1), float(ys.max() + 1))
+    roi = _run("sgbm-roi", fruit_frames, boxes, late=2)
+    full = _run("sgbm", fruit_frames, boxes, late=2)
+    # frame 0: first pass; 1: boxes; 2: a prompt arrived before this frame's depth -> full pass; 3: boxes
+    assert [s for _, s in roi] == [(True, "first"), (False, "none"), (True, "objects"), (False, "none")]
+    for (r, _), (f, _) in zip(roi, full, strict=True):
+        assert r.ids.tolist() == f.ids.tolist()
+        inside = r.masks.any(axis=0)
+        assert np.isfinite(r.depth[inside]).mean() >= np.isfinite(f.depth[inside]).mean() - 0.04
+        np.testing.assert_allclose(r.depth_median_m, f.depth_median_m, atol=1e-3)
+    last, _ = roi[-1]
+    assert np.isnan(last.depth).mean() > 0.5  # most of the frame was never matched
