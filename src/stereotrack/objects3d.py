@@ -39,6 +39,8 @@ PLANES = ("ransac", "world", "none")
 class Objects3DConfig:
     """Boxes, grasps and 3-D tracks."""
 
+    enabled: bool = True
+    """Run the 3-D stage (boxes, grasps, tracks) in the pipeline; false leaves FrameResult.objects3d None."""
     plane: str = "ransac"
     """Support plane: ``ransac`` (the dominant plane of the depth outside the masks, each frame),
     ``world`` (the world's z = 0 plane, for sources whose poses put the table there, e.g. synthetic
@@ -118,7 +120,9 @@ _UP = np.array([0.0, 0.0, 1.0])
 def _json(a: np.ndarray, decimals: int = 5) -> Any:
     """Nested lists with NaN as None (strict JSON)."""
     arr = np.round(np.asarray(a, dtype=np.float64), decimals)
-    return np.where(np.isfinite(arr), arr, None).tolist()
+    out = arr.astype(object)
+    out[~np.isfinite(arr)] = None
+    return out.tolist()
 
 
 class Objects3DStage:
