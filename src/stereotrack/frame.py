@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -122,6 +123,10 @@ class FrameResult:
     """(N, 3) unit normal of each object's dominant flat part, pointing at the camera."""
     n_points: np.ndarray | None = None
     """(N,) number of valid 3-D points inside each mask."""
+    objects3d: Any = None
+    """Boxes, grasp frames and 3-D tracks of the rows (``stereotrack.objects3d.Frame3D``), None when off."""
+    zed_objects: dict[int, Any] | None = None
+    """The ZED SDK's own objects by our id (ZED source with ``custom_objects``), None otherwise."""
     timings_ms: dict[str, float] = field(default_factory=dict)
     """Per-stage wall time for this frame: capture, depth, detect, track, refine, 3d, sinks."""
     frame: StereoFrame | None = None
