@@ -17,6 +17,7 @@ from stereotrack import registry
 from stereotrack.config import ConfigError, field_type, from_dict, set_path, to_dict
 from stereotrack.depth.sgbm import SGBMConfig
 from stereotrack.detect.prompter import PrompterConfig
+from stereotrack.objects3d import Objects3DConfig
 from stereotrack.prompt import Prompt
 from stereotrack.refine.base import RefineConfig
 from stereotrack.track.classical.config import ClassicalTrackerConfig
@@ -61,6 +62,8 @@ class PipelineConfig:
     """Options of every refinement method (refine != none)."""
     prompter: PrompterConfig = field(default_factory=PrompterConfig)
     """How text-prompt detections become tracker prompts (re-detection cadence, caps)."""
+    objects3d: Objects3DConfig = field(default_factory=Objects3DConfig)
+    """3-D tracks (filtered position, velocity), oriented boxes and grasp frames per object."""
     backends: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Options of backends without a section above, by backend name (fields of their registered config)."""
 
@@ -135,7 +138,7 @@ def _sections_hint() -> str:
         f.name
         for f in dataclasses.fields(PipelineConfig)
         if dataclasses.is_dataclass(f.type)
-        or f.name in ("sgbm", "classical", "sam2", "refinement", "prompter")
+        or f.name in ("sgbm", "classical", "sam2", "refinement", "prompter", "objects3d")
     ]
     extra = sorted(
         {e.name for k in registry.KINDS for e in registry.entries(k) if e.config is not None} - set(sections)
