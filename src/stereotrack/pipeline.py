@@ -27,6 +27,7 @@ import numpy as np
 from stereotrack import registry
 from stereotrack.config import to_dict
 from stereotrack.frame import FrameResult, StereoFrame
+from stereotrack.objects3d import Objects3DStage
 from stereotrack.pipeline_config import PipelineConfig
 from stereotrack.prompt import Prompt, Prompter
 from stereotrack.sinks.base import Sink
@@ -82,6 +83,7 @@ class Pipeline:
         self.sinks: list[Sink] = list(sinks)
         self.on_status = on_status
         self.refine_method = cfg.refine
+        self.objects3d = Objects3DStage(self.camera, cfg.objects3d) if cfg.objects3d.enabled else None
         self.labels: dict[int, str] = {}
         self.dropped = 0
         self.frames_done = 0
@@ -167,6 +169,8 @@ class Pipeline:
         def apply() -> None:
             self.tracker.remove_object(obj_id)
             self.labels.pop(obj_id, None)
+            if self.objects3d is not None:
+                self.objects3d.remove(obj_id)
             if self.prompter is not None:
                 self.prompter.remove_object(obj_id)  # or the next detection round would bring it back
 
@@ -180,11 +184,21 @@ class Pipeline:
             if hasattr(self.depth, "reset"):
                 self.depth.reset()
             self.labels.clear()
+            if self.objects3d is not None:
+                self.objects3d.reset()
             self._previous = None
             if self.prompter is not None:
                 self.prompter.reset()
 
         self._commands.append(apply)
+
+    def predict(self, obj_id: int, t: float) -> Any:
+        """Where object ``obj_id`` is at time ``t`` (the source's clock, like ``FrameResult.timestamp``):
+        its 3-D track extrapolated, in the left camera frame of the latest frame (``stereotrack.track3d.
+        Prediction``: position_m, velocity_mps, covariance, predicted). Latency compensation: pass *now*."""
+        if self.objects3d is None:
+            raise RuntimeError("3-D tracks are off (objects3d.enabled=false)")
+        return self.objects3d.predict(obj_id, t)
 
     def set_refinement(self, method: str) -> None:
         """Switch depth refinement at runtime: none, thesis, plane, quadric, auto."""
@@ -326,6 +340,12 @@ class Pipeline:
             result.centroids_m = fields3d["centroids_m"]
             result.extents_m = fields3d["extents_m"]
             result.n_points = fields3d["n_points"]
+        if self.objects3d is not None:
+            result.objects3d = self.objects3d.step(
+                frame.timestamp, result.ids, masks, result.present, depth, frame.pose
+            )
+        if len(out) and getattr(getattr(self.source, "config", None), "custom_objects", False):
+            result.zed_objects = self.source.ingest_custom_masks(result.ids, masks, result.scores)  # type: ignore[attr-defined]
         timings["3d"] = (time.perf_counter() - t) * 1e3
         if focused:
             t = time.perf_counter()

@@ -187,3 +187,47 @@ def test_mismatched_masks_name_the_problem(log: dict, svo: Path) -> None:
     with pytest.raises(ValueError, match="2 ids but masks of shape"):
         src.ingest_custom_masks(np.array([1, 2]), np.zeros((1, H, W), bool))
     src.close()
+
+
+class _OneMaskTracker:
+    """A tracker that always finds object 4 in the same square."""
+
+    uses_depth = False
+    object_ids = (4,)
+
+    def add_object(self, obj_id: int, **prompt: object) -> None:
+        pass
+
+    def remove_object(self, obj_id: int) -> None:
+        pass
+
+    def reset(self) -> None:
+        pass
+
+    def step(self, rgb: np.ndarray, depth: np.ndarray | None = None):
+        from stereotrack.track.base import TrackOutput
+
+        m = np.zeros((1, H, W), bool)
+        m[0, 10:30, 10:40] = True
+        return TrackOutput(np.array([4]), m, np.ones(1), np.ones(1), np.ones(1, bool))
+
+
+def test_pipeline_reports_zed_objects_beside_ours(log: dict, svo: Path, tmp_path: Path) -> None:
+    from stereotrack.pipeline import Pipeline, PipelineConfig
+    from stereotrack.sinks.recorder import RunRecorder
+
+    out = tmp_path / "run"
+    src = open_source(str(svo), custom_objects=True)
+    with Pipeline(
+        PipelineConfig(depth="camera"), source=src, tracker=_OneMaskTracker(), sinks=[RunRecorder(out)]
+    ) as p:
+        results = list(p)
+    assert all(r.zed_objects is not None and 4 in r.zed_objects for r in results), [r.zed_objects for r in results]
+    last = json.loads((out / "results.jsonl").read_text().splitlines()[-1])
+    (obj,) = last["objects"]
+    np.testing.assert_allclose(
+        obj["zed"]["position_m"], [(24.5 - CX) * Z / FX, (19.5 - CY) * Z / FX, Z], atol=1e-4
+    )
+    # ours beside it: the fake scene is a fronto-parallel wall at Z, no table, so no plane: PCA box
+    assert obj["box3d"] is not None and not obj["box3d"]["on_plane"]
+    assert obj["position_filtered_m"][2] == pytest.approx(Z, abs=1e-3)

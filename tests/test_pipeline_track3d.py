@@ -1,0 +1,82 @@
+"""The pipeline with 3-D tracks: FrameResult.objects3d, results.jsonl fields, Pipeline.predict, world frame."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline_helpers import CAM, ReplayTracker, textured_frame
+from stereotrack.depth import GroundTruthDepth
+from stereotrack.pipeline import Pipeline, PipelineConfig
+from stereotrack.prompt import Prompt
+from stereotrack.sinks.recorder import RunRecorder
+
+
+class ListSource:
+    is_live = False
+
+    def __init__(self, frames: list) -> None:
+        self.camera, self.frames = CAM, frames
+
+    def __iter__(self):
+        return iter(self.frames)
+
+    def close(self) -> None:
+        pass
+
+
+def _run(tmp_path: Path, frames: list, config: PipelineConfig) -> tuple[list, list[dict], Pipeline]:
+    out = tmp_path / "run"
+    pipe = Pipeline(
+        config,
+        source=ListSource(frames),
+        tracker=ReplayTracker(frames),
+        depth=GroundTruthDepth(),
+        sinks=[RunRecorder(out)],
+    )
+    with pipe:
+        results = list(pipe)
+    lines = [json.loads(x) for x in (out / "results.jsonl").read_text().splitlines()]
+    return results, lines, pipe
+
+
+PROMPT = (Prompt(1, box=(50, 40, 80, 70), label="box"),)
+
+
+def test_results_carry_tracks_boxes_grasps_and_predict(tmp_path: Path) -> None:
+    frames = [textured_frame(i) for i in range(12)]
+    results, lines, pipe = _run(tmp_path, frames, PipelineConfig(prompts=PROMPT))
+    last = lines[-1]
+    (obj,) = last["objects"]
+    # the square slides right 2 px per frame at 0.4 m, 30 fps: 0.24 m/s along x
+    np.testing.assert_allclose(obj["velocity_mps"], [0.24, 0, 0], atol=0.03)
+    assert obj["box3d"]["on_plane"] and obj["box3d"]["size"][2] == pytest.approx(0.1, abs=0.005)
+    assert obj["grasp"]["approach"] == pytest.approx([0, 0, 1], abs=1e-3) and not obj["predicted"]
+    assert len(obj["covariance"]) == 3 and "position_world_m" not in obj  # no poses
+    np.testing.assert_allclose(last["plane"], [0, 0, -1, 0.5], atol=1e-3)
+    assert results[-1].objects3d.ids.tolist() == [1]
+    p = pipe.predict(1, results[-1].timestamp + 0.2)  # latency compensation
+    np.testing.assert_allclose(
+        p.position_m, np.array(obj["position_filtered_m"]) + 0.2 * p.velocity_mps, atol=1e-4
+    )
+    with pytest.raises(KeyError, match="no 3-D track for object 5"):
+        pipe.predict(5, 0.0)
+
+
+def test_world_fields_with_poses_and_off_switch(tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    frames = [replace(textured_frame(i), pose=np.eye(4)) for i in range(3)]
+    _, lines, _ = _run(tmp_path / "a", frames, PipelineConfig(prompts=PROMPT))
+    obj = lines[-1]["objects"][0]
+    assert obj["position_world_m"] == obj["position_filtered_m"]  # identity pose
+    assert "yaw_world_rad" in obj["box3d"]
+    _, lines, pipe = _run(
+        tmp_path / "b", frames, PipelineConfig(prompts=PROMPT).override({"objects3d.enabled": False})
+    )
+    assert "box3d" not in lines[-1]["objects"][0] and lines[-1]["plane"] is None
+    with pytest.raises(RuntimeError, match="3-D tracks are off"):
+        pipe.predict(1, 0.0)
