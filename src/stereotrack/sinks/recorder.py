@@ -68,7 +68,7 @@ def _vec(v: np.ndarray) -> list[float | None]:
 def result_to_record(result: FrameResult) -> dict[str, Any]:
     """One results.jsonl line: NaN becomes null so every line is strict JSON."""
     objects = []
-    for obj in result.objects():
+    for row, obj in enumerate(result.objects()):
         objects.append(
             {
                 "id": obj.id,
@@ -82,13 +82,18 @@ def result_to_record(result: FrameResult) -> dict[str, Any]:
                 "extent_m": _vec(obj.extent_m),
                 "normal": _vec(obj.normal),
                 "n_points": obj.n_points,
+                **(result.objects3d.record(row) if result.objects3d is not None else {}),
             }
         )
+        zed = (result.zed_objects or {}).get(obj.id)
+        if zed is not None:
+            objects[-1]["zed"] = zed.to_dict()
     return {
         "index": int(result.index),
         "timestamp": _num(result.timestamp),
         "timings_ms": {k: round(float(v), 3) for k, v in result.timings_ms.items()},
         "objects": objects,
+        "plane": result.objects3d.plane_record() if result.objects3d is not None else None,
     }
 
 
