@@ -222,7 +222,9 @@ def test_pipeline_reports_zed_objects_beside_ours(log: dict, svo: Path, tmp_path
         PipelineConfig(depth="camera"), source=src, tracker=_OneMaskTracker(), sinks=[RunRecorder(out)]
     ) as p:
         results = list(p)
-    assert all(r.zed_objects is not None and 4 in r.zed_objects for r in results), [r.zed_objects for r in results]
+    assert all(r.zed_objects is not None and 4 in r.zed_objects for r in results), [
+        r.zed_objects for r in results
+    ]
     last = json.loads((out / "results.jsonl").read_text().splitlines()[-1])
     (obj,) = last["objects"]
     np.testing.assert_allclose(
