@@ -165,3 +165,34 @@ def test_orbslam2_rectified_only_kitti() -> None:
     cam = calib.rectify().camera
     assert (cam.fx, cam.cx, cam.cy) == pytest.approx((718.856, 607.1928, 185.2157), rel=1e-6)
     assert cam.baseline_m == pytest.approx(386.1448 / 718.856, rel=1e-12)
+
+
+def test_orbslam3_kannala_brandt_fisheye_layout() -> None:
+    """ORB-SLAM3's RealSense_T265.yaml layout: KannalaBrandt8 (k1..k4 = OpenCV fisheye) + Stereo.T_c1_c2."""
+    T_c1_c2 = np.array(
+        [
+            [0.999990035, 0.001195480, 0.004301243, 0.064017813],
+            [-0.001204510, 0.999997075, 0.002097411, -0.000257762],
+            [-0.004298723, -0.002102571, 0.999988550, -0.000584822],
+            [0, 0, 0, 1.0],
+        ]
+    )
+    expected = np.linalg.inv(T_c1_c2)
+    k1, d1 = (
+        K(286.1807, 286.3845, 416.9482, 403.7511),
+        np.array([-0.00112354, 0.0395214, -0.0373361, 0.00621548]),
+    )
+    k2, d2 = (
+        K(285.8761, 286.0214, 421.3307, 401.0927),
+        np.array([-0.00310577, 0.0431922, -0.0402218, 0.00703109]),
+    )
+    calib = load_calibration(FIXTURES / "orbslam3_RealSense_T265.yaml")
+    assert calib.model == "fisheye" and calib.size == (848, 800)
+    np.testing.assert_allclose(calib.K1, k1)
+    np.testing.assert_allclose(calib.D2, d2)
+    np.testing.assert_allclose(calib.T, expected[:3, 3], atol=1e-12)
+    assert calib.baseline_m == pytest.approx(0.0640, abs=1e-4)
+    rows, depth_err = rectified_geometry(
+        calib.rectify(), k1, d1, k2, d2, expected[:3, :3], expected[:3, 3], (848, 800), fisheye=True
+    )
+    assert rows < 0.05 and depth_err < 2e-3
