@@ -9,6 +9,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from calib_helpers import FIXTURES, K, halved, rectified_geometry
 from stereotrack.sources.calibration import StereoCalibration, load_calibration, read_zed_conf
@@ -145,3 +147,18 @@ def test_zed_ty_tz_signs_follow_stereolabs_rectification() -> None:
     flipped = StereoCalibration(kl, D_L, kr, D_R, R_TRUE, T_TRUE * [1, -1, -1], *size)
     bad_rows, _ = rectified_geometry(flipped.rectify(), kl, D_L, kr, D_R, R_TRUE, T_TRUE, size)
     assert bad_rows > 0.1
+
+
+@settings(max_examples=60, deadline=None)
+@given(section=st.sampled_from(sorted(SECTIONS)), factor=st.integers(1, 8))
+def test_any_whole_number_fraction_of_a_section_uses_that_section_or_a_nearer_one(
+    section: str, factor: int
+) -> None:
+    w, h = SECTIONS[section][0]
+    assume(w % factor == 0 and h % factor == 0)
+    calib = load_calibration(NEW, image_size=(w // factor, h // factor))
+    chosen = calib.source.rsplit("[", 1)[1].split()[0].rstrip("]")
+    (cw, _ch), ckl, _ = SECTIONS[chosen]
+    chosen_factor = cw // (w // factor)
+    assert chosen_factor <= factor  # the nearest mode wins (640x360: HD/2 before FHD/3)
+    np.testing.assert_allclose(calib.K1, halved(ckl, chosen_factor), rtol=1e-12)
