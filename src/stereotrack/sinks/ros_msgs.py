@@ -208,10 +208,20 @@ def detections_2d(result: FrameResult, frame_id: str, objects: list[ObjectState]
     return _t(DET2D)(header=hdr, detections=dets)
 
 
+def _box_of(result: FrameResult, obj_id: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(centre, size, quaternion xyzw) of the object's oriented 3-D box (``result.objects3d``), or None."""
+    f3 = getattr(result, "objects3d", None)
+    if f3 is None:
+        return None
+    rows = np.flatnonzero(f3.ids == obj_id)
+    box = f3.boxes[int(rows[0])] if len(rows) else None
+    return None if box is None else (box.center_m, box.size_m, box.quaternion_xyzw())
+
+
 def detections_3d(result: FrameResult, frame_id: str, objects: list[ObjectState] | None = None) -> Any:
     """vision_msgs/Detection3DArray: objects with a finite centroid; box centre = centroid, size = extent.
 
-    The box is axis-aligned in the camera frame (FrameResult keeps the extents, not the box rotation).
+    The box is axis-aligned in the camera frame (the oriented box of ``result.objects3d`` is in the markers).
     """
     hdr = header(result.timestamp, frame_id)
     dets = []
@@ -299,27 +309,30 @@ def point_cloud(
 def markers(
     result: FrameResult, frame_id: str, ns: str = "stereotrack", objects: list[ObjectState] | None = None
 ) -> Any:
-    """visualization_msgs/MarkerArray: DELETEALL, then per object a CUBE (centroid, extent) and a label."""
+    """visualization_msgs/MarkerArray: DELETEALL, then per object a CUBE (centroid, extent; the oriented
+    box when the 3-D stage ran), a label and, with a 3-D track, an ARROW of its velocity (0.5 s of motion)."""
     m_t, hdr = _t("visualization_msgs/msg/Marker"), header(result.timestamp, frame_id)
     dur = _t("builtin_interfaces/msg/Duration")(sec=0, nanosec=0)
 
     def marker(
-        mid: int, kind: int, action: int, pos: np.ndarray, scale: np.ndarray, rgb: tuple, text: str
-    ) -> Any:
+        mid: int, kind: int, action: int, pos: np.ndarray, scale: np.ndarray, rgb: tuple, text: str,
+        quat: tuple[float, ...] = (0.0, 0.0, 0.0, 1.0), points: tuple[np.ndarray, ...] = (),
+    ) -> Any:  # fmt: skip
+        point_t = _t("geometry_msgs/msg/Point")
         return m_t(
             header=hdr,
             ns=ns,
             id=mid,
             type=kind,
             action=action,
-            pose=_pose(pos),
+            pose=_pose(pos, quat),
             scale=_t("geometry_msgs/msg/Vector3")(x=float(scale[0]), y=float(scale[1]), z=float(scale[2])),
             color=_t("std_msgs/msg/ColorRGBA")(
                 r=rgb[0] / 255, g=rgb[1] / 255, b=rgb[2] / 255, a=0.5 if kind == 1 else 1.0
             ),
             lifetime=dur,
             frame_locked=False,
-            points=[],
+            points=[point_t(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in points],
             colors=[],
             texture_resource="",
             texture=_t("sensor_msgs/msg/CompressedImage")(header=hdr, format="", data=np.zeros(0, np.uint8)),
@@ -336,12 +349,34 @@ def markers(
             continue
         rgb = _colour(obj.id)
         ext = np.maximum(np.nan_to_num(obj.extent_m), 1e-3)
-        out.append(marker(2 * obj.id, 1, 0, obj.centroid_m, ext, rgb, ""))  # 1 = CUBE
+        oriented = _box_of(result, obj.id)
+        if oriented is None:
+            out.append(marker(2 * obj.id, 1, 0, obj.centroid_m, ext, rgb, ""))  # 1 = CUBE
+        else:
+            centre, size, quat = oriented
+            out.append(marker(2 * obj.id, 1, 0, centre, np.maximum(size, 1e-3), rgb, "", quat))
+        arrow = _velocity_arrow(result, obj.id)
+        if arrow is not None:  # 0 = ARROW from points[0] to points[1]; ids above every cube/label id
+            out.append(marker(1_000_000 + obj.id, 0, 0, np.zeros(3), np.array([0.005, 0.01, 0.0]), rgb, "",
+                              points=arrow))  # fmt: skip
         above = obj.centroid_m - np.array([0.0, ext[1] / 2 + 0.02, 0.0])  # y is down
         out.append(
             marker(2 * obj.id + 1, 9, 0, above, np.array([0, 0, 0.03]), rgb, f"{obj.id} {obj.label}".strip())
         )
     return _t(MARKERS)(markers=out)
+
+
+def _velocity_arrow(result: FrameResult, obj_id: int) -> tuple[np.ndarray, np.ndarray] | None:
+    f3 = getattr(result, "objects3d", None)
+    if f3 is None:
+        return None
+    rows = np.flatnonzero(f3.ids == obj_id)
+    if not len(rows):
+        return None
+    p, v = f3.states.position_m[int(rows[0])], f3.states.velocity_mps[int(rows[0])]
+    if not (np.isfinite(p).all() and np.isfinite(v).all()):
+        return None
+    return p, p + 0.5 * v
 
 
 def _quat_from_matrix(rot: np.ndarray) -> np.ndarray:
