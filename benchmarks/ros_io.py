@@ -1,11 +1,11 @@
-"""ROS I/O cost per frame: reading a ZED-style bag, building the ROS 2 messages, the MCAP and Foxglove sinks.
+"""ROS I/O cost per frame: reading a ZED-style bag, building the ROS 2 messages, the MCAP sink.
 
 A textured stereo pair with depth at the chosen resolution is written as a ZED-wrapper-style bag
 (bgra8 images, 32FC1 depth, camera infos) in sqlite3 and MCAP storage; ``read`` is the bag source's
 time per delivered StereoFrame (deserialize + pair + convert). A FrameResult with ``--objects``
 square masks is then converted (``messages``: every channel's message + CDR serialization), written
-to an MCAP file (``mcap sink``, per chunk compression) and served by the Foxglove sink with no client
-(``foxglove sink``). Wall-clock medians over ``--frames``; take them as indications on a shared machine.
+to an MCAP file (``mcap sink``, per chunk compression). (The Foxglove sink costs ``messages`` for the
+channels a client subscribes to, nothing without one.) Wall-clock medians over ``--frames``; take them as indications on a shared machine.
 
     python benchmarks/ros_io.py                       # 1280x720, 30 frames, 3 objects
     python benchmarks/ros_io.py --width 640 --height 360 --frames 10
@@ -27,7 +27,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from ros_helpers import ZED, write_bag
 from stereotrack import FrameResult, StereoCamera, StereoFrame
 from stereotrack.sinks import ros_msgs
-from stereotrack.sinks.foxglove_sink import FoxgloveSink
 from stereotrack.sinks.mcap_sink import McapSink
 from stereotrack.sources.bag import open_bag
 
@@ -108,9 +107,6 @@ def main() -> None:
             rows.append((f"mcap sink write ({codec})", median_ms(sink.write, results)))
             sink.close()
         size_mb = (Path(tmp) / "zstd.mcap").stat().st_size / 1e6
-        fox = FoxgloveSink(port=0)
-        rows.append(("foxglove sink write (no client)", median_ms(fox.write, results)))
-        fox.close()
     print(
         f"{args.width}x{args.height}, {args.frames} frames, {args.objects} objects; zstd MCAP {size_mb / args.frames:.2f} MB/frame"
     )

@@ -196,3 +196,17 @@ def test_clicked_point_in_json_or_cdr() -> None:
         assert np.allclose(point, p) and frame_id == "world"
     with pytest.raises(ValueError, match="cdr or json"):
         _parse_point(b"", "protobuf")
+
+
+def test_nothing_is_built_without_a_client(monkeypatch: pytest.MonkeyPatch) -> None:
+    from stereotrack.frame import FrameResult
+    from stereotrack.sinks import foxglove_sink, ros_msgs
+
+    calls: list = []
+    monkeypatch.setattr(ros_msgs, "result_messages", lambda *a, **k: calls.append(a) or [])
+    sink = foxglove_sink.FoxgloveSink(port=0)
+    try:
+        sink.write(FrameResult(0, 0.0, frame=textured_frame(0)))
+        assert calls == [] and sink.camera == CAM  # the camera is kept for clicks all the same
+    finally:
+        sink.close()

@@ -278,3 +278,40 @@ def test_open_source_dispatches_bags(recording: Path, tmp_path: Path) -> None:
         assert isinstance(src, BagSource), spec
         assert len(list(src)) == 2
     assert isinstance(open_source(str(recording)), RecordingSource)
+
+
+def test_topic_detection_keeps_the_namespace() -> None:
+    from stereotrack.sources.bag import detect_topics
+
+    img, info = "sensor_msgs/msg/Image", "sensor_msgs/msg/CameraInfo"
+    ns = "/left/zed/zed_node/"  # a namespace that itself says "left/"
+    available = {
+        ns + "left/image_rect_color": img,
+        ns + "right/image_rect_color": img,
+        ns + "left/camera_info": info,
+        ns + "right/camera_info": info,
+        ns + "depth/depth_registered": img,
+        ns + "rgb/image_rect_color": img,
+    }
+    roles = detect_topics(available, {}, "bag")
+    assert roles == {
+        "left": ns + "left/image_rect_color",
+        "right": ns + "right/image_rect_color",
+        "left_info": ns + "left/camera_info",
+        "right_info": ns + "right/camera_info",
+        "depth": ns + "depth/depth_registered",
+    }
+
+
+def test_truncated_image_buffer_is_an_error() -> None:
+    from types import SimpleNamespace
+
+    from stereotrack.sinks.ros_msgs import image_to_rgb
+
+    msg = SimpleNamespace(
+        encoding="rgb8", height=4, width=4, step=12, is_bigendian=0, data=np.zeros(40, np.uint8)
+    )
+    with pytest.raises(ValueError, match="too short"):
+        image_to_rgb(msg)
+    msg.data = np.arange(48, dtype=np.uint8)
+    assert image_to_rgb(msg).reshape(-1).tolist() == list(range(48))

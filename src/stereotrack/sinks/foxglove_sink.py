@@ -103,8 +103,11 @@ class FoxgloveSink:
         if result.frame is not None:
             with self._lock:
                 self.camera, self._pose = result.frame.camera, result.frame.pose
+        wanted = {topic for topic, ch in self._channels.items() if ch.has_sinks()}
+        if not wanted:  # nobody is watching: build nothing
+            return
         ns = max(0, round(float(result.timestamp) * 1e9))
-        for topic, msg in ros_msgs.result_messages(result, self.topics, self.max_points):
+        for topic, msg in ros_msgs.result_messages(result, self.topics, self.max_points, only=wanted):
             self._channels[topic].log(ros_msgs.serialize(msg), log_time=ns)
 
     # ---- client publishing --------------------------------------------------------------------------

@@ -410,29 +410,32 @@ def tf(stamp_s: float, parent: str, child: str, pose: np.ndarray | None = None) 
 
 
 def result_messages(
-    result: FrameResult, topics: Topics | None = None, max_points: int = 20000
+    result: FrameResult, topics: Topics | None = None, max_points: int = 20000, only: set[str] | None = None
 ) -> list[tuple[str, Any]]:
     """Every channel's message for one frame, as (topic, message), in ``Topics.channels()`` order.
 
-    The image and camera info need ``result.frame``; without it those two are skipped.
+    ``only``: build just these topics (a live view skips channels nobody subscribes to). The image and
+    camera info need ``result.frame``; without it those two are skipped.
     """
     topics = topics or Topics()
-    fid, ch = topics.frame_id, list(topics.channels())
-    out: list[tuple[str, Any]] = []
-    frame = result.frame
-    if frame is not None:
-        out.append((ch[0], image(frame.left, result.timestamp, fid)))
-        out.append((ch[1], camera_info(frame.camera, result.timestamp, fid)))
-    if result.masks is not None or frame is not None:
-        out.append((ch[2], image(result.instance_map(), result.timestamp, fid, "mono16")))
-    objects = list(result.objects())  # row views computed once (boxes scan every mask)
-    out.append((ch[3], detections_2d(result, fid, objects)))
-    out.append((ch[4], detections_3d(result, fid, objects)))
-    out.append((ch[5], point_cloud(result, fid, max_points, objects)))
-    out.append((ch[6], markers(result, fid, objects=objects)))
+    fid, ts, frame = topics.frame_id, result.timestamp, result.frame
+    objects: list[ObjectState] = []
+    if only is None or only & set(list(topics.channels())[3:7]):
+        objects = list(result.objects())  # row views computed once (boxes scan every mask)
     pose = frame.pose if frame is not None else None
-    out.append((ch[7], tf(result.timestamp, topics.world_frame, fid, pose)))
-    return out
+    build: dict[str, Any] = {}
+    ch = list(topics.channels())
+    if frame is not None:
+        build[ch[0]] = lambda: image(frame.left, ts, fid)
+        build[ch[1]] = lambda: camera_info(frame.camera, ts, fid)
+    if result.masks is not None or frame is not None:
+        build[ch[2]] = lambda: image(result.instance_map(), ts, fid, "mono16")
+    build[ch[3]] = lambda: detections_2d(result, fid, objects)
+    build[ch[4]] = lambda: detections_3d(result, fid, objects)
+    build[ch[5]] = lambda: point_cloud(result, fid, max_points, objects)
+    build[ch[6]] = lambda: markers(result, fid, objects=objects)
+    build[ch[7]] = lambda: tf(ts, topics.world_frame, fid, pose)
+    return [(topic, make()) for topic, make in build.items() if only is None or topic in only]
 
 
 # ---- decoding ----------------------------------------------------------------------------------------
@@ -442,7 +445,12 @@ _BGR_ORDER = {"bgr8": cv2.COLOR_BGR2RGB, "bgra8": cv2.COLOR_BGRA2RGB, "rgba8": c
 def _pixels(msg: Any, dtype: str, channels: int) -> np.ndarray:
     """The image buffer as (H, W[, C]) honouring ``step`` (rows may be padded) and endianness."""
     dt = np.dtype(dtype).newbyteorder(">" if msg.is_bigendian else "<")
-    row = np.frombuffer(bytes(msg.data), np.uint8).reshape(msg.height, msg.step)
+    buf = np.frombuffer(bytes(msg.data), np.uint8)
+    if msg.step < msg.width * channels * dt.itemsize or buf.size < msg.height * msg.step:
+        raise ValueError(
+            f"{msg.encoding} image {msg.width}x{msg.height}: {buf.size} bytes with step {msg.step} is too short"
+        )
+    row = buf[: msg.height * msg.step].reshape(msg.height, msg.step)
     row = row[:, : msg.width * channels * dt.itemsize]
     arr = np.ascontiguousarray(row).view(dt).reshape(msg.height, msg.width, channels)
     return arr.astype(dt.newbyteorder("="))

@@ -119,7 +119,8 @@ def detect_topics(available: dict[str, str], given: dict[str, str], where: str) 
     if "right" not in roles:
         for _name, pattern, (a, b), depths in LAYOUTS:
             if re.match(pattern, roles["left"]):
-                roles["right"] = roles["left"].replace(a, b)
+                head, _, tail = roles["left"].rpartition(a)  # the camera's own segment, not the namespace
+                roles["right"] = head + b + tail
                 depth_patterns = depths
                 break
     for role in ("left", "right"):
