@@ -19,10 +19,10 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_grid_is_the_product_and_runs_multiply_it() -> None:
     raw = small_spec()
     raw["grid"]["refine"] = ["none", "plane", "auto"]
-    raw["runs"] = [{"z_max_m": 1.5}, {"z_max_m": 2.5}]
+    raw["runs"] = [{"sgbm.z_max_m": 1.5}, {"sgbm.z_max_m": 2.5}]
     runs = parse_spec(raw).expand()
     expected = [
-        {"scenario": s, "seed": d, "refine": r, "z_max_m": z}
+        {"scenario": s, "seed": d, "refine": r, "sgbm.z_max_m": z}
         for s, d, r in itertools.product(["apple", "bottle"], [0, 1], ["none", "plane", "auto"])
         for z in (1.5, 2.5)
     ]
