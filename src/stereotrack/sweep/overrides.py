@@ -4,7 +4,9 @@ prompts and the evaluation options.
 Run keys (``base``, ``grid`` and ``runs`` of a spec), flat or dotted:
 
 - PipelineConfig fields (``tracker``, ``refine``, ``depth``, ``text``, ``detector``, ``device``, ...;
-  nested ones dotted: ``sam2.image_size``). ``device: auto`` = cuda where the worker has it, else cpu.
+  nested ones dotted: ``sgbm.block_size``, ``sam2.image_size``, ``prompter.redetect_every``; a backend's
+  options by its name: ``bm.num_disparities``), as ``stereotrack run --set`` takes them. ``device: auto``
+  = cuda where the worker has it, else cpu.
 - the source: ``scenario: NAME`` (= ``source: synth:NAME``) or ``source: FOLDER|synth:NAME``; for
   synthetic sources every SynthConfig field (``frames``, ``resolution: 1280x720``, ``seed``,
   ``noise_sigma``, ``clean`` ...); for recordings ``frames`` caps the frames read.
@@ -19,7 +21,6 @@ Run keys (``base``, ``grid`` and ``runs`` of a spec), flat or dotted:
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -44,6 +45,13 @@ def _pipeline_fields() -> set[str]:
     from stereotrack.pipeline import PipelineConfig
 
     return {f.name for f in fields(PipelineConfig)} - {"source", "prompts"}
+
+
+def _backend_sections() -> set[str]:
+    """Registered backends with a config dataclass: their options are ``NAME.field`` run keys."""
+    from stereotrack import registry
+
+    return {e.name for k in registry.KINDS for e in registry.entries(k) if e.config is not None}
 
 
 def _aruco_fields() -> set[str]:
@@ -109,7 +117,7 @@ def split_run(config: dict[str, Any], evals: tuple[str, ...] = ()) -> RunPlan:
             if rest[0] not in known:
                 raise ValueError(f"{key}: unknown option {rest[0]!r} of eval {name}; known: {sorted(known)}")
             ev.setdefault(name, {})[rest[0]] = value
-        elif head in pipe_keys:
+        elif head in pipe_keys or ("." in key and head in _backend_sections()):
             pipeline[key] = value
         elif key in synth_keys or key == "calib":
             (synth if source.startswith("synth:") and key != "calib" else other)[key] = value
@@ -146,29 +154,15 @@ def split_run(config: dict[str, Any], evals: tuple[str, ...] = ()) -> RunPlan:
     )
 
 
-def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
-    *parents, leaf = key.split(".")
-    node = data
-    for p in parents:
-        child = node.get(p)
-        if not isinstance(child, dict):
-            raise ValueError(f"{key}: {p!r} is not a nested config section")
-        node = child
-    node[leaf] = value
-
-
 def pipeline_config(overrides: dict[str, Any], base: Any = None) -> Any:
-    """``base`` (default PipelineConfig()) with ``overrides`` (dotted keys for nested fields) applied.
+    """``base`` (default PipelineConfig()) with ``overrides`` (dotted keys for nested fields and backend
+    sections: ``sgbm.block_size``, ``bm.num_disparities``) applied.
 
     The one function that knows how a run key maps onto the PipelineConfig tree.
     """
-    from stereotrack.config import from_dict, to_dict
     from stereotrack.pipeline import PipelineConfig
 
-    data = copy.deepcopy(to_dict(base if base is not None else PipelineConfig()))
-    for key, value in overrides.items():
-        _set_dotted(data, key, value)
-    return from_dict(PipelineConfig, data, where="run")
+    return (base if base is not None else PipelineConfig()).override(dict(overrides))
 
 
 def prompt_specs(prompts: Any, objects: int | None, first_frame: Any) -> tuple[Any, ...]:
