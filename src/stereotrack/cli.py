@@ -546,6 +546,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     _add_ros2_parser(sub, fmt)
     cli_eval.add_parsers(sub, fmt)
+    from stereotrack.sweep.cli import add_command as add_sweep_command
+
+    add_sweep_command(sub, fmt)
     return parser
 
 

@@ -17,7 +17,7 @@ from sweep_helpers import small_spec, worker_env
 from stereotrack.eval.seg import evaluate_segmentation
 from stereotrack.sweep.cli import main
 from stereotrack.sweep.driver import run_sweep
-from stereotrack.sweep.spec import parse_spec
+from stereotrack.sweep.spec import fix_keys, parse_spec
 
 
 def _write(tmp_path: Path, spec: dict) -> Path:
@@ -162,3 +162,16 @@ def test_bad_spec_is_one_line_and_exit_1(tmp_path: Path, capsys: pytest.CaptureF
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "unknown run key 'trackr'" in err[0] and str(path) in err[0], err
     assert not (tmp_path / "s").exists()  # nothing ran
+
+
+def test_stereotrack_sweep_subcommand(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from stereotrack.cli import main as stereotrack_main
+
+    raw = small_spec()
+    path = _write(tmp_path, raw)
+    assert stereotrack_main(["sweep", str(path), "--dry-run", "--set", "frames=2"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    expected = parse_spec(fix_keys(raw, {"frames": 2})).expand()
+    assert [line.split()[1] for line in lines] == [r.run_id for r in expected]
+    assert stereotrack_main(["sweep", str(tmp_path / "missing.yaml")]) == 1
+    assert "sweep spec not found" in capsys.readouterr().err
