@@ -1,8 +1,8 @@
 # The thesis' evaluation set (Tables 5.1 and 5.2, Figure 5.2) on the synthetic scenes.
 #
-#   python -m stereotrack.sweep sweeps/thesis.yaml --out runs/sweeps/thesis            # local Ray, all cores
-#   python -m stereotrack.sweep sweeps/thesis.yaml --ray HEAD:6379 --out /shared/thesis  # a cluster
-#   python -m stereotrack.sweep sweeps/thesis.yaml --study table-5.1 --set frames=10 --set seed=0  # quick pass
+#   stereotrack sweep sweeps/thesis.yaml --out runs/sweeps/thesis            # local Ray, all cores
+#   stereotrack sweep sweeps/thesis.yaml --ray HEAD:6379 --out /shared/thesis  # a cluster
+#   stereotrack sweep sweeps/thesis.yaml --study table-5.1 --set frames=10 --set seed=0  # quick pass
 #
 # SAM2 on a GPU cluster: change the tracker line below to `tracker: sam2`. Runs then ask Ray for one
 # GPU each (resources.gpus: auto) and pick cuda (device: auto); everything else stays the same.
