@@ -4,7 +4,8 @@ A textured stereo pair with depth at the chosen resolution is written as a ZED-w
 (bgra8 images, 32FC1 depth, camera infos) in sqlite3 and MCAP storage; ``read`` is the bag source's
 time per delivered StereoFrame (deserialize + pair + convert). A FrameResult with ``--objects``
 square masks is then converted (``messages``: every channel's message + CDR serialization), written
-to an MCAP file (``mcap sink``, per chunk compression). (The Foxglove sink costs ``messages`` for the
+to an MCAP file (``mcap sink``, per chunk compression, on the calling thread: in a run this work
+happens on the sink's own thread). (The Foxglove sink costs ``messages`` for the
 channels a client subscribes to, nothing without one.) Wall-clock medians over ``--frames``; take them as indications on a shared machine.
 
     python benchmarks/ros_io.py                       # 1280x720, 30 frames, 3 objects
@@ -62,6 +63,7 @@ def result_of(frame: StereoFrame, n_obj: int) -> FrameResult:
 
 def median_ms(fn, items) -> tuple[float, float]:
     """(median wall ms, mean process CPU ms) per item: CPU time is steadier on a shared machine."""
+    fn(items[0])  # warm-up (lazy imports, first allocations), not timed
     times = []
     c0 = time.process_time()
     for item in items:
@@ -103,8 +105,8 @@ def main() -> None:
             )
         )
         for codec in ("zstd", "lz4", "none"):
-            sink = McapSink(Path(tmp) / f"{codec}.mcap", compression=codec)
-            rows.append((f"mcap sink write ({codec})", median_ms(sink.write, results)))
+            sink = McapSink(Path(tmp) / f"{codec}.mcap", compression=codec, background=False)
+            rows.append((f"mcap sink convert + write ({codec})", median_ms(sink.write, results)))
             sink.close()
         size_mb = (Path(tmp) / "zstd.mcap").stat().st_size / 1e6
     print(

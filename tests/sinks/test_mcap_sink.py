@@ -163,3 +163,29 @@ def test_cloud_points_are_the_cameras_backprojection() -> None:
         want = f.camera.backproject(depth, m).astype(np.float32)
         got = rec[rec["id"] == k]
         assert np.array_equal(np.stack([got["x"], got["y"], got["z"]], 1), want)
+
+
+def test_background_writer_keeps_order_and_reports_failures(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from mcap.reader import make_reader
+
+    from stereotrack.frame import FrameResult
+    from stereotrack.sinks import mcap_sink, ros_msgs
+
+    sink = mcap_sink.McapSink(tmp_path / "bg.mcap", queue_size=1)
+    for i in range(6):
+        sink.write(FrameResult(i, i / 30, frame=textured_frame(i)))
+    sink.close()
+    with (tmp_path / "bg.mcap").open("rb") as f:
+        stamps = [m.log_time for _s, c, m in make_reader(f).iter_messages(topics=["/tf"])]
+    assert stamps == [round(i / 30 * 1e9) for i in range(6)]
+
+    def broken(*args: object, **kwargs: object) -> list:
+        raise RuntimeError("disk full")
+
+    sink = mcap_sink.McapSink(tmp_path / "fail.mcap")
+    monkeypatch.setattr(ros_msgs, "result_messages", broken)
+    sink.write(FrameResult(0, 0.0, frame=textured_frame(0)))
+    with pytest.raises(OSError, match="writing failed: RuntimeError: disk full"):
+        sink.close()

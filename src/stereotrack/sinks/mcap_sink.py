@@ -2,11 +2,14 @@
 
 Readable by Foxglove, ``ros2 bag play out.mcap`` (rosbag2's MCAP storage) and any MCAP reader. The
 channels and their messages come from :mod:`stereotrack.sinks.ros_msgs` (the same bytes the Foxglove
-view and the ROS 2 node publish); one message per channel per frame, logged at the frame's timestamp.
+view and the ROS 2 node publish); one message per channel per frame, logged at the frame's timestamp. Conversion and writing
+run on the sink's own thread (``background``), so the pipeline thread only hands the result over.
 """
 
 from __future__ import annotations
 
+import queue
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,6 +32,10 @@ class McapConfig:
     """Replace an existing file."""
     compression: str = "zstd"
     """Chunk compression: zstd (smallest), lz4 (faster), none."""
+    background: bool = True
+    """Convert and write on a thread of its own, off the pipeline's (every frame is still written, in order)."""
+    queue_size: int = 4
+    """Frames waiting for the writer thread before ``write`` blocks (backpressure, never a drop)."""
 
 
 class McapSink:
@@ -41,6 +48,8 @@ class McapSink:
         max_points: int = 20000,
         overwrite: bool = False,
         compression: str = "zstd",
+        background: bool = True,
+        queue_size: int = 4,
     ) -> None:
         writer_mod = require_extra("mcap.writer", "ros", "the MCAP sink")
         self.path = Path(path)
@@ -77,8 +86,36 @@ class McapSink:
             )
         self.frames = 0
         self._closed = False
+        self._error: BaseException | None = None
+        self._queue: queue.Queue[FrameResult | None] | None = None
+        self._thread: threading.Thread | None = None
+        if background:
+            self._queue = queue.Queue(maxsize=max(1, queue_size))
+            self._thread = threading.Thread(target=self._drain, name="stereotrack-mcap", daemon=True)
+            self._thread.start()
 
     def write(self, result: FrameResult) -> None:
+        self._raise_error()
+        if self._queue is None:
+            self._write(result)
+        else:
+            self._queue.put(result)  # blocks when the writer is behind: a recording keeps every frame
+
+    def _drain(self) -> None:
+        assert self._queue is not None
+        while (result := self._queue.get()) is not None:
+            if self._error is None:
+                try:
+                    self._write(result)
+                except BaseException as err:  # reported on the next write() / close()
+                    self._error = err
+
+    def _raise_error(self) -> None:
+        if self._error is not None:
+            err, self._error = self._error, None
+            raise OSError(f"MCAP sink {self.path}: writing failed: {type(err).__name__}: {err}") from err
+
+    def _write(self, result: FrameResult) -> None:
         ns = max(0, round(float(result.timestamp) * 1e9))
         for topic, msg in ros_msgs.result_messages(result, self.topics, self.max_points):
             self._writer.add_message(
@@ -95,9 +132,13 @@ class McapSink:
             return
         self._closed = True
         try:
+            if self._queue is not None and self._thread is not None:
+                self._queue.put(None)
+                self._thread.join()
             self._writer.finish()
         finally:
             self._file.close()
+        self._raise_error()
 
 
 register(
