@@ -89,7 +89,6 @@ def _run(source: object, out: Path, depth: str) -> None:
         pipe.run()
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("storage", ["sqlite3", "mcap", "ros1"])
 def test_zed_bag_replays_like_the_recording_folder(recording: Path, tmp_path: Path, storage: str) -> None:
     frames = list(RecordingSource(recording))
