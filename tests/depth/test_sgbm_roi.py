@@ -251,3 +251,26 @@ def test_pipeline_feeds_sgbm_roi_and_depth_in_masks_matches_full_frame(
         np.testing.assert_allclose(r.depth_median_m, f.depth_median_m, atol=1e-3)
     last, _ = roi[-1]
     assert np.isnan(last.depth).mean() > 0.5  # most of the frame was never matched
+
+
+def test_auto_depth_is_object_focused_for_live_cameras_only(fruit_frames: list[StereoFrame]) -> None:
+    from stereotrack.depth import SGBMDepth
+    from stereotrack.pipeline import Pipeline, PipelineConfig
+
+    class Source:
+        def __init__(self, live: bool) -> None:
+            self.is_live, self.camera = live, fruit_frames[0].camera
+
+        def __iter__(self) -> Any:
+            return iter(fruit_frames)
+
+        def close(self) -> None:
+            pass
+
+    assert PipelineConfig().depth == "auto"
+    cfg = PipelineConfig(source="memory").override({"sgbm.z_max_m": 1.5})
+    with Pipeline(cfg, source=Source(live=True)) as live:  # type: ignore[arg-type]
+        assert isinstance(live.depth, SGBMRoiDepth)
+        assert live.depth.full.config.z_max_m == 1.5  # the run's sgbm section
+    with Pipeline(cfg, source=Source(live=False)) as recorded:  # type: ignore[arg-type]
+        assert type(recorded.depth) is SGBMDepth

@@ -503,3 +503,16 @@ register(
     help="SGBM only in tracked objects' predicted boxes over a narrow disparity band (CPU real time)",
     config=SGBMRoiConfig,
 )
+
+
+def _auto(camera: StereoCamera) -> SGBMDepth:
+    """Outside a Pipeline, which knows whether the source is live, ``auto`` is full-frame SGBM."""
+    return SGBMDepth(camera)
+
+
+register(
+    "depth",
+    "auto",
+    _auto,
+    help="sgbm-roi for live cameras, sgbm for recordings (chosen by the pipeline)",
+)
