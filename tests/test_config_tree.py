@@ -66,7 +66,7 @@ def test_the_pipeline_builds_backends_with_their_section() -> None:
     cfg = PipelineConfig(depth="test-const").override({"test-const.depth_m": 0.7})
     with Pipeline(cfg, source=LiveSource(frames, 0.0), tracker=ReplayTracker(frames)) as pipe:
         assert pipe.depth.config.depth_m == 0.7
-    cfg = PipelineConfig().override({"sgbm.block_size": 7, "sgbm.z_max_m": 1.5})
+    cfg = PipelineConfig(depth="sgbm").override({"sgbm.block_size": 7, "sgbm.z_max_m": 1.5})
     with Pipeline(cfg, source=LiveSource(frames, 0.0), tracker=ReplayTracker(frames)) as pipe:
         assert (pipe.depth.config.block_size, pipe.depth.config.z_max_m) == (7, 1.5)
 
@@ -142,7 +142,7 @@ def test_help_shows_the_config_defaults(capsys: pytest.CaptureFixture[str]) -> N
     with pytest.raises(SystemExit):
         main(["run", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    assert f"(default: {PrompterConfig().redetect_every})" in text and "--depth {camera,gt,sgbm" in text
+    assert f"(default: {PrompterConfig().redetect_every})" in text and "--depth {auto,camera,gt,sgbm" in text
     assert "--refine {none,auto,plane,quadric,thesis}" in text
     with pytest.raises(SystemExit):
         main(["bench", "--help"])

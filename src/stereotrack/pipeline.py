@@ -111,13 +111,14 @@ class Pipeline:
 
     def _build_depth(self) -> Any:
         cfg = self.config
-        entry = registry.get("depth", cfg.depth)
+        name = cfg.depth
+        if name == "auto":  # live cameras: object-focused SGBM (same depth in the masks, ~5-10x less work)
+            name = "sgbm-roi" if self.source.is_live else "sgbm"
+        entry = registry.get("depth", name)
         if entry.config is None:
             return entry.load()(self.camera)
-        conf = cfg.backend_config("depth", cfg.depth)
-        if "sgbm" in {f.name for f in dataclasses.fields(conf)} and "sgbm" not in cfg.backends.get(
-            cfg.depth, {}
-        ):
+        conf = cfg.backend_config("depth", name)
+        if "sgbm" in {f.name for f in dataclasses.fields(conf)} and "sgbm" not in cfg.backends.get(name, {}):
             conf = dataclasses.replace(conf, sgbm=cfg.sgbm)  # sgbm-roi matches with the run's SGBM settings
         return entry.load()(self.camera, config=conf)
 

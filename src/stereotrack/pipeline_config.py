@@ -36,8 +36,10 @@ class PipelineConfig:
     """Tracker backend (registry kind ``tracker``): ``classical`` (CPU, no weights) or ``sam2``."""
     device: str = "cpu"
     """Torch device for model backends: cpu or cuda."""
-    depth: str = "sgbm"
-    """Depth backend (registry kind ``depth``): ``sgbm`` (from the pair), ``camera``, ``gt`` ..."""
+    depth: str = "auto"
+    """Depth backend (registry kind ``depth``): ``sgbm`` (from the pair), ``sgbm-roi`` (from the pair,
+    only where tracked objects are), ``camera``, ``gt`` ...; ``auto``: sgbm-roi for live cameras, sgbm
+    for recordings (README 'Real time on the CPU' has the accuracy and speed comparison)."""
     refine: str = "none"
     """Depth refinement inside masks: none, or a registered refiner (thesis, plane, quadric, auto)."""
     prompts: tuple[Prompt, ...] = ()
