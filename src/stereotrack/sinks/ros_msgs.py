@@ -316,7 +316,7 @@ def markers(
 
     def marker(
         mid: int, kind: int, action: int, pos: np.ndarray, scale: np.ndarray, rgb: tuple, text: str,
-        quat: tuple[float, ...] = (0.0, 0.0, 0.0, 1.0), points: tuple[np.ndarray, ...] = (),
+        quat: Any = (0.0, 0.0, 0.0, 1.0), points: tuple[np.ndarray, ...] = (),
     ) -> Any:  # fmt: skip
         point_t = _t("geometry_msgs/msg/Point")
         return m_t(
