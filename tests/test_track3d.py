@@ -187,3 +187,19 @@ def test_bad_inputs_name_the_problem() -> None:
     tr2 = Tracker3D(CAM)
     with pytest.raises(ValueError, match="finite 4x4"):
         tr2.update(0.0, [1], np.array([[0, 0, 0.5]]), T_world_cam=np.eye(3))
+
+
+def test_poses_arriving_late_switch_the_tracks_to_the_world_frame() -> None:
+    # ZED positional tracking gives no pose for the first frames (SEARCHING), then T_world_cam.
+    cfg = Track3DConfig()
+    rng = np.random.default_rng(8)
+    obj_w = np.array([0.05, 0.0, 0.6])
+    tr = Tracker3D(CAM, cfg)
+    for k in range(40):
+        t = k / FPS
+        pose = _pose(np.array([0.15 * t, 0.0, 0.0]))  # the camera slides at 15 cm/s
+        p_cam = pose[:3, :3].T @ (obj_w - pose[:3, 3])
+        st = tr.update(t, [1], _noisy(p_cam, rng, cfg)[None], T_world_cam=pose if k >= 3 else None)
+    assert tr.world and st.velocity_world_mps is not None
+    assert np.linalg.norm(st.velocity_world_mps[0]) < 0.02  # at rest in the world
+    np.testing.assert_allclose(st.position_world_m[0], obj_w, atol=0.005)

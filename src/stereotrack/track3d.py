@@ -193,9 +193,10 @@ class Tracker3D:
             ids: (N,) object ids of this frame's rows.
             centroids_m: (N, 3) measured centroids in the left camera frame; NaN rows = no measurement.
             present: (N,) bool, the 2-D tracker's visibility (absent rows are not measured); None = all.
-            T_world_cam: 4x4 left camera pose, when the source knows it. The first update decides the
-                frame: world if a pose is given, else camera. In world mode a frame without a pose is
-                predicted only (its centroids cannot be placed) and reported with the last known pose.
+            T_world_cam: 4x4 left camera pose, when the source knows it. Tracks are in the camera frame
+                until the first pose arrives, in the world frame from then on (camera-frame tracks are
+                moved there with that pose). In world mode a frame without a pose is predicted only (its
+                centroids cannot be placed) and reported with the last known pose.
             n_points: (N,) valid 3-D points per object and
             sizes_m: (N,) object sizes (largest extent), m: with both, a partly hidden object's
                 measurement gets the truncation noise (see ``Track3DConfig.truncation_memory``).
@@ -208,6 +209,8 @@ class Tracker3D:
         seen = np.ones(n, dtype=bool) if present is None else np.asarray(present, dtype=bool).reshape(-1)
         if self.world is None:
             self.world = T_world_cam is not None
+        elif not self.world and T_world_cam is not None:
+            self._to_world(np.asarray(T_world_cam, dtype=np.float64))
         pose = self._current_pose(T_world_cam)
         measurable = not self.world or T_world_cam is not None
         R, tr = pose[:3, :3], pose[:3, 3]
@@ -316,6 +319,16 @@ class Tracker3D:
         if fraction < self.config.min_visible_fraction:
             return np.inf
         return float((self.config.truncation_gain * (1.0 - fraction) * size) ** 2)
+
+    def _to_world(self, pose: np.ndarray) -> None:
+        """Poses start arriving (e.g. ZED positional tracking after its first frames): move the tracks
+        kept in the camera frame into the world, taking the camera-frame tracks as seen from this pose."""
+        R, t = pose[:3, :3], pose[:3, 3]
+        big = np.kron(np.eye(2), R)
+        for track in self.tracks.values():
+            track.x = np.r_[R @ track.x[:3] + t, R @ track.x[3:]]
+            track.P = big @ track.P @ big.T
+        self.world = True
 
     def _start(self, obj_id: int, zw: np.ndarray, Rw: np.ndarray, t: float) -> Track3D:
         P = np.zeros((6, 6))
