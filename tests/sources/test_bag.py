@@ -302,6 +302,25 @@ def test_topic_detection_keeps_the_namespace() -> None:
     }
 
 
+def test_zed_wrapper_5_topic_names() -> None:
+    """ZED wrapper 5.x (2025-10) renamed ~/left/image_rect_color to ~/left/color/rect/image."""
+    from stereotrack.sources.bag import detect_topics
+
+    img, info = "sensor_msgs/msg/Image", "sensor_msgs/msg/CameraInfo"
+    ns = "/zed/zed_node/"
+    available = {
+        ns + t: img for t in ("left/color/rect/image", "right/color/rect/image", "depth/depth_registered")
+    }
+    available |= {ns + t: info for t in ("left/color/rect/camera_info", "right/color/rect/camera_info")}
+    assert detect_topics(available, {}, "bag") == {
+        "left": ns + "left/color/rect/image",
+        "right": ns + "right/color/rect/image",
+        "left_info": ns + "left/color/rect/camera_info",
+        "right_info": ns + "right/color/rect/camera_info",
+        "depth": ns + "depth/depth_registered",
+    }
+
+
 def test_truncated_image_buffer_is_an_error() -> None:
     from types import SimpleNamespace
 

@@ -31,8 +31,12 @@ ROLES = ("left", "right", "left_info", "right_info", "depth")
 
 # (layout, left image pattern, right image = left with this substitution, depth patterns in preference order)
 LAYOUTS: tuple[tuple[str, str, tuple[str, str], tuple[str, ...]], ...] = (
+    # ZED ROS 2 wrapper; since 2025-10 (wrapper 5.x) left/color/rect/image etc. replace left/image_rect_color.
+    ("zed", r"(.*/)left/color/rect/image(/compressed)?$", ("left/", "right/"), ("depth/depth_registered",)),
     ("zed", r"(.*/)left/image_rect_color(/compressed)?$", ("left/", "right/"), ("depth/depth_registered",)),
+    ("zed", r"(.*/)left/gray/rect/image(/compressed)?$", ("left/", "right/"), ("depth/depth_registered",)),
     ("zed", r"(.*/)left/image_rect_gray(/compressed)?$", ("left/", "right/"), ("depth/depth_registered",)),
+    ("zed-raw", r"(.*/)left/color/raw/image(/compressed)?$", ("left/", "right/"), ()),
     ("zed-raw", r"(.*/)left_raw/image_raw_color(/compressed)?$", ("left_raw/", "right_raw/"), ()),
     ("zed-raw", r"(.*/)left_raw/image_raw_gray(/compressed)?$", ("left_raw/", "right_raw/"), ()),
     (
@@ -43,10 +47,21 @@ LAYOUTS: tuple[tuple[str, str, tuple[str, str], tuple[str, ...]], ...] = (
     ),
 )
 
+
+def _layout_of(topic: str) -> tuple[str, tuple[str, str], tuple[str, ...]] | None:
+    """(camera namespace, left->right substitution, depth topics) of a known left image topic."""
+    for _name, pattern, sub, depths in LAYOUTS:
+        m = re.match(pattern, topic)
+        if m:
+            return m.group(1), sub, depths
+    return None
+
+
 _EXPECTED = (
     "expected left/right sensor_msgs/msg/Image or CompressedImage + sensor_msgs/msg/CameraInfo: ZED ROS 2 "
     "wrapper <ns>/left/image_rect_color, <ns>/right/image_rect_color, <ns>/left/camera_info, "
-    "<ns>/right/camera_info (+ <ns>/depth/depth_registered 32FC1); realsense2_camera <ns>/infra1/image_rect_raw, "
+    "<ns>/right/camera_info (+ <ns>/depth/depth_registered 32FC1), or since wrapper 5.x <ns>/left/color/rect/image "
+    "and <ns>/left/color/rect/camera_info; realsense2_camera <ns>/infra1/image_rect_raw, "
     "<ns>/infra2/image_rect_raw, <ns>/infra1/camera_info, <ns>/infra2/camera_info (+ <ns>/depth/image_rect_raw "
     "16UC1); or name them: --topics left=/a,right=/b[,left_info=..,right_info=..,depth=..]"
 )
@@ -104,25 +119,20 @@ def detect_topics(available: dict[str, str], given: dict[str, str], where: str) 
     """Role -> topic from the bag's {topic: msgtype}; raises BagTopicError listing the topics when none fit."""
     listing = "; ".join(f"{t} [{m}]" for t, m in sorted(available.items())) or "(no topics)"
     roles = dict(given)
-    depth_patterns: tuple[str, ...] = ()
     if "left" not in roles:
-        for _name, pattern, _sub, depths in LAYOUTS:
+        for _name, pattern, _sub, _depths in LAYOUTS:
             hits = sorted(t for t, m in available.items() if m in IMAGE_TYPES and re.match(pattern, t))
-            if hits:
-                roles["left"] = min(
-                    hits, key=lambda t: (t.endswith("/compressed"), t)
-                )  # raw beats compressed
-                depth_patterns = depths
+            if hits:  # uncompressed before /compressed
+                roles["left"] = min(hits, key=lambda t: (t.endswith("/compressed"), t))
                 break
     if "left" not in roles:
         raise BagTopicError(f"{where}: no usable left image topic. Topics in the bag: {listing}. {_EXPECTED}")
-    if "right" not in roles:
-        for _name, pattern, (a, b), depths in LAYOUTS:
-            if re.match(pattern, roles["left"]):
-                head, _, tail = roles["left"].rpartition(a)  # the camera's own segment, not the namespace
-                roles["right"] = head + b + tail
-                depth_patterns = depths
-                break
+    layout = _layout_of(roles["left"])
+    if "right" not in roles and layout is not None:
+        ns, (a, b), _ = layout
+        roles["right"] = ns + roles["left"][len(ns) :].replace(
+            a, b, 1
+        )  # the camera's segment, not the namespace
     for role in ("left", "right"):
         topic = roles.get(role)
         if topic is None or available.get(topic) not in IMAGE_TYPES:
@@ -140,11 +150,11 @@ def detect_topics(available: dict[str, str], given: dict[str, str], where: str) 
                 f"{'is ' + available[info] if info in available else 'is not in the bag'}); pass "
                 f"--topics {role}_info=/topic. Topics in the bag: {listing}"
             )
-    if "depth" not in roles:
-        ns = roles["left"].removesuffix("/compressed").rsplit("/", 2)[0] + "/"
-        for pat in depth_patterns:
-            if available.get(ns + pat) == ros_msgs.IMAGE:
-                roles["depth"] = ns + pat
+    if "depth" not in roles and layout is not None:
+        ns, _, depth_topics = layout
+        for name in depth_topics:
+            if available.get(ns + name) == ros_msgs.IMAGE:
+                roles["depth"] = ns + name
                 break
     if roles.get("depth") == "":
         roles.pop("depth")
