@@ -147,3 +147,44 @@ def test_thesis_spec_expands_to_its_three_studies() -> None:
     assert {j.gpus for j in jobs if j.run.study != "figure-5.2"} == {1.0}
     assert {j.gpus for j in jobs if j.run.study == "figure-5.2"} == {0.0}
     assert {j.gpus for j in _jobs(runs)} == {0.0}
+
+
+class _FakeRay:
+    """Just enough of Ray's API for the scheduling checks that happen before any task is submitted."""
+
+    def __init__(self, cpus: float, gpus: float) -> None:
+        self.res = {"CPU": cpus, "GPU": gpus}
+        self.submitted: list[object] = []
+
+    def cluster_resources(self) -> dict[str, float]:
+        return self.res
+
+    def remote(self, fn: object) -> object:
+        fake = self
+
+        class Task:
+            def options(self, **kw: object) -> Task:
+                return self
+
+            def remote(self, *args: object) -> object:
+                fake.submitted.append(args)
+                raise AssertionError("a run that cannot fit must not be submitted")
+
+        return Task()
+
+
+def test_a_run_the_cluster_cannot_hold_fails_at_once_naming_the_fix(tmp_path: Path) -> None:
+    from stereotrack.sweep.backends import RaySession
+    from stereotrack.sweep.driver import _jobs
+
+    raw = small_spec(seeds=(0,))
+    raw["base"]["tracker"] = "sam2"  # gpus: auto -> 1 GPU per run
+    raw["resources"] = {"gpus": "auto"}
+    jobs = _jobs(parse_spec(raw).expand())
+    assert {j.gpus for j in jobs} == {1.0}
+    session = object.__new__(RaySession)
+    session.ray = _FakeRay(cpus=2, gpus=0)
+    records = list(session.run(jobs, tmp_path, None, lambda kind, run: None))
+    assert [r["status"] for r in records] == ["failed", "failed"]
+    assert "needs 1 CPU and 1 GPU but the Ray cluster has 2 CPU / 0 GPU" in records[0]["error"]
+    assert "resources.gpus: 0" in records[0]["error"]

@@ -216,6 +216,8 @@ class RaySession:
                 used_cpu += job.cpus
                 used_gpu += job.gpus
                 events("start", job.run)
+            if not inflight:  # every queued run was refused above
+                continue
             done, _ = ray.wait(list(inflight), num_returns=1, timeout=0.5)
             now = time.time()
             for ref in done:
