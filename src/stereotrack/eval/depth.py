@@ -34,7 +34,7 @@ import yaml
 
 from stereotrack.eval.metrics import DepthErrors, errors_from_residuals
 from stereotrack.eval.seg import FramesArg, _fmt, frame_stems, read_labels, select_frames
-from stereotrack.sources.recording import DEFAULT_DEPTH_SCALE, check_depth_scale, decode_depth, read_uint16
+from stereotrack.formats import DEFAULT_DEPTH_SCALE, check_depth_scale, decode_depth, read_uint16
 
 __all__ = ["evaluate_depth", "format_depth_table"]
 

@@ -61,7 +61,7 @@ from typing import Any
 import numpy as np
 
 from stereotrack.eval.metrics import boundary_iou, j_and_f_scores
-from stereotrack.sources.recording import read_uint16
+from stereotrack.formats import read_uint16
 
 __all__ = [
     "SegCase",
@@ -420,15 +420,11 @@ def keyframes(recording: str | Path, flag: str = "keyframe") -> list[int]:
             f"{path} not found: frames=keyframes reads the flags of the GT recording's frames.jsonl; "
             "pass the recording folder as --gt, or select frames with every:N or a list"
         )
+    from stereotrack.formats import read_jsonl  # the recording reader's error policy
+
     flagged = []
-    for lineno, line in enumerate(path.read_text().splitlines(), 1):
-        if not line.strip():
-            continue
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError as err:
-            raise ValueError(f"{path}:{lineno}: not valid JSON ({err})") from err
-        if rec.get(flag) is True:
+    for _, rec in read_jsonl(path):
+        if isinstance(rec, dict) and rec.get(flag) is True:
             flagged.append(int(rec["index"]))
     if not flagged:
         raise ValueError(

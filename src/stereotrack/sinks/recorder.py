@@ -27,6 +27,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from stereotrack.formats import check_object_id, encode_depth
 from stereotrack.frame import FrameResult
 from stereotrack.registry import register
 from stereotrack.safe_io import (
@@ -40,7 +41,6 @@ from stereotrack.safe_io import (
     make_dirs,
 )
 from stereotrack.sinks.stats import RunningStat
-from stereotrack.sources.recording import check_object_id, encode_depth
 
 
 def mask_to_rle(mask: np.ndarray) -> dict[str, Any]:

@@ -21,16 +21,26 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 import yaml
 
 from stereotrack.camera import StereoCamera
+from stereotrack.formats import (  # the shared file formats (re-exported: sources' public names)
+    DEFAULT_DEPTH_SCALE,
+    check_depth_scale,
+    check_object_id,
+    decode_depth,
+    encode_depth,
+    read_jsonl,
+    read_rgb,
+    read_uint16,
+    write_rgb,
+    write_uint16,
+)
 from stereotrack.frame import GroundTruth, StereoFrame
 from stereotrack.registry import register
 from stereotrack.safe_io import (
     AppendLog,
-    atomic_imwrite,
     atomic_write_bytes,
     atomic_write_json,
     clear_outputs,
@@ -40,39 +50,8 @@ from stereotrack.safe_io import (
 log = logging.getLogger(__name__)
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
-DEFAULT_DEPTH_SCALE = 0.001
-MAX_OBJECT_ID = 65535
-"""Instance ids live in uint16 mask PNGs: 1..65535 (0 is background)."""
 RECORDING_FILES = ("left", "right", "depth", "gt", "frames.jsonl", "meta.json", "camera.yaml")
 """What a RecordingWriter writes (and ``overwrite`` removes first)."""
-
-
-def check_depth_scale(value: Any, source: str) -> float:
-    """depth_scale (metres per depth unit) must be a finite number in (0, 1]."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value <= 1:
-        raise ValueError(
-            f"{source}: depth_scale must be a number in (0, 1] metres per unit (0.001 = millimetres), "
-            f"got {value!r}"
-        )
-    return float(value)
-
-
-def check_object_id(value: Any, source: str) -> int:
-    """An object id that fits the uint16 instance masks: an integer 1..65535."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        try:
-            ok = isinstance(value, str) and str(int(value)) == value.strip()
-        except ValueError:
-            ok = False
-        if not ok:
-            raise ValueError(f"{source}: object id {value!r} is not an integer 1..{MAX_OBJECT_ID}")
-        value = int(value)
-    if not 1 <= int(value) <= MAX_OBJECT_ID:
-        raise ValueError(
-            f"{source}: object id {value} is outside 1..{MAX_OBJECT_ID} (ids are stored in uint16 masks, "
-            "0 = background)"
-        )
-    return int(value)
 
 
 def check_pose(value: Any, source: str) -> np.ndarray:
@@ -84,50 +63,6 @@ def check_pose(value: Any, source: str) -> np.ndarray:
     if pose.shape != (4, 4) or not np.isfinite(pose).all():
         raise ValueError(f"{source}: a pose must be a 4x4 matrix of finite numbers, got {value!r:.80}")
     return pose
-
-
-def encode_depth(depth: np.ndarray, depth_scale: float = DEFAULT_DEPTH_SCALE) -> np.ndarray:
-    """Metric depth (m, NaN unknown) -> uint16 in depth_scale units, 0 = unknown (saturates at 65535)."""
-    units = np.asarray(depth, dtype=np.float64) / depth_scale
-    units = np.where(np.isfinite(units) & (units > 0), np.rint(units), 0)
-    return np.clip(units, 0, 65535).astype(np.uint16)
-
-
-def decode_depth(units: np.ndarray, depth_scale: float = DEFAULT_DEPTH_SCALE) -> np.ndarray:
-    """uint16 depth image -> float32 metres, NaN where 0."""
-    depth = units.astype(np.float32) * np.float32(depth_scale)
-    depth[units == 0] = np.nan
-    return depth
-
-
-def read_rgb(path: Path) -> np.ndarray:
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if img is None:
-        raise OSError(f"could not read image {path} (missing, truncated or not PNG/JPEG)")
-    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
-
-
-def read_uint16(path: Path) -> np.ndarray:
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise OSError(f"could not read image {path} (missing, truncated or not a PNG)")
-    if img.ndim != 2 or img.dtype != np.uint16:
-        raise ValueError(
-            f"{path}: expected a single-channel 16-bit PNG, got {img.dtype} with shape {img.shape} "
-            "(an 8-bit or colour image would be read as wrong depths/ids)"
-        )
-    return img
-
-
-def write_rgb(path: Path, rgb: np.ndarray, jpeg_quality: int = 95, root: Path | None = None) -> None:
-    """Atomic: the image appears complete under its name or not at all."""
-    bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
-    params = [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality] if path.suffix in (".jpg", ".jpeg") else []
-    atomic_imwrite(path, bgr, root, params)
-
-
-def write_uint16(path: Path, img: np.ndarray, root: Path | None = None) -> None:
-    atomic_imwrite(path, np.ascontiguousarray(img, dtype=np.uint16), root)
 
 
 class RecordingWriter:
@@ -309,24 +244,10 @@ class RecordingSource:
             for stem in stems:
                 self._require_pair(stem, f"{self.root / 'left'}")
             return [{"index": int(s), "timestamp": 0.0, "_stem": s} for s in stems]
-        try:
-            lines = path.read_text().splitlines()
-        except UnicodeDecodeError:
-            raise ValueError(f"{path}: not a text file (one JSON object per line expected)") from None
         records: list[dict[str, Any]] = []
         seen: dict[int, int] = {}
-        for lineno, line in enumerate(lines, 1):
-            if not line.strip():
-                continue
-            where = f"{path}:{lineno}"
-            try:
-                rec = json.loads(line)
-            except json.JSONDecodeError as err:
-                if lineno == len(lines):  # a crash mid-write leaves at most a truncated last line
-                    log.warning("%s: truncated last line ignored (the recording was interrupted)", where)
-                    break
-                raise ValueError(f"{where}: not valid JSON ({err}); fix or delete the line") from None
-            records.append(self._check_record(rec, where, seen, lineno))
+        for lineno, rec in read_jsonl(path):  # a truncated last line (a crash mid-write) is skipped
+            records.append(self._check_record(rec, f"{path}:{lineno}", seen, lineno))
         if not records:
             raise ValueError(f"{path} lists no frames: the recording holds nothing to replay")
         unlisted = sorted(set(self._left) - {r["_stem"] for r in records})
