@@ -6,10 +6,11 @@
 >>> render_recording(SynthConfig("apple"), "rec/apple")                # doctest: +SKIP
 """
 
+from stereotrack.sources.synthetic.catalog import SCENARIOS, list_scenarios
 from stereotrack.sources.synthetic.config import SynthConfig
 from stereotrack.sources.synthetic.realism import Realism
 from stereotrack.sources.synthetic.render import RENDERER_ENV, egl_is_hardware, egl_works, resolve_renderer
-from stereotrack.sources.synthetic.scenes import SCENARIOS, Scenario, list_scenarios
+from stereotrack.sources.synthetic.scenes import Scenario
 from stereotrack.sources.synthetic.source import SyntheticSource, render_recording
 
 __all__ = [

@@ -10,7 +10,7 @@ error is the ArUco pose error alone, with SGBM it adds the stereo error.
 
 Marker textures come from ``cv2.aruco.generateImageMarker`` / ``CharucoBoard.generateImage`` and are
 registered in ``textures.TEXTURES`` under ``aruco_sheet`` / ``charuco_board`` when this module is
-imported (scenes.py imports it to register the scenarios), so the generic renderer needs no change.
+imported (catalog.py imports it to list the scenarios), so the generic renderer needs no change.
 Each sheet is an object of the scene: its id appears in gt/masks and meta.json gives its pose and size.
 """
 

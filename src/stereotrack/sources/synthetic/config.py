@@ -7,8 +7,8 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from stereotrack.camera import StereoCamera
+from stereotrack.sources.synthetic.catalog import get_scenario
 from stereotrack.sources.synthetic.realism import Realism
-from stereotrack.sources.synthetic.scenes import get_scenario
 
 ZED_MINI_FX_AT_1280 = 700.0
 """Focal length of the simulated ZED-Mini-like camera at 1280x720, pixels (scaled with the width)."""

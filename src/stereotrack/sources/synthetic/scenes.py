@@ -522,22 +522,4 @@ SCENARIOS: dict[str, Scenario] = {
         ),
     )
 }
-"""All scenarios by name."""
-
-
-def list_scenarios() -> list[tuple[str, str]]:
-    """(name, one-line description) of every scenario."""
-    return [(s.name, s.description) for s in SCENARIOS.values()]
-
-
-def get_scenario(name: str) -> Scenario:
-    try:
-        return SCENARIOS[name]
-    except KeyError:
-        raise ValueError(f"unknown synthetic scenario {name!r}; known: {', '.join(SCENARIOS)}") from None
-
-
-# Fiducial scenes for `stereotrack eval aruco` (their own module, imported last: it builds on this one).
-from stereotrack.sources.synthetic.aruco_scene import SCENARIOS as _FIDUCIAL_SCENARIOS  # noqa: E402
-
-SCENARIOS.update(_FIDUCIAL_SCENARIOS)
+"""The object scenarios by name (with the fiducial ones: ``catalog.SCENARIOS``)."""

@@ -11,10 +11,11 @@ from typing import Any
 import numpy as np
 
 from stereotrack.frame import GroundTruth, StereoFrame
+from stereotrack.sources.synthetic.catalog import get_scenario
 from stereotrack.sources.synthetic.config import SynthConfig
 from stereotrack.sources.synthetic.realism import finish_image
 from stereotrack.sources.synthetic.render import SceneRenderer, resolve_renderer, right_pose
-from stereotrack.sources.synthetic.scenes import HIDDEN, get_scenario, object_poses
+from stereotrack.sources.synthetic.scenes import HIDDEN, object_poses
 
 
 class SyntheticSource:
