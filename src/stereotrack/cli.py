@@ -565,10 +565,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command != "ros2":
             parser.error("--ros-args belongs to `stereotrack ros2`")
         args.ros_args = ros_args
+    from stereotrack.pipeline import PipelineError  # a stage failing mid-run: one line, like bad input
+
     try:
         _cap_frames(args)
         return int(args.fn(args) or 0)
-    except (FileNotFoundError, FileExistsError, ValueError, ImportError, OSError) as err:
+    except (FileNotFoundError, FileExistsError, ValueError, ImportError, OSError, PipelineError) as err:
         print(f"stereotrack {args.command}: error: {err}", file=sys.stderr)
         return 1
     except argparse.ArgumentTypeError as err:

@@ -134,8 +134,8 @@ def test_full_disk_record_fails_loudly_and_stays_replayable(recording: Path, sma
 
 @pytest.mark.xfail(
     strict=True,
-    reason="pipeline.close() re-raises the sinks' close errors as PipelineError, which cli.main() does not "
-    "catch (a traceback): fixed with main()'s error policy once #12-core lands",
+    reason="exit 1 with one line now (cli.main catches PipelineError, #12); still failing: the MP4 written "
+    "until the disk filled does not decode (VideoSink, #13)",
 )
 def test_full_disk_run_fails_loudly_without_torn_lines(recording: Path, small_disk: Path) -> None:
     run = small_disk / "run"
