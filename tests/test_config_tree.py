@@ -142,7 +142,9 @@ def test_help_shows_the_config_defaults(capsys: pytest.CaptureFixture[str]) -> N
     with pytest.raises(SystemExit):
         main(["run", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    assert f"(default: {PrompterConfig().redetect_every})" in text and "--depth {auto," in text
+    assert f"(default: {PrompterConfig().redetect_every})" in text
+    depth_choices = text.split("--depth {", 1)[1].split("}", 1)[0].split(",")
+    assert {"camera", "gt", "sgbm"} <= set(depth_choices)
     assert "--refine {none,auto,plane,quadric,thesis}" in text
     with pytest.raises(SystemExit):
         main(["bench", "--help"])
