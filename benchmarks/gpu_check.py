@@ -128,13 +128,22 @@ def run_scene(
 
 def oracle_check(report: Report, model_dir: Path, device: str, frames: int) -> None:
     torch = _torch()
+    tf32 = torch.backends.cuda.matmul.allow_tf32, torch.backends.cudnn.allow_tf32
+    torch.backends.cuda.matmul.allow_tf32 = False  # the oracle compares float32 with float32
+    torch.backends.cudnn.allow_tf32 = False
+    try:
+        _oracle_run(report, model_dir, device, frames)
+    finally:  # the latency table runs at the library defaults
+        torch.backends.cuda.matmul.allow_tf32, torch.backends.cudnn.allow_tf32 = tf32
+
+
+def _oracle_run(report: Report, model_dir: Path, device: str, frames: int) -> None:
+    torch = _torch()
     from _oracle import Oracle, iou
     from transformers import Sam2VideoModel
 
     from stereotrack.track.sam2 import MemoryConfig, Sam2Tracker
 
-    torch.backends.cuda.matmul.allow_tf32 = False
-    torch.backends.cudnn.allow_tf32 = False
     ours = Sam2Tracker.from_pretrained(model_dir, device=device, memory=MemoryConfig(policy="sam2"))
     ref_model = Sam2VideoModel.from_pretrained(model_dir).to(device).eval()
     oracle = Oracle(ref_model, torch.float32, device=device)
