@@ -100,3 +100,17 @@ def test_default_rows_are_every_axis_but_seed() -> None:
     table = build_table(study, study.tables[0], _records(study))
     assert table["rows"] == ["scenario", "resolution"] and table["columns"] == []
     assert all(g["runs"] == 3 for g in table["groups"])
+
+
+def test_progress_counts_running_done_and_failed() -> None:
+    from stereotrack.sweep.driver import Progress
+
+    runs = parse_spec_runs(parse_spec(SPEC).studies[0])[:3]
+    bar = Progress(total=5, done=2, enabled=False)
+    bar.event("start", runs[0])
+    bar.event("start", runs[1])
+    assert (len(bar.started), bar.failed, bar.done) == (2, 0, 2)
+    bar.finished({"run_id": runs[0].run_id, "status": "ok"})
+    bar.finished({"run_id": runs[2].run_id, "status": "failed"})  # refused: never started
+    assert (len(bar.started), bar.failed, bar.done) == (1, 1, 4)
+    bar.close()

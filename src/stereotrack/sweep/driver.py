@@ -49,21 +49,23 @@ class Progress:
         self.bar = tqdm(
             total=total, initial=done, desc="sweep", unit="run", file=sys.stderr, disable=not enabled
         )
-        self.running = 0
+        self.started: set[str] = set()
+        self.done = done
         self.failed = 0
         self._show()
 
     def _show(self) -> None:
-        self.bar.set_postfix_str(f"running {self.running}, failed {self.failed}", refresh=True)
+        self.bar.set_postfix_str(f"running {len(self.started)}, failed {self.failed}", refresh=True)
 
     def event(self, kind: str, run: RunSpec) -> None:
         if kind == "start":
-            self.running += 1
+            self.started.add(run.run_id)
         self._show()
 
     def finished(self, record: dict[str, Any]) -> None:
-        self.running = max(0, self.running - 1)
+        self.started.discard(record["run_id"])  # a run refused before it started was never counted
         self.failed += record.get("status") != "ok"
+        self.done += 1
         self.bar.update(1)
         self._show()
 
