@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from stereotrack.frame import FrameResult, StereoFrame
+from stereotrack.frame import FrameResult, StereoFrame, mask_box
 from stereotrack.prompt import Prompt
 from stereotrack.track.sam2_settings import DEFAULT_MODEL
 
@@ -58,7 +58,8 @@ class ScenePrompter:
             if len(xs) < MIN_PROMPT_PIXELS or touches_border:
                 continue
             self.prompted.add(int(obj_id))
-            box = (float(xs.min()), float(ys.min()), float(xs.max() + 1), float(ys.max() + 1))
+            x0, y0, x1, y1 = (float(v) for v in mask_box(masks == obj_id))  # type: ignore[union-attr]  # non-empty
+            box = (x0, y0, x1, y1)
             out.append(Prompt(int(obj_id), box=box, label=frame.gt.labels.get(int(obj_id), ""), kind="new"))
         return out
 

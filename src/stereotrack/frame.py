@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from dataclasses import dataclass, field
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -85,6 +85,30 @@ class ObjectState:
     normal: np.ndarray
 
 
+_ROW_FIELDS: dict[str, int | None] = {
+    "scores": None,
+    "present": None,
+    "depth_median_m": None,
+    "centroids_m": 3,
+    "extents_m": 3,
+    "normals": 3,
+    "n_points": None,
+}
+"""FrameResult's per-object arrays: their column count (None: one value per object)."""
+
+
+def mask_box(mask: np.ndarray) -> np.ndarray | None:
+    """Tight [x0, y0, x1, y1] box of a boolean mask, exclusive end (pixel edges), float64; None if empty.
+
+    The one mask-to-box rule (FrameResult.bboxes_xyxy, the Prompter, the bench and demo prompts).
+    """
+    ys = np.nonzero(mask.any(axis=1))[0]
+    if not len(ys):
+        return None
+    xs = np.nonzero(mask.any(axis=0))[0]
+    return np.array([xs[0], ys[0], xs[-1] + 1, ys[-1] + 1], dtype=np.float64)
+
+
 def _empty(n: int, *shape: int, fill: float = np.nan) -> np.ndarray:
     return np.full((n, *shape), fill, dtype=np.float64)
 
@@ -132,8 +156,58 @@ class FrameResult:
     frame: StereoFrame | None = None
     """The input frame (kept for sinks that draw on it; dropped before long-term storage)."""
 
+    def __post_init__(self) -> None:
+        # Shapes and lengths agree from construction on: a sink never meets a half-consistent result.
+        self.ids = np.asarray(self.ids, dtype=np.int64).reshape(-1)
+        n = len(self.ids)
+        where = f"FrameResult {self.index}"
+        self.labels = list(self.labels) if len(self.labels) else [""] * n
+        if len(self.labels) != n:
+            raise ValueError(f"{where}: {len(self.labels)} labels for {n} ids")
+        if self.masks is not None:
+            masks = np.asarray(self.masks)
+            if masks.dtype != bool or masks.ndim != 3 or len(masks) != n:
+                raise ValueError(
+                    f"{where}: masks must be (N={n}, H, W) bool, got {masks.shape} {masks.dtype}"
+                )
+            self.masks = masks
+        for name, cols in _ROW_FIELDS.items():
+            value = getattr(self, name)
+            if value is None:
+                continue
+            arr = np.asarray(value)
+            expected = (n,) if cols is None else (n, cols)
+            if arr.shape != expected:
+                raise ValueError(f"{where}: {name} is {arr.shape}, expected {expected} (one row per id)")
+            setattr(self, name, arr)
+        if self.depth is not None and self.masks is not None and self.depth.shape != self.masks.shape[1:]:
+            raise ValueError(f"{where}: depth is {self.depth.shape}, the masks are {self.masks.shape[1:]}")
+
     def __len__(self) -> int:
         return len(self.ids)
+
+    def __getitem__(self, rows: int | slice | Sequence[int] | np.ndarray) -> FrameResult:
+        """The result for a subset of objects: ``result[result.present]``, ``result[[0, 2]]``, ``result[1:]``.
+
+        Per-object arrays and labels are selected, ``zed_objects`` filtered by id; the frame, its depth and
+        timings are shared; ``objects3d`` (another stage's rows) is dropped.
+        """
+        if isinstance(rows, (int, np.integer)):
+            rows = [int(rows)]
+        picked = np.arange(len(self))[rows]
+        values = {
+            name: (None if getattr(self, name) is None else getattr(self, name)[picked])
+            for name in ("masks", *_ROW_FIELDS)
+        }
+        ids = self.ids[picked]
+        zed = (
+            None
+            if self.zed_objects is None
+            else {int(i): self.zed_objects[int(i)] for i in ids if int(i) in self.zed_objects}
+        )
+        return replace(
+            self, ids=ids, labels=[self.labels[i] for i in picked], objects3d=None, zed_objects=zed, **values
+        )
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -149,9 +223,9 @@ class FrameResult:
         if self.masks is None:
             return out
         for row, m in enumerate(self.masks):
-            ys, xs = np.nonzero(m.any(axis=1))[0], np.nonzero(m.any(axis=0))[0]
-            if len(ys):
-                out[row] = (xs[0], ys[0], xs[-1] + 1, ys[-1] + 1)
+            box = mask_box(m)
+            if box is not None:
+                out[row] = box
         return out
 
     def instance_map(self) -> np.ndarray:

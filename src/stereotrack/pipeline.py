@@ -319,7 +319,12 @@ class Pipeline:
         timings["refine"] = (time.perf_counter() - t) * 1e3
 
         t = time.perf_counter()
-        result = FrameResult(
+        fields3d: dict[str, np.ndarray] = {}
+        if len(out):
+            from stereotrack.geometry import frame_summaries
+
+            fields3d = frame_summaries(depth, masks, self.camera).as_fields()  # batched: the fast path
+        result = FrameResult(  # validated: every per-object field has one row per id
             index=frame.index,
             timestamp=frame.timestamp,
             ids=np.asarray(out.ids, dtype=np.int64),
@@ -330,17 +335,8 @@ class Pipeline:
             depth=depth,
             frame=frame,
             timings_ms=timings,
+            **fields3d,
         )
-        if len(out):
-            from stereotrack.geometry import frame_summaries
-
-            summaries = frame_summaries(depth, masks, self.camera)  # batched: the per-frame fast path
-            fields3d = summaries.as_fields()
-            result.normals = summaries.normals
-            result.depth_median_m = fields3d["depth_median_m"]
-            result.centroids_m = fields3d["centroids_m"]
-            result.extents_m = fields3d["extents_m"]
-            result.n_points = fields3d["n_points"]
         if self.objects3d is not None:
             result.objects3d = self.objects3d.step(
                 frame.timestamp, result.ids, masks, result.present, depth, frame.pose

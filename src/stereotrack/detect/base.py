@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Protocol, TypeVar, runtime_checkable
 import numpy as np
 
 from stereotrack import registry
+from stereotrack.frame import mask_box as mask_box  # re-exported: the one mask-to-box rule
 
 if TYPE_CHECKING:
     from stereotrack.frame import StereoFrame
@@ -131,15 +132,6 @@ def nms_per_phrase(dets: Detections, iou_threshold: float | None) -> Detections:
         rows = np.nonzero(phrases == phrase)[0]
         keep.extend(rows[nms(dets.boxes[rows], dets.scores[rows], iou_threshold)].tolist())
     return dets[np.asarray(keep, dtype=np.int64)].sorted()
-
-
-def mask_box(mask: np.ndarray) -> np.ndarray | None:
-    """Tight [x0, y0, x1, y1] box of a boolean mask (exclusive end, like FrameResult.bboxes_xyxy); None if empty."""
-    ys = np.nonzero(mask.any(axis=1))[0]
-    if not len(ys):
-        return None
-    xs = np.nonzero(mask.any(axis=0))[0]
-    return np.array([xs[0], ys[0], xs[-1] + 1, ys[-1] + 1], dtype=np.float64)
 
 
 # --- text prompts ---------------------------------------------------------------------------------

@@ -42,7 +42,7 @@ import cv2
 import numpy as np
 
 from stereotrack.camera import StereoCamera
-from stereotrack.frame import GroundTruth, StereoFrame
+from stereotrack.frame import GroundTruth, StereoFrame, mask_box
 from stereotrack.track.sam2_settings import DEFAULT_MODEL, Sam2Settings
 
 __all__ = [
@@ -193,8 +193,9 @@ def prompt_boxes(frame: StereoFrame, count: int) -> list[tuple[int, tuple[float,
     chosen = sorted(int(i) for i in ids[np.argsort(-areas, kind="stable")[:count]])
     boxes = []
     for obj in chosen:
-        ys, xs = np.nonzero(masks == obj)
-        boxes.append((obj, (float(xs.min()), float(ys.min()), float(xs.max() + 1), float(ys.max() + 1))))
+        box = mask_box(masks == obj)
+        assert box is not None  # chosen among the ids the mask holds
+        boxes.append((obj, (float(box[0]), float(box[1]), float(box[2]), float(box[3]))))
     return boxes
 
 
