@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
@@ -32,6 +33,15 @@ __all__ = [
     "robust_inliers",
     "voxel_downsample",
 ]
+
+
+RESULT_FIELDS = ("depth_median_m", "centroids_m", "extents_m", "normals", "n_points")
+"""The FrameResult fields the 3-D summaries fill (objects_3d and the batched frame_summaries alike)."""
+
+
+def result_fields(summaries: Any) -> dict[str, np.ndarray]:
+    """``summaries``' values of RESULT_FIELDS, for ``FrameResult(**fields)``."""
+    return {name: getattr(summaries, name) for name in RESULT_FIELDS}
 
 
 # ---- masks ----------------------------------------------------------------------------------------
@@ -318,13 +328,8 @@ class Objects3D:
         return np.array([o.normal for o in self.objects], dtype=np.float64).reshape(-1, 3)
 
     def as_fields(self) -> dict[str, np.ndarray]:
-        """The FrameResult fields this fills: depth_median_m, centroids_m, extents_m, n_points."""
-        return {
-            "depth_median_m": self.depth_median_m,
-            "centroids_m": self.centroids_m,
-            "extents_m": self.extents_m,
-            "n_points": self.n_points,
-        }
+        """The FrameResult fields this fills (RESULT_FIELDS: median depth, centroids, extents, normals, points)."""
+        return result_fields(self)
 
     def __len__(self) -> int:
         return len(self.objects)
@@ -451,12 +456,8 @@ class FrameSummaries:
     """(N,) valid depth pixels inside each mask (all of them, not the sample)."""
 
     def as_fields(self) -> dict[str, np.ndarray]:
-        return {
-            "depth_median_m": self.depth_median_m,
-            "centroids_m": self.centroids_m,
-            "extents_m": self.extents_m,
-            "n_points": self.n_points,
-        }
+        """The FrameResult fields this fills (RESULT_FIELDS: median depth, centroids, extents, normals, points)."""
+        return result_fields(self)
 
 
 def frame_summaries(
