@@ -274,3 +274,20 @@ def test_auto_depth_is_object_focused_for_live_cameras_only(fruit_frames: list[S
         assert live.depth.full.config.z_max_m == 1.5  # the run's sgbm section
     with Pipeline(cfg, source=Source(live=False)) as recorded:  # type: ignore[arg-type]
         assert type(recorded.depth) is SGBMDepth
+
+
+def test_idle_without_objects_until_a_prompt_requests_a_full_pass() -> None:
+    cam = StereoCamera.from_fov(320, 200, 100.0, 0.1)
+    box = (150, 60, 230, 140)
+    roi = SGBMRoiDepth(cam)
+    frames = [_plane_frame(cam, 20, i, box) for i in range(4)]
+    assert roi.stats.reason == "" and np.isfinite(roi.estimate(frames[0])).any()  # first: full
+    roi.observe(_result(0, [], np.zeros((0, cam.height, cam.width), bool)))
+    z = roi.estimate(frames[1])
+    assert roi.stats.reason == "idle" and np.isnan(z).all() and not roi.computed.any()
+    roi.request_full("objects")  # what the pipeline does when a prompt arrives
+    z = roi.estimate(frames[2])
+    assert roi.stats.reason == "objects" and np.isfinite(z).mean() > 0.8
+    standalone = SGBMRoiDepth(cam)  # never observed: every frame is a full pass, like SGBMDepth
+    for f in frames[:2]:
+        assert np.isfinite(standalone.estimate(f)).mean() > 0.8

@@ -125,7 +125,8 @@ class RoiStats:
     full: bool = False
     """A full-frame pass ran."""
     reason: str = ""
-    """Why a full pass ran: first, objects, lost, periodic, area, none."""
+    """Why a full pass ran: first, objects, lost, periodic, area, no objects; none (boxes only); idle
+    (the pipeline reported no objects: nothing matched until one is prompted)."""
     regions: list[Region] = field(default_factory=list)
     """Boxes matched (after merging and widening)."""
     retries: int = 0
@@ -334,8 +335,8 @@ class SGBMRoiDepth:
         cfg = self.config
         if self._force_full:
             return self._force_full
-        if not self._objects:
-            return "no objects"
+        if not self._objects and self._seen_ids != set():
+            return "no objects"  # never observed (used without a pipeline) or every object lost
         if cfg.full_every and self._since_full >= cfg.full_every:
             return "periodic"
         return None
@@ -358,6 +359,11 @@ class SGBMRoiDepth:
                 reason = "area"
         coarse = reason in ("periodic", "lost") and self.config.coarse_scale < 1.0
         self._full_res_pass = reason is not None and not coarse
+        if reason is None and not regions:  # nothing tracked: nothing to match until a prompt arrives
+            self.computed = np.zeros((H, W), bool)
+            self.stats = RoiStats(full=False, reason="idle")
+            self._last_disp = np.full((H, W), np.nan, np.float32)
+            return self._last_disp.copy()
         if reason is not None and not coarse:
             disp = self.full.disparity(frame.left, frame.right)
             depth = self.camera.depth_from_disparity(disp)
