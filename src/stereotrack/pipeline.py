@@ -15,6 +15,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import dataclasses
+import logging
 import queue
 import threading
 import time
@@ -48,6 +49,7 @@ class PipelineError(RuntimeError):
     """A stage failed; the message names the stage and the frame."""
 
 
+log = logging.getLogger(__name__)
 _END = object()
 
 
@@ -421,6 +423,18 @@ class Pipeline:
                 self.stop_reason = self.stop_reason or (
                     "stopped" if self._stop.is_set() else "max_frames reached"
                 )
+        except GeneratorExit:  # the caller stopped iterating
+            self.stop_reason = self.stop_reason or "stopped"
+            raise
+        except BaseException as err:
+            if self.stop_reason is None:
+                interrupted = isinstance(err, KeyboardInterrupt)
+                self.stop_reason = "interrupted (Ctrl-C)" if interrupted else f"failed: {err}"
+            try:  # the original error propagates; a sink that cannot close after it is only logged
+                self.close()
+            except Exception as close_err:
+                log.warning("after %s: %s", type(err).__name__, close_err)
+            raise
         finally:
             self.close()
 
@@ -448,6 +462,13 @@ class Pipeline:
         except Exception as err:
             errors.append(f"recorder: {err}")
         self._sink_pool.shutdown(wait=True)
+        # How the run ended, for run.json: complete only when the source ended or max_frames was reached.
+        complete = self.stop_reason in ("source ended", "max_frames reached")
+        skipped = int(getattr(self.source, "skipped", 0) or 0)
+        for sink in self.sinks:
+            finish = getattr(sink, "finish", None)
+            if callable(finish):
+                finish(self.stop_reason or "closed before the end", complete=complete, skipped=skipped)
         for sink in self.sinks:
             try:
                 sink.close()
