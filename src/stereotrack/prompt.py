@@ -52,6 +52,8 @@ class Prompt:
     def __post_init__(self) -> None:
         who = f"prompt for object {self.obj_id}"
         object.__setattr__(self, "obj_id", int(self.obj_id))
+        if not 1 <= self.obj_id <= 65535:  # ids live in uint16 masks, 0 = background: no silent wrap
+            raise ValueError(f"{who}: object ids must be 1..65535, got {self.obj_id}")
         if self.box is not None:
             b = np.asarray(self.box, dtype=np.float64).reshape(-1)
             if b.size != 4 or not np.isfinite(b).all():
