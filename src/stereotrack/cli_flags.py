@@ -9,6 +9,7 @@ Backend-name fields take their choices from ``stereotrack.registry``.
 from __future__ import annotations
 
 import argparse
+import math
 import types
 import typing
 from collections.abc import Callable, Sequence
@@ -81,7 +82,7 @@ def add_flags(
         elif tp is bool:
             kwargs["action"] = "store_true" if not default else argparse.BooleanOptionalAction
         elif tp in (int, float):
-            kwargs["type"] = tp
+            kwargs["type"] = finite_float if tp is float else tp
         shown = ",".join(map(str, default)) if isinstance(default, tuple) and f.parse else default
         if isinstance(default, tuple) and default and isinstance(default[0], tuple):
             shown = ",".join("x".join(map(str, d)) for d in default)
@@ -109,11 +110,35 @@ def comma_list(item: Callable[[str], Any]) -> Callable[[str], tuple[Any, ...]]:
 
 
 def resolution(text: str) -> tuple[int, int]:
-    """``WxH`` -> (W, H)."""
+    """``WxH`` -> (W, H), each side 1..8192 (bounds the allocations made from it)."""
+    from stereotrack.camera import MAX_SIDE
+
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError as err:
         raise argparse.ArgumentTypeError(f"resolution {text!r}: expected WIDTHxHEIGHT, e.g. 640x360") from err
-    if w <= 0 or h <= 0:
-        raise argparse.ArgumentTypeError(f"resolution {text!r}: width and height must be positive")
+    if not (0 < w <= MAX_SIDE and 0 < h <= MAX_SIDE):
+        raise argparse.ArgumentTypeError(f"resolution {text!r}: width and height must be 1..{MAX_SIDE}")
     return w, h
+
+
+def finite_float(text: str) -> float:
+    """A float flag: NaN and infinity are refused (NaN passes every ``<`` check unnoticed)."""
+    try:
+        value = float(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from err
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r}: give a finite number")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """A count flag such as ``--frames``: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from err
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: give a number >= 1")
+    return value
