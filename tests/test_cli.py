@@ -72,7 +72,7 @@ def test_synth_run_eval_end_to_end(tmp_path, capsys: pytest.CaptureFixture[str])
     result = json.loads(capsys.readouterr().out)
     assert len(result["per_object"]) == 2 and result["mean"]["iou"] > 0.8
     # a box outside the image is refused with a message that names it (one sticking out is clipped)
-    assert main(["run", "--source", str(rec), "--box", "1:330,10,400,50", "--quiet"]) == 1
+    assert main(["run", "--source", str(rec), "--box", "1:330,10,400,50", "--quiet"]) == 2  # bad input
     assert "lies outside the 320x180 image" in capsys.readouterr().err
 
 

@@ -129,9 +129,9 @@ def test_source_option_reaches_the_source(tmp_path: Path, capsys: pytest.Capture
         "1:90,50,140,100",
     )
     assert len(_rows(run)) == 3
-    assert main(["run", "--source", "synth:apple", "--source-option", "stream=ir", "--box", "1:1,1,9,9"]) == 1
+    assert main(["run", "--source", "synth:apple", "--source-option", "stream=ir", "--box", "1:1,1,9,9"]) == 2
     assert "unknown option(s) ['stream']" in capsys.readouterr().err
-    assert main(["run", "--source", "synth:apple", "--set", "sgbm.mode=fast", "--box", "1:1,1,9,9"]) == 1
+    assert main(["run", "--source", "synth:apple", "--set", "sgbm.mode=fast", "--box", "1:1,1,9,9"]) == 2
     assert "sgbm.mode: 'fast' is not one of" in capsys.readouterr().err
 
 

@@ -116,7 +116,8 @@ def test_camera_disconnect_ends_cleanly_with_frames_saved(tmp_path: Path) -> Non
     n = len(list(pipe))
     assert "camera unplugged" in pipe.stop_reason and statuses
     assert len(read_results(out)) == n and n >= 1
-    assert json.loads((out / "run.json").read_text())["complete"]
+    info = json.loads((out / "run.json").read_text())  # stopped early: not complete, and why (#13)
+    assert info["complete"] is False and "camera unplugged" in info["stop_reason"]
 
 
 def test_sigkill_leaves_a_readable_run(tmp_path: Path) -> None:

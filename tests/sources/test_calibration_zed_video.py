@@ -167,7 +167,7 @@ def test_run_at_a_size_no_zed_section_fits_is_one_clear_error(
         writer.write(np.random.default_rng(0).integers(0, 255, (450, 1600, 3), dtype=np.uint8))
     writer.release()
     conf = FIXTURES / "SN28000001.conf"
-    assert main(["run", "--source", str(video), "--calib", str(conf), "--box", "10,10,50,50", "--quiet"]) == 1
+    assert main(["run", "--source", str(video), "--calib", str(conf), "--box", "10,10,50,50", "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "Traceback" not in err[0]
     assert (

@@ -45,7 +45,7 @@ def test_missing_local_model_is_a_clear_error(tmp_path: Path, capsys: pytest.Cap
                 "1:50,40,80,70",
             ]
         )
-        == 1
+        == 2  # bad input (a --model folder that does not exist)
     )
     assert str(missing) in capsys.readouterr().err
 
@@ -93,7 +93,7 @@ def test_cli_sam2_speed_options_reach_the_tracker(
 def test_cli_bad_sam2_option_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     rec = write_recording(tmp_path / "rec", 1)
     args = ["run", "--source", str(rec), "--tracker", "sam2", "--box", "1:50,40,80,70", "--image-size", "100"]
-    assert main(args) == 1
+    assert main(args) == 2  # bad input
     assert "multiple of 32" in capsys.readouterr().err
 
 
