@@ -132,11 +132,6 @@ def test_full_disk_record_fails_loudly_and_stays_replayable(recording: Path, sma
     assert meta["index"] == n - 1
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="exit 1 with one line now (cli.main catches PipelineError, #12); still failing: the MP4 written "
-    "until the disk filled does not decode (VideoSink, #13)",
-)
 def test_full_disk_run_fails_loudly_without_torn_lines(recording: Path, small_disk: Path) -> None:
     run = small_disk / "run"
     proc = cli(

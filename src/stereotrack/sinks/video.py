@@ -60,11 +60,14 @@ class VideoSink:
             )
         if not (math.isfinite(fps) and 0 < fps <= 1000):
             raise ValueError(f"video fps must be in (0, 1000], got {fps}")
+        if not self._inside_out_root():
+            require_parent(self.path, "--video")  # up front: a wrong path fails before the first frame
         self.format = fmt
         self.fps, self.with_depth = fps, with_depth
         self._container: Any = None
         self._stream: Any = None
         self._file: Any = None
+        self._good = 0
         self._size: tuple[int, int] | None = None
         self.frames = 0
         self._failed = False
@@ -134,15 +137,28 @@ class VideoSink:
             for packet in self._stream.encode(frame):
                 self._container.mux(packet)
         except OSError as err:
+            self._failed = True
+            self._cut_torn_tail()
             raise OutputError(
                 err.errno or errno.EIO, f"--video {self.path}: {describe_os_error(err, self.path)}"
             ) from err
         self.frames += 1
+        self._good = self._file.tell()  # everything up to here is whole packets
+
+    def _cut_torn_tail(self) -> None:
+        """After a failed write (full disk) drop the partial packet, so the file ends on a whole one."""
+        with contextlib.suppress(OSError, ValueError):
+            self._file.truncate(self._good)
 
     def close(self) -> None:
         if self._container is None:
             return
         container, self._container = self._container, None
+        if self._failed:  # nothing more goes out after a failed write: the file ends on whole packets
+            self._file.close()
+            with contextlib.suppress(Exception):
+                container.close()
+            return
         try:
             for packet in self._stream.encode():
                 container.mux(packet)
@@ -150,6 +166,7 @@ class VideoSink:
         except OSError as err:
             with contextlib.suppress(Exception):
                 container.close()
+            self._cut_torn_tail()
             if not self._failed:  # fragments already out stay playable; say the end is missing
                 raise OutputError(
                     err.errno or errno.EIO,

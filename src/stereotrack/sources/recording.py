@@ -442,8 +442,6 @@ class RecordingSource:
     "recording",
     help="a recording folder (left/, right/, camera.yaml): recording:FOLDER or the folder",
 )
-def open_recording(root: str | Path, **options: object) -> RecordingSource:
-    """``open_source`` factory for recording folders (they take no options)."""
-    if options:
-        raise ValueError(f"recording folder {root}: takes no source options, got {sorted(options)}")
-    return RecordingSource(root)
+def open_recording(root: str | Path, **options: Any) -> RecordingSource:
+    """``open_source`` factory for recording folders: ``on_bad_frame`` (stop|skip) is their one option."""
+    return RecordingSource(root, **options)
