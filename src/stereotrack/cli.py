@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from stereotrack.cli_flags import Flag, add_flags, given, resolution
+from stereotrack.cli_flags import Flag, add_flags, finite_float, given, positive_int, resolution
 from stereotrack.pipeline_config import PipelineConfig
 
 EPILOG_SYNTH = """examples:
@@ -113,6 +113,10 @@ def parse_prompts(boxes: Sequence[str], points: Sequence[str]) -> list[Any]:
             used.add(obj_id)
         spec = objects.setdefault(obj_id, {"box": None, "points": [], "labels": []})
         if kind == "box":
+            if spec["box"] is not None:  # which one? never silently the second
+                raise argparse.ArgumentTypeError(
+                    f"--box: two boxes for object {obj_id}; give each object one box (points may add to it)"
+                )
             spec["box"] = tuple(v)
         else:
             spec["points"].append((v[0], v[1]))
@@ -193,6 +197,8 @@ def _run_config(args: argparse.Namespace) -> PipelineConfig:
         source_options["zed_section"] = args.zed_section
     if getattr(args, "topics", None):
         source_options["topics"] = args.topics
+    if args.on_bad_frame != "stop":
+        source_options["on_bad_frame"] = args.on_bad_frame
     for text in args.source_option or []:
         key, value = parse_assignment(text, "--source-option")
         source_options[key] = value
@@ -221,7 +227,7 @@ def build_sinks(args: argparse.Namespace, config_dict: dict[str, Any], pipeline:
             )
         )
     if args.video:
-        sinks.append(registry.create("sink", "video", args.video))
+        sinks.append(registry.create("sink", "video", args.video, out_root=args.out))
     if args.viewer.startswith("rerun"):
         from stereotrack.sinks.rerun_sink import parse_viewer
 
@@ -290,12 +296,21 @@ def cmd_run(args: argparse.Namespace) -> int:
         pipeline.close()
         reporter.close()
     summary = pipeline.summary()
+    skipped = int(getattr(pipeline.source, "skipped", 0) or 0)
     print(
         f"{summary['frames']} frames, {reporter.fps:.1f} FPS, stopped: {summary['stop_reason']}"
         + (f", {summary['dropped']} frames dropped" if summary["dropped"] else "")
+        + (f", {skipped} bad frames skipped" if skipped else "")
     )
     if args.out:
         print(f"run folder: {args.out}")
+    if str(summary["stop_reason"]).startswith("source failed"):
+        print(
+            f"stereotrack run: error: stopped early, {summary['stop_reason']}; the {summary['frames']} frames "
+            "before it are saved (--on-bad-frame skip skips unreadable recorded frames)",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 
@@ -319,9 +334,15 @@ def cmd_record(args: argparse.Namespace) -> int:
     opts: dict[str, Any] = {"calib": args.calib} if args.calib else {}
     if args.zed_section:
         opts["zed_section"] = args.zed_section
+    if args.on_bad_frame != "stop":
+        opts["on_bad_frame"] = args.on_bad_frame
     source = open_source(args.source, **opts)
-    n = record(source, args.out, frames=args.frames, seconds=args.seconds)
-    print(f"recorded {n} frames to {args.out}")
+    try:
+        n = record(source, args.out, frames=args.frames, seconds=args.seconds, strict=True)
+    finally:
+        source.close()
+    skipped = int(getattr(source, "skipped", 0) or 0)
+    print(f"recorded {n} frames to {args.out}" + (f" ({skipped} bad frames skipped)" if skipped else ""))
     return 0
 
 
@@ -395,8 +416,14 @@ def _add_run_parser(sub: Any, fmt: Any) -> None:
     )
     p.add_argument("--calib", help="calibration file for stereo video / UVC sources")
     p.add_argument("--zed-section", metavar="SECTION", help=ZED_SECTION_HELP)
-    p.add_argument("--frames", type=int, help="stop after N frames (synth: scene length)")
+    p.add_argument("--frames", type=positive_int, help="stop after N frames (synth: scene length)")
     p.add_argument("--resolution", type=resolution, help="synth sources: WxH")
+    p.add_argument(
+        "--on-bad-frame",
+        default="stop",
+        choices=["stop", "skip"],
+        help="a recorded frame that cannot be read: stop (exit 1, run.json complete=false) or skip and count it",
+    )
     p.add_argument("--seed", type=int, help="synth sources: scene seed")
     p.add_argument("--out", help="run folder to write (results.jsonl, masks/, run.json)")
     p.add_argument(
@@ -494,6 +521,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Object-level stereo vision: prompted masks, tracking, metric depth and 3-D objects.",
         formatter_class=fmt,
     )
+    parser.add_argument(
+        "--debug", action="store_true", help="show the Python traceback of an error (or STEREOTRACK_DEBUG=1)"
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser(
@@ -505,10 +535,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", nargs="?", help="scenario name (see --list)")
     p.add_argument("--out", help="recording folder to write")
     p.add_argument("--list", action="store_true", help="list the scenarios and exit")
-    p.add_argument("--frames", type=int, default=20, help="number of frames (default 20)")
+    p.add_argument("--frames", type=positive_int, default=20, help="number of frames (default 20)")
     p.add_argument("--resolution", type=resolution, help="WxH, default 640x360 (fx scales with width)")
     p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same scene)")
-    p.add_argument("--noise", type=float, help="sensor noise sigma in grey levels")
+    p.add_argument("--noise", type=finite_float, help="sensor noise sigma in grey levels")
     p.add_argument("--clean", action="store_true", help="no blur, noise, JPEG or exposure difference")
     p.add_argument("--overwrite", action="store_true", help="replace an existing recording in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -523,7 +553,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="examples:\n  stereotrack demo\n  stereotrack demo --scenarios apple occlusion --frames 30 --out runs/demo\n",
     )
     p.add_argument("--scenarios", nargs="*", help="scenarios to run (default: all)")
-    p.add_argument("--frames", type=int, default=20, help="frames per scenario")
+    p.add_argument("--frames", type=positive_int, default=20, help="frames per scenario")
     p.add_argument("--resolution", type=resolution, default=(640, 360), help="WxH (default 640x360)")
     p.add_argument("--out", default="runs/demo", help="output folder (default runs/demo)")
     p.add_argument("--json", action="store_true", help="print the table as JSON")
@@ -538,10 +568,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--source", required=True, help="any source spec (see README 'Sources'), e.g. zed:, uvc:0")
     p.add_argument("--out", required=True, help="recording folder to write (replayable with run --source)")
-    p.add_argument("--frames", type=int, help="stop after N frames (default: until the source ends)")
-    p.add_argument("--seconds", type=float, help="stop after this many seconds of recording")
+    p.add_argument("--frames", type=positive_int, help="stop after N frames (default: until the source ends)")
+    p.add_argument("--seconds", type=finite_float, help="stop after this many seconds of recording")
     p.add_argument("--calib", help="calibration file for stereo video / UVC sources")
     p.add_argument("--zed-section", metavar="SECTION", help=ZED_SECTION_HELP)
+    p.add_argument(
+        "--on-bad-frame",
+        default="stop",
+        choices=["stop", "skip"],
+        help="recorded sources: an unreadable frame stops (exit 1) or is skipped and counted",
+    )
     p.set_defaults(fn=cmd_record)
 
     _add_ros2_parser(sub, fmt)
@@ -552,9 +588,40 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+BAD_INPUT = (ValueError, TypeError, FileNotFoundError, FileExistsError, NotADirectoryError, ImportError)
+"""Errors that mean the input is wrong (exit code 2; a TypeError is an option a backend does not take);
+anything else failed during the run (exit code 1)."""
+_PLAIN = (ValueError, FileNotFoundError, FileExistsError, NotADirectoryError, ImportError, OSError)
+"""Errors whose message is shown as is; others get their type name and the --debug hint."""
+
+
+def _error_line(err: BaseException) -> str:
+    """One line: the message (which names the input and the fix), newlines folded."""
+    from stereotrack.pipeline import PipelineError  # its message names the stage and the frame
+
+    text = " ".join(str(err).split()) or type(err).__name__
+    if not isinstance(err, (*_PLAIN, PipelineError, argparse.ArgumentTypeError)):
+        text = f"{type(err).__name__}: {text} (--debug shows the traceback)"
+    return text
+
+
+def _exit_code(err: BaseException) -> int:
+    from stereotrack.pipeline import PipelineError
+
+    if isinstance(err, PipelineError) and err.__cause__ is not None:
+        err = err.__cause__  # a stage refusing the input (e.g. --depth camera without depth/)
+    return 2 if isinstance(err, (*BAD_INPUT, argparse.ArgumentTypeError)) else 1
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    """Run a command. Bad input: one line naming it and the fix, exit code 2; a failure during the run:
+    one line, exit code 1. ``--debug`` (or STEREOTRACK_DEBUG=1) shows the traceback instead."""
+    import os
+
     argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv or os.environ.get("STEREOTRACK_DEBUG", "") not in ("", "0")
+    argv = [a for a in argv if a != "--debug"]  # accepted anywhere on the line
+    parser = build_parser()
     ros_args: list[str] = []
     if "--ros-args" in argv:  # ROS 2's own arguments (-p name:=value ...) are rclpy's to parse
         cut = argv.index("--ros-args")
@@ -565,17 +632,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command != "ros2":
             parser.error("--ros-args belongs to `stereotrack ros2`")
         args.ros_args = ros_args
-    from stereotrack.pipeline import PipelineError  # a stage failing mid-run: one line, like bad input
-
     try:
         _cap_frames(args)
         return int(args.fn(args) or 0)
-    except (FileNotFoundError, FileExistsError, ValueError, ImportError, OSError, PipelineError) as err:
-        print(f"stereotrack {args.command}: error: {err}", file=sys.stderr)
-        return 1
     except argparse.ArgumentTypeError as err:
+        if debug:
+            raise
         parser.error(str(err))
         return 2
+    except KeyboardInterrupt:
+        print(f"stereotrack {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as err:
+        if debug:
+            raise
+        print(f"stereotrack {args.command}: error: {_error_line(err)}", file=sys.stderr)
+        return _exit_code(err)
 
 
 if __name__ == "__main__":
