@@ -52,7 +52,7 @@ def test_topics_flag_and_a_bag_without_right_images(
     base = ["run", "--source", str(bag), "--box", "1:50,40,80,70", "--quiet"]
     assert main([*base, "--topics", "left=/l/img,right=/r/img,left_info=/l/info,right_info=/r/info"]) == 0
     capsys.readouterr()
-    assert main([*base, "--topics", "left=/l/img,left_info=/l/info"]) == 1
+    assert main([*base, "--topics", "left=/l/img,left_info=/l/info"]) == 2  # bad input (#13: exit 2)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "right image is missing" in err[0] and "/l/img [sensor_msgs/msg/Image]" in err[0]
 
@@ -70,7 +70,7 @@ def test_ros2_without_rclpy_is_one_line(
 ) -> None:
     monkeypatch.setitem(sys.modules, "rclpy", None)
     monkeypatch.delitem(sys.modules, "stereotrack.ros2_node", raising=False)
-    assert main(["ros2", "--ros-args", "-p", "prefix:=/st"]) == 1
+    assert main(["ros2", "--ros-args", "-p", "prefix:=/st"]) == 2  # a missing extra is bad input (#13)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "rclpy" in err[0] and "source /opt/ros" in err[0]
 
