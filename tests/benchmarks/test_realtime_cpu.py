@@ -1,0 +1,44 @@
+"""benchmarks/realtime_cpu.py runs end to end on a tiny cell, so the benchmark cannot rot."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "realtime_cpu.py"
+
+
+def _load() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("realtime_cpu", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["realtime_cpu"] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.slow
+def test_speed_cell_compares_the_three_depth_paths(capsys: pytest.CaptureFixture[str]) -> None:
+    # 8 frames: a scenario spreads one trajectory over its frames, so fewer means larger steps
+    argv = ["--resolutions", "320x180", "--objects", "1", "--frames", "6", "--warmup", "2", "--json"]
+    assert _load().main(argv) == 0
+    rows = {r["variant"]: r for r in json.loads(capsys.readouterr().out)}
+    assert set(rows) == {"sgbm", "sgbm-roi", "gt"}
+    for r in rows.values():
+        assert r["frames"] == 6 and r["fps"] > 0 and r["iou"] > 0.8
+        assert {"depth", "track", "3d"} <= set(r["stage_ms"])
+    assert rows["gt"]["depth_err_mm"] == 0.0
+    assert abs(rows["sgbm-roi"]["iou"] - rows["sgbm"]["iou"]) <= 0.02
+    assert abs(rows["sgbm-roi"]["depth_err_mm"] - rows["sgbm"]["depth_err_mm"]) <= 0.5
+    assert rows["sgbm-roi"]["stage_ms"]["depth"] < rows["sgbm"]["stage_ms"]["depth"]
+
+
+def test_unknown_variant_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    assert _load().main(["--variants", "sgbm,fast"]) == 2
+    out = capsys.readouterr().out.strip()
+    assert "\n" not in out and "fast" in out and "sgbm-roi" in out
