@@ -37,6 +37,7 @@ ROOT_LAYERS = {
     "pipeline_config": PIPELINE,
     "cli": TOP,
     "cli_eval": TOP,
+    "cli_run": TOP,
     "cli_flags": TOP,
     "demo": TOP,
     "ros2_node": TOP,
