@@ -112,11 +112,11 @@ def draw_text(
     cx1, cy1 = min(canvas.shape[1], W - x0), min(canvas.shape[0], H - y0)
     if cx1 <= cx0 or cy1 <= cy0:
         return
-    region = img[y0 + cy0 : y0 + cy1, x0 + cx0 : x0 + cx1].astype(np.float32)
-    a_out = outline[cy0:cy1, cx0:cx1, None].astype(np.float32) / 255
-    a_in = canvas[cy0:cy1, cx0:cx1, None].astype(np.float32) / 255
+    region = img[y0 + cy0 : y0 + cy1, x0 + cx0 : x0 + cx1].astype(np.float64)
+    a_out = outline[cy0:cy1, cx0:cx1, None].astype(np.float64) / 255.0
+    a_in = canvas[cy0:cy1, cx0:cx1, None].astype(np.float64) / 255.0
     region = region * (1 - a_out)  # black outline
-    region = region * (1 - a_in) + np.asarray(colour, np.float32) * a_in
+    region = region * (1 - a_in) + np.asarray(colour, np.float64) * a_in
     img[y0 + cy0 : y0 + cy1, x0 + cx0 : x0 + cx1] = np.clip(region + 0.5, 0, 255).astype(np.uint8)
 
 
@@ -129,31 +129,33 @@ def place_labels(
 ) -> list[Box]:
     """One box per label, near its object's bbox (``anchors``), not overlapping any other label.
 
-    Greedy, in the given order: candidates above the bbox, below it, inside its top, then stepping
-    further up and down; each clamped inside the image; the first that collides with no placed label
-    wins (the least-overlapping candidate when every one collides).
+    Greedy, in the given order: the first free spot among above the bbox, below it, inside its top;
+    else the free spot of a grid over the image nearest to the bbox (a leader line then joins them);
+    the least-overlapping candidate only when the image has no free spot left. Clamped inside the image.
     """
     placed: list[Box] = []
     for (x0, y0, x1, y1), (w, h) in zip(anchors, sizes, strict=True):
-        step = h + margin
-        ys = [y0 - h - margin, y1 + margin, y0 + margin]
-        for k in range(1, 2 * len(anchors) + 2):
-            ys += [y0 - h - margin - k * step, y1 + margin + k * step]
-        best: Box | None = None
-        best_hits = math.inf
-        for y in ys:
-            for x in (x0, x1 - w):
-                bx = int(min(max(0, x), max(0, width - w)))
-                by = int(min(max(0, y), max(0, height - h)))
-                cand = (bx, by, bx + w, by + h)
-                hits = sum(_overlaps(cand, p) for p in placed)
-                if hits < best_hits:
-                    best, best_hits = cand, hits
-                if hits == 0:
-                    break
-            if best_hits == 0:
+
+        def box_at(x: float, y: float, w: int = w, h: int = h) -> Box:
+            bx = int(min(max(0, x), max(0, width - w)))
+            by = int(min(max(0, y), max(0, height - h)))
+            return (bx, by, bx + w, by + h)
+
+        near = [box_at(x, y) for y in (y0 - h - margin, y1 + margin, y0 + margin) for x in (x0, x1 - w)]
+        step_x, step_y = max(1, w // 2), max(1, (h + margin) // 2)
+        grid = [
+            box_at(x, y)
+            for y in range(0, max(1, height - h + 1), step_y)
+            for x in range(0, max(1, width - w + 1), step_x)
+        ]
+        grid.sort(key=lambda b: (b[0] - x0) ** 2 + (b[1] - (y0 - h)) ** 2)
+        best, best_hits = near[0], len(placed) + 1
+        for cand in near + grid:
+            hits = sum(_overlaps(cand, p) for p in placed)
+            if hits < best_hits:
+                best, best_hits = cand, hits
+            if hits == 0:
                 break
-        assert best is not None
         placed.append(best)
     return placed
 
