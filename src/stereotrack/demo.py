@@ -188,6 +188,7 @@ def run_demo(
     from tqdm import tqdm
 
     from stereotrack.pipeline import Pipeline, PipelineConfig
+    from stereotrack.sinks.base import Sink
     from stereotrack.sinks.recorder import RunRecorder
     from stereotrack.sinks.video import VideoSink
     from stereotrack.sources.synthetic import SynthConfig, SyntheticSource, list_scenarios
@@ -221,7 +222,7 @@ def run_demo(
             detector="grounding-dino",
         )
         run_dir = out / name
-        sinks = [
+        sinks: list[Sink] = [
             RunRecorder(run_dir, {"demo": config.to_dict()}, overwrite=overwrite),
             VideoSink(run_dir / "annotated.mp4"),
         ]

@@ -91,7 +91,9 @@ class RerunSink:
         self._camera_logged = False
         self._process: subprocess.Popen[bytes] | None = None
         self.rr.init("stereotrack", spawn=False)
-        self.mode, self.url, self.path = mode, None, None
+        self.mode = mode
+        self.url: str | None = None
+        self.path: Path | None = None
         if mode == "spawn":
             reason = self._start_viewer(["--expect-data-soon"], host, port, start_timeout_s)
             if reason is not None:
