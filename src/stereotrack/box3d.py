@@ -43,13 +43,13 @@ class Box3D:
         signs = np.array(
             [[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64
         )
-        return self.center_m + (signs * self.size_m / 2) @ self.rotation.T
+        return np.asarray(self.center_m + (signs * self.size_m / 2) @ self.rotation.T)
 
     def quaternion_xyzw(self) -> np.ndarray:
         """(4,) the rotation as a unit quaternion (x, y, z, w), as viewers (rerun, ROS) take it."""
         from scipy.spatial.transform import Rotation
 
-        return Rotation.from_matrix(self.rotation).as_quat()
+        return np.asarray(Rotation.from_matrix(self.rotation).as_quat())
 
     def yaw_about(self, up: np.ndarray) -> float:
         """Angle (rad, in [0, pi): a box is symmetric under a half turn) of the length axis about ``up``,
@@ -72,7 +72,9 @@ class Box3D:
         }
 
 
-def plane_in_camera(T_world_cam: np.ndarray, plane_world: tuple[float, float, float, float] = (0, 0, 1, 0)):
+def plane_in_camera(
+    T_world_cam: np.ndarray, plane_world: tuple[float, float, float, float] = (0, 0, 1, 0)
+) -> tuple[np.ndarray, float]:
     """(normal (3,), d) of a world plane ``n_w . x + d_w = 0`` in the camera frame of ``T_world_cam``."""
     n_w, d_w = np.asarray(plane_world[:3], dtype=np.float64), float(plane_world[3])
     R, t = np.asarray(T_world_cam)[:3, :3], np.asarray(T_world_cam)[:3, 3]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -177,7 +178,7 @@ class StereoCamera:
         return {k: (int(v) if k in ("width", "height") else float(v)) for k, v in asdict(self).items()}
 
     @classmethod
-    def from_dict(cls, data: dict, source: str = "camera dict") -> StereoCamera:
+    def from_dict(cls, data: dict[str, Any], source: str = "camera dict") -> StereoCamera:
         names = {f.name for f in fields(cls)}
         required = names - {"doffs"}
         missing = sorted(required - data.keys())

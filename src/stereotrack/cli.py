@@ -93,7 +93,7 @@ def _one_line_warnings(prefix: str) -> None:
     def show(message: Warning | str, category: type[Warning], *_: object, **__: object) -> None:
         print(f"{prefix}: warning: {message}", file=sys.stderr)
 
-    warnings.showwarning = show  # type: ignore[assignment]  # same call shape, fewer lines
+    warnings.showwarning = show
 
 
 MAX_FRAMES_ENV = "STEREOTRACK_MAX_FRAMES"

@@ -171,8 +171,8 @@ def _seg_cases(args: argparse.Namespace) -> tuple[list[Any], list[str]]:
             names = [f"run{k + 1}" for k in range(width)]
     cases = []
     for case_name, gt, preds in raw:
-        pred_map: dict[str, str] = {}
-        gt_map: dict[str, str] = {}
+        pred_map: dict[str, str | Path] = {}
+        gt_map: dict[str, str | Path] = {}
         for run, item in zip(names, preds, strict=False):
             pred, _, own_gt = item.partition("@")
             pred_map[run] = pred
@@ -231,7 +231,10 @@ def _emit_tables(
 def cmd_eval_depth(args: argparse.Namespace) -> int:
     from stereotrack.eval.depth import evaluate_depth, format_depth_table
 
-    z_range = tuple(float(v) for v in args.z_range.split(","))
+    values = [float(v) for v in args.z_range.split(",")]
+    if len(values) != 2:
+        raise ValueError(f"--z-range {args.z_range!r}: expected two numbers MIN,MAX in metres, e.g. 0.2,1.0")
+    z_range = (values[0], values[1])
     result = evaluate_depth(args.pred, args.gt, z_range=z_range, frames=_frames_arg(args.frames))
     print(json.dumps(result, indent=1) if args.json else format_depth_table(result))
     return 0

@@ -113,7 +113,7 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
 
 
 @functools.cache
-def _hints(cls: type) -> dict[str, Any]:
+def _hints(cls: Any) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
 
@@ -121,8 +121,8 @@ def from_dict(cls: type[T], data: Any, where: str = "config") -> T:
     """Build a dataclass from plain data; unknown keys and wrongly typed values are errors that name them."""
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: expected a mapping for {cls.__name__}, got {type(data).__name__}")
-    hints = _hints(cls)
-    known = [f.name for f in dataclasses.fields(cls) if f.init]  # type: ignore[arg-type]  # cls is a dataclass
+    hints = _hints(cls)  # type: ignore[arg-type]  # classes are hashable; mypy types type[T] as not
+    known = [f.name for f in dataclasses.fields(cls) if f.init]  # type: ignore[arg-type]  # a dataclass by contract
     unknown = sorted(set(data) - set(known))
     if unknown:
         raise ConfigError(f"{where}: unknown option(s) {unknown}; valid options: {', '.join(known)}")

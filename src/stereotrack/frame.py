@@ -26,7 +26,7 @@ class GroundTruth:
         """Boolean mask of one instance (all False when absent or when there are no GT masks)."""
         if self.masks is None:
             raise ValueError("this frame has no ground-truth masks")
-        return self.masks == obj_id
+        return np.asarray(np.asarray(self.masks == obj_id))
 
 
 @dataclass(frozen=True, eq=False)
@@ -195,7 +195,7 @@ class FrameResult:
         if isinstance(rows, (int, np.integer)):
             rows = [int(rows)]
         picked = np.arange(len(self))[rows]
-        values = {
+        values: dict[str, Any] = {
             name: (None if getattr(self, name) is None else getattr(self, name)[picked])
             for name in ("masks", *_ROW_FIELDS)
         }
@@ -244,7 +244,7 @@ class FrameResult:
         h, w = self.shape if (self.masks is not None or self.frame is not None) else (0, 0)
         masks = self.masks if self.masks is not None else np.zeros((n, h, w), dtype=bool)
         scores = self.scores if self.scores is not None else np.full(n, np.nan)
-        present = self.present if self.present is not None else masks.any(axis=(1, 2))
+        present = self.present if self.present is not None else np.asarray(masks.any(axis=(1, 2)))
         med = self.depth_median_m if self.depth_median_m is not None else _empty(n)
         cen = self.centroids_m if self.centroids_m is not None else _empty(n, 3)
         ext = self.extents_m if self.extents_m is not None else _empty(n, 3)

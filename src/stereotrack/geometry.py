@@ -13,9 +13,10 @@ Typical use (fills the per-object fields of a ``FrameResult``)::
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 
@@ -113,7 +114,7 @@ def _flat_indices(m: np.ndarray) -> np.ndarray:
     if r0 == r1:
         return np.zeros(0, dtype=np.int64)
     # boolean indexing of a cached index grid over the bounding box: ~5x faster than nonzero
-    return _pixel_index_grid(*m.shape)[r0:r1, c0:c1][m[r0:r1, c0:c1]]
+    return np.asarray(_pixel_index_grid(*m.shape)[r0:r1, c0:c1][m[r0:r1, c0:c1]])
 
 
 # ---- point-set statistics -------------------------------------------------------------------------
@@ -131,7 +132,7 @@ def robust_inliers(points: np.ndarray, k: float = 4.0, min_scale_m: float = 0.00
     med = np.median(p, axis=0)
     dev = np.abs(p - med)
     scale = np.maximum(1.4826 * np.median(dev, axis=0), min_scale_m)
-    return np.all(dev <= k * scale, axis=1)
+    return np.asarray(np.all(dev <= k * scale, axis=1))
 
 
 def robust_centroid(points: np.ndarray, k: float = 4.0, min_scale_m: float = 0.002) -> np.ndarray:
@@ -140,7 +141,7 @@ def robust_centroid(points: np.ndarray, k: float = 4.0, min_scale_m: float = 0.0
     p = _check_points(points)
     if len(p) == 0:
         return np.full(3, np.nan)
-    return p[robust_inliers(p, k, min_scale_m)].mean(axis=0)
+    return np.asarray(p[robust_inliers(p, k, min_scale_m)].mean(axis=0))
 
 
 def pca_box(points: np.ndarray, sample: int = 512) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -224,7 +225,19 @@ def dominant_normal(
     return normal
 
 
-def voxel_downsample(points: np.ndarray, voxel_m: float, colors: np.ndarray | None = None):
+@overload
+def voxel_downsample(points: np.ndarray, voxel_m: float, colors: None = None) -> np.ndarray: ...
+
+
+@overload
+def voxel_downsample(
+    points: np.ndarray, voxel_m: float, colors: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+def voxel_downsample(
+    points: np.ndarray, voxel_m: float, colors: np.ndarray | None = None
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Average the points (and colours) falling into each cubic voxel of side ``voxel_m``.
 
     Returns the (M, 3) downsampled points, or ``(points, colors)`` when ``colors`` (N, C) is given
@@ -236,7 +249,7 @@ def voxel_downsample(points: np.ndarray, voxel_m: float, colors: np.ndarray | No
     if colors is not None and len(colors) != len(p):
         raise ValueError(f"voxel_downsample: {len(colors)} colours for {len(p)} points")
     if len(p) == 0:
-        return (p, colors) if colors is not None else p
+        return (p, np.asarray(colors)) if colors is not None else p
     keys = np.floor(p / voxel_m).astype(np.int64)
     keys -= keys.min(axis=0)
     span = keys.max(axis=0) + 1
@@ -250,8 +263,9 @@ def voxel_downsample(points: np.ndarray, voxel_m: float, colors: np.ndarray | No
     if colors is None:
         return out
     c = np.asarray(colors)
-    cols = np.stack([np.bincount(inverse, weights=c[:, i]) for i in range(c.shape[1])], axis=1)
-    cols /= counts[:, None]
+    cols = (
+        np.stack([np.bincount(inverse, weights=c[:, i]) for i in range(c.shape[1])], axis=1) / counts[:, None]
+    )
     if np.issubdtype(c.dtype, np.integer):
         cols = np.round(cols)
     return out, cols.astype(c.dtype)
@@ -334,11 +348,13 @@ class Objects3D:
     def __len__(self) -> int:
         return len(self.objects)
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[Object3D]:
         return iter(self.objects)
 
 
-def _points_from_pixels(depth: np.ndarray, flat: np.ndarray, camera: StereoCamera):
+def _points_from_pixels(
+    depth: np.ndarray, flat: np.ndarray, camera: StereoCamera
+) -> tuple[np.ndarray, np.ndarray]:
     z = depth.ravel()[flat]
     ok = np.isfinite(z) & (z > 0)
     flat, z = flat[ok], z[ok].astype(np.float64)
@@ -437,7 +453,7 @@ def _median(a: np.ndarray, axis: int) -> np.ndarray:
     k = n // 2
     part = np.partition(a, [k - 1, k] if n % 2 == 0 and n > 1 else [k], axis=axis)
     hi = np.take(part, k, axis=axis)
-    return hi if n % 2 else 0.5 * (hi + np.take(part, k - 1, axis=axis))
+    return np.asarray(hi if n % 2 else 0.5 * (hi + np.take(part, k - 1, axis=axis)))
 
 
 @dataclass(frozen=True, eq=False)

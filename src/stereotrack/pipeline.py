@@ -321,7 +321,7 @@ class Pipeline:
         timings["refine"] = (time.perf_counter() - t) * 1e3
 
         t = time.perf_counter()
-        fields3d: dict[str, np.ndarray] = {}
+        fields3d: dict[str, Any] = {}
         if len(out):
             from stereotrack.geometry import frame_summaries
 
@@ -374,7 +374,12 @@ class Pipeline:
         result.timings_ms["sinks"] = (time.perf_counter() - t) * 1e3
         self._wait_sinks()
         if recorders:
-            self._sink_job = self._sink_pool.submit(lambda: [s.write(result) for s in recorders])
+            self._sink_job = self._sink_pool.submit(self._write_all, recorders, result)
+
+    @staticmethod
+    def _write_all(sinks: Sequence[Sink], result: FrameResult) -> None:
+        for sink in sinks:
+            sink.write(result)
 
     def _wait_sinks(self) -> None:
         """Finish the recorder's previous frame; its error surfaces here, one frame late."""
@@ -503,7 +508,7 @@ def _timed(fn: Callable[[StereoFrame], np.ndarray], frame: StereoFrame) -> tuple
 
 def build_tracker(config: PipelineConfig, camera: Any) -> Tracker:
     """The tracker backend named in the config, with its settings from the config tree."""
-    return registry.create(  # type: ignore[no-any-return]
+    return registry.create(
         "tracker",
         config.tracker,
         camera,

@@ -23,10 +23,10 @@ from typing import Any
 import numpy as np
 
 try:
-    import rclpy  # type: ignore[import-not-found]
-    from rclpy.node import Node  # type: ignore[import-not-found]
-    from rclpy.qos import qos_profile_sensor_data  # type: ignore[import-not-found]
-    from rosidl_runtime_py.utilities import get_message, get_service  # type: ignore[import-not-found]
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.qos import qos_profile_sensor_data
+    from rosidl_runtime_py.utilities import get_message, get_service
 except ImportError as err:  # pragma: no cover - exercised only without ROS 2
     raise ImportError(
         f"`stereotrack ros2` needs ROS 2's rclpy ({err}): source /opt/ros/humble/setup.bash (or jazzy) and the "
@@ -113,7 +113,7 @@ class PublisherSink:
         """Publishers belong to the node."""
 
 
-class StereotrackNode(Node):  # type: ignore[misc]  # rclpy is untyped here
+class StereotrackNode(Node):
     """Subscribes to a stereo pair (+ depth), runs a Pipeline on it, publishes results, serves prompts."""
 
     def __init__(
@@ -275,7 +275,7 @@ class StereotrackNode(Node):  # type: ignore[misc]  # rclpy is untyped here
         return response
 
     def _on_parameters(self, parameters: list[Any]) -> Any:
-        from rcl_interfaces.msg import SetParametersResult  # type: ignore[import-not-found]
+        from rcl_interfaces.msg import SetParametersResult
 
         for param in parameters:
             if param.name in ("refinement", "refine_method"):

@@ -28,8 +28,8 @@ def make_depth(name: str, camera: StereoCamera, config: Any = None, **options: A
     if entry.config is None:
         if options or config is not None:
             raise ValueError(f"depth backend {name!r} takes no options, got {sorted(options)}")
-        return entry.load()(camera)  # type: ignore[no-any-return]
+        return entry.load()(camera)
     from stereotrack.config import options as build
 
     cfg = build(entry.config, options, f"depth {name}", base=config)
-    return entry.load()(camera, config=cfg)  # type: ignore[no-any-return]
+    return entry.load()(camera, config=cfg)

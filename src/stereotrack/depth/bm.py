@@ -60,7 +60,7 @@ class BMDepth:
         self.camera = camera
         self.config = cfg = options(BMConfig, dict(overrides), "BM", base=config or BMConfig())
         self.min_disparity, self.num_disparities = disparity_range(camera, cfg.z_min_m, cfg.z_max_m)
-        self._matcher = cv2.StereoBM_create(numDisparities=self.num_disparities, blockSize=cfg.block_size)
+        self._matcher = cv2.StereoBM.create(numDisparities=self.num_disparities, blockSize=cfg.block_size)
         self._matcher.setMinDisparity(self.min_disparity)
         self._matcher.setPreFilterCap(cfg.pre_filter_cap)
         self._matcher.setTextureThreshold(cfg.texture_threshold)

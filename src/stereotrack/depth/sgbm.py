@@ -140,7 +140,7 @@ class SGBMDepth:
         """An SGBM matcher with this instance's settings and another disparity search range."""
         cfg = self.config
         area = cfg.block_size**2  # grey matching: one channel
-        return cv2.StereoSGBM_create(
+        return cv2.StereoSGBM.create(
             minDisparity=min_disparity,
             numDisparities=num_disparities,
             blockSize=cfg.block_size,

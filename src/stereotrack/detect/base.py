@@ -229,7 +229,7 @@ def available_detectors() -> list[str]:
 
 def make_detector(name: str, **options: object) -> Detector:
     """Build a detector by registry name: ``make_detector("grounding-dino", box_threshold=0.3)``."""
-    return registry.create("detector", name, **options)  # type: ignore[no-any-return]
+    return registry.create("detector", name, **options)
 
 
 def check_rgb(rgb: np.ndarray, who: str) -> np.ndarray:

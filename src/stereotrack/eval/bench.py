@@ -148,13 +148,13 @@ def load_bench_frames(config: BenchConfig) -> list[StereoFrame]:
             return [src[i] for i in range(n)]
     from stereotrack.sources.recording import RecordingSource
 
-    src = RecordingSource(config.source)
-    if len(src) < n:
+    rec = RecordingSource(config.source)
+    if len(rec) < n:
         raise ValueError(
-            f"{config.source} has {len(src)} frames, the bench needs warmup + frames = {n}; "
+            f"{config.source} has {len(rec)} frames, the bench needs warmup + frames = {n}; "
             "lower --frames/--warmup or record a longer sequence"
         )
-    return [_resize_frame(src[i], largest, src[i].index) for i in range(n)]
+    return [_resize_frame(rec[i], largest, rec[i].index) for i in range(n)]
 
 
 class _MemorySource:
@@ -222,10 +222,10 @@ def random_sam2_model(model: str = DEFAULT_MODEL, device: str = "cpu", image_siz
     if image_size is not None:
         config = resize_config(config, image_size)
     torch.manual_seed(0)
-    net = Sam2VideoModel(config)
+    net = Sam2VideoModel(config)  # type: ignore[arg-type]  # load_config returns the Sam2VideoConfig it read
     randomize_weights(net, seed=0)
-    net = net.to(device).eval()
-    net.stereotrack_architecture = source  # type: ignore[attr-defined]
+    net = net.to(torch.device(device)).eval()  # type: ignore[arg-type]  # transformers types .to() oddly
+    net.stereotrack_architecture = source
     return net
 
 
@@ -282,7 +282,7 @@ def run_cell(
             if k >= config.warmup:
                 timings.append(dict(result.timings_ms))
                 walls.append((now - last) * 1e3)
-            tracked = int(np.count_nonzero(result.present)) if len(result.ids) else 0
+            tracked = int(np.count_nonzero(result.present)) if result.present is not None else 0
             last = now
     if not walls:
         raise RuntimeError(f"bench cell refine={refine} objects={objects}: no timed frame (source too short)")

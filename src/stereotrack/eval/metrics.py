@@ -158,7 +158,7 @@ def _seg2bmap(seg: np.ndarray) -> np.ndarray:
     b[-1, :] = seg[-1, :] ^ e[-1, :]
     b[:, -1] = seg[:, -1] ^ s[:, -1]
     b[-1, -1] = False
-    return b
+    return np.asarray(b)
 
 
 def _disk(radius: int) -> np.ndarray:
@@ -247,7 +247,7 @@ class DepthErrors:
 
 def _valid_depth(z: np.ndarray) -> np.ndarray:
     with np.errstate(invalid="ignore"):
-        return np.isfinite(z) & (z > 0)
+        return np.asarray(np.isfinite(z) & (z > 0))
 
 
 def depth_errors(

@@ -177,7 +177,7 @@ def _parse_point(data: bytes, encoding: str) -> tuple[np.ndarray, str]:
 
 
 def _Listener(sink: FoxgloveSink, base: type) -> Any:
-    class Listener(base):  # type: ignore[misc, valid-type]
+    class Listener(base):
         def on_client_advertise(self, client: Any, channel: Any) -> None:
             sink._advertised(int(client.id), channel)
 

@@ -78,16 +78,16 @@ def open_source(spec: str, **options: object) -> Source:
     known = registry.names("source")
     scheme, sep, arg = spec.partition(":")
     if sep and scheme in known:
-        return registry.create("source", scheme, arg, **options)  # type: ignore[no-any-return]
+        return registry.create("source", scheme, arg, **options)
     path = Path(spec)
     if path.is_dir():
         if (path / "metadata.yaml").is_file():  # a rosbag2 folder
-            return registry.create("source", "bag", spec, **options)  # type: ignore[no-any-return]
-        return registry.create("source", "recording", path, **options)  # type: ignore[no-any-return]
+            return registry.create("source", "bag", spec, **options)
+        return registry.create("source", "recording", path, **options)
     # "left.mp4,right.mp4" is a pair of files; the suffix of the first one picks the backend.
     entry = registry.by_suffix("source", Path(spec.split(",", 1)[0]).suffix)
     if entry is not None:
-        return entry.load()(spec, **options)  # type: ignore[no-any-return]
+        return entry.load()(spec, **options)
     if not sep or len(scheme) <= 1:  # a path (C:\\... included), not a scheme
         raise FileNotFoundError(
             f"source {spec!r} does not exist; give a recording folder (written by `stereotrack synth` or "

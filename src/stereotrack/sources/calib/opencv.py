@@ -143,7 +143,7 @@ def read_opencv_tree(
         mats["K1"], mats["D1"], mats["K2"], mats["D2"], R, T, width, height, model, where
     )
     check_left_right(calib, "camera 1 (K1)", "camera 2 (K2)")
-    warn_if_implausible(calib, stored)  # type: ignore[arg-type]
+    warn_if_implausible(calib, stored)
     return calib
 
 

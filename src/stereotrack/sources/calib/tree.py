@@ -26,7 +26,7 @@ class _Loader(yaml.SafeLoader):
 
 
 def _opencv_matrix(loader: yaml.SafeLoader, node: yaml.Node) -> np.ndarray:
-    m = loader.construct_mapping(node, deep=True)  # type: ignore[arg-type]
+    m = loader.construct_mapping(node, deep=True)
     data = np.asarray([float(v) for v in m.get("data", [])], dtype=np.float64)
     rows, cols = int(m.get("rows", 1)), int(m.get("cols", data.size))
     if data.size != rows * cols:
