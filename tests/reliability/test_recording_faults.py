@@ -301,3 +301,15 @@ def test_strict_record_fails_when_the_source_fails_and_keeps_the_frames(tmp_path
     meta = json.loads((tmp_path / "rec/meta.json").read_text())["scene"]["record"]
     assert meta["complete"] is False and "corrupt PNG" in meta["stop_reason"]
     assert RecordingSource(tmp_path / "rec").indices == [0, 1, 2]
+
+
+@pytest.mark.parametrize("k", [(0, 0), (1, 1)])
+def test_negative_focal_length_in_a_calibration_is_refused(k: tuple[int, int]) -> None:
+    from stereotrack.sources.calib import StereoCalibration
+
+    K = np.array([[175.0, 0, 80], [0, 175.0, 60], [0, 0, 1]])
+    bad = K.copy()
+    bad[k] = -175.0
+    with pytest.raises(ValueError, match=r"focal lengths .* must be positive"):
+        StereoCalibration(bad, np.zeros(5), K, np.zeros(5), np.eye(3), np.array([-0.06, 0, 0]), 160, 120)
+    StereoCalibration(K, np.zeros(5), K, np.zeros(5), np.eye(3), np.array([-0.06, 0, 0]), 160, 120)

@@ -67,6 +67,13 @@ class StereoCalibration:
             np.isfinite(np.concatenate([self.K1.ravel(), self.K2.ravel(), self.R.ravel(), self.T]))
         ):
             raise ValueError(f"{where}: the calibration holds NaN or infinite values")
+        for name in ("K1", "K2"):  # a negative focal length would mirror the rectified image silently
+            k = getattr(self, name)
+            if not (k[0, 0] > 0 and k[1, 1] > 0):
+                raise ValueError(
+                    f"{where}: {name} focal lengths fx={k[0, 0]:g}, fy={k[1, 1]:g} must be positive (a negative "
+                    "one mirrors the image); fix the calibration"
+                )
         if not np.linalg.norm(self.T) > 0:
             raise ValueError(
                 f"{where}: the baseline (|T|) is zero; this file describes a single "
