@@ -99,6 +99,10 @@ def parse_prompts(boxes: Sequence[str], points: Sequence[str]) -> list[Any]:
             spec["box"] = tuple(v)
         else:
             spec["points"].append((v[0], v[1]))
+            if len(v) == 3 and v[2] not in (0.0, 1.0):  # int(0.5) would silently make it background
+                raise argparse.ArgumentTypeError(
+                    f"--point {obj_id}: the label must be 1 (object) or 0 (background), got {v[2]:g}"
+                )
             spec["labels"].append(int(v[2]) if len(v) == 3 else 1)
     try:
         return [

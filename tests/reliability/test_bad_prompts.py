@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any
 
 from hypothesis import given
 from hypothesis import strategies as st
@@ -35,17 +34,30 @@ def _text(values: list[float]) -> str:
 
 
 def expected_ids(prompts: list[tuple[str, int | None, list[float]]]) -> list[int] | None:
-    """The ids a valid prompt set tracks, or None when stereotrack must refuse it."""
+    """The ids a valid prompt set tracks, or None when stereotrack must refuse it.
+
+    The rule (stereotrack.prompt): finite numbers; a box has x0 < x1, y0 < y1 and overlaps the image
+    (it is clipped to it); a point lies inside the image, its optional label is 0 or 1, and an object
+    with points has a foreground one; ids 1..65535; one box per id."""
     w, h = CAM.width, CAM.height
-    boxes: dict[int, Any] = {}
+    boxes: set[int] = set()
+    labels: dict[int, list[int]] = {}
     used = {i for _, i, _ in prompts if i is not None}
     next_id, ids = 1, []
-    for kind, obj_id, v in prompts:
+    ordered = [p for p in prompts if p[0] == "box"] + [p for p in prompts if p[0] == "point"]  # as the CLI
+    for kind, obj_id, v in ordered:
         if not all(math.isfinite(x) for x in v):
             return None
-        if kind == "box" and (len(v) != 4 or not (0 <= v[0] < v[2] <= w and 0 <= v[1] < v[3] <= h)):
-            return None
-        if kind == "point" and (len(v) != 2 or not (0 <= v[0] < w and 0 <= v[1] < h)):
+        if kind == "box":
+            if len(v) != 4 or not (
+                v[0] < v[2] and v[1] < v[3] and v[2] > 0 and v[3] > 0 and v[0] < w and v[1] < h
+            ):
+                return None
+        elif (
+            len(v) not in (2, 3)
+            or not (0 <= v[0] < w and 0 <= v[1] < h)
+            or (len(v) == 3 and v[2] not in (0, 1))
+        ):
             return None
         if obj_id is None:
             while next_id in used:
@@ -57,8 +69,12 @@ def expected_ids(prompts: list[tuple[str, int | None, list[float]]]) -> list[int
         if kind == "box":
             if obj_id in boxes:  # two boxes for one id: which one? refused, never silently the second
                 return None
-            boxes[obj_id] = v
+            boxes.add(obj_id)
+        else:
+            labels.setdefault(obj_id, []).append(int(v[2]) if len(v) == 3 else 1)
         ids.append(obj_id)
+    if any(1 not in ls for ls in labels.values()):
+        return None
     return sorted(set(ids)) if ids else None
 
 
