@@ -60,7 +60,7 @@ def test_serial_sweep_writes_results_and_json(tmp_path: Path, capsys: pytest.Cap
     ]
     # an existing sweep folder is not silently reused
     code = main([str(spec_path), "--out", str(out), "--ray", "none", "--quiet"])
-    assert code == 1 and "--resume" in capsys.readouterr().err
+    assert code == 2 and "--resume" in capsys.readouterr().err  # bad input: exit 2
 
 
 def test_recordings_are_shared_between_runs(tmp_path: Path) -> None:
@@ -135,7 +135,7 @@ def test_ray_backend_without_ray_names_the_extra(
 ) -> None:
     monkeypatch.setitem(sys.modules, "ray", None)  # as if ray were not installed
     spec_path = _write(tmp_path, small_spec(seeds=(0,)))
-    assert main([str(spec_path), "--out", str(tmp_path / "s"), "--ray", "local", "--quiet"]) == 1
+    assert main([str(spec_path), "--out", str(tmp_path / "s"), "--ray", "local", "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "pip install 'stereotrack[ray]'" in err[0], err
 
@@ -153,12 +153,12 @@ def test_serial_timeout_fails_only_that_run(tmp_path: Path) -> None:
     assert "timeout of 1 s" in result["failed"][0]["error"]
 
 
-def test_bad_spec_is_one_line_and_exit_1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_bad_spec_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     raw = small_spec()
     raw["base"]["refine"] = 3
     raw["grid"]["trackr"] = ["sam2"]
     path = _write(tmp_path, raw)
-    assert main([str(path), "--out", str(tmp_path / "s"), "--ray", "none"]) == 1
+    assert main([str(path), "--out", str(tmp_path / "s"), "--ray", "none"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "unknown run key 'trackr'" in err[0] and str(path) in err[0], err
     assert not (tmp_path / "s").exists()  # nothing ran
@@ -173,5 +173,5 @@ def test_stereotrack_sweep_subcommand(tmp_path: Path, capsys: pytest.CaptureFixt
     lines = capsys.readouterr().out.strip().splitlines()
     expected = parse_spec(fix_keys(raw, {"frames": 2})).expand()
     assert [line.split()[1] for line in lines] == [r.run_id for r in expected]
-    assert stereotrack_main(["sweep", str(tmp_path / "missing.yaml")]) == 1
+    assert stereotrack_main(["sweep", str(tmp_path / "missing.yaml")]) == 2
     assert "sweep spec not found" in capsys.readouterr().err

@@ -107,16 +107,8 @@ def add_command(sub: Any, formatter: Any = argparse.RawDescriptionHelpFormatter)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m stereotrack.sweep",
-        description="Evaluation and benchmark sweeps: a grid of pipeline runs, serial or on Ray.",
-        epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    add_arguments(parser)
-    args = parser.parse_args(argv)
-    try:
-        return cmd_sweep(args)
-    except (FileNotFoundError, FileExistsError, ValueError, ImportError, OSError, ConnectionError) as err:
-        print(f"stereotrack sweep: error: {err}", file=sys.stderr)
-        return 1
+    """``python -m stereotrack.sweep ...`` = ``stereotrack sweep ...`` (same errors and exit codes: bad
+    input 2, a failed run 1)."""
+    from stereotrack.cli import main as stereotrack_main
+
+    return stereotrack_main(["sweep", *(sys.argv[1:] if argv is None else argv)])
