@@ -170,7 +170,7 @@ def view_matrix(T_world_cam: np.ndarray) -> list[float]:
 
 # Where each renderer samples pixel (i, row r), as offsets (x, y) added to (cx, cy) below. OpenGL (EGL)
 # samples pixel centres; TinyRenderer samples integer window coordinates (x = i, y_up = H - 1 - r),
-# measured with a fronto-parallel face in tests/test_synthetic.py.
+# measured with a fronto-parallel face in tests/sources/test_synthetic.py.
 _SAMPLE_OFFSET = {"egl": (0.5, 0.5), "tiny": (0.0, 1.0)}
 
 
