@@ -17,7 +17,7 @@ import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 from stereotrack.camera import StereoCamera
 from stereotrack.frame import StereoFrame
@@ -47,6 +47,29 @@ class Grabber(Protocol):
 
     def close(self) -> None:
         """Release the device; must tolerate being called after a failed open or twice."""
+
+
+class DeviceGrabber:
+    """The Grabber over an SDK device wrapper (ZED, RealSense): ``open()``, then ``camera``,
+    ``grab() -> StereoFrame | None`` and ``close()``; a grab that returns None means the device went away."""
+
+    def __init__(self, device: Any, ended: str) -> None:
+        self.device = device
+        self.ended = ended
+        self.camera: StereoCamera
+
+    def open(self) -> None:
+        self.device.open()
+        self.camera = self.device.camera
+
+    def grab(self) -> StereoFrame:
+        frame = self.device.grab()
+        if frame is None:
+            raise OSError(self.ended)
+        return frame
+
+    def close(self) -> None:
+        self.device.close()
 
 
 @dataclass(frozen=True)

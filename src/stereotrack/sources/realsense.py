@@ -27,7 +27,14 @@ from stereotrack.camera import StereoCamera
 from stereotrack.config import options
 from stereotrack.frame import StereoFrame
 from stereotrack.registry import register
-from stereotrack.sources.live import CorruptFrame, DeviceSource, LiveConfig, LiveSource, NoFrameYet
+from stereotrack.sources.live import (
+    CorruptFrame,
+    DeviceGrabber,
+    DeviceSource,
+    LiveConfig,
+    LiveSource,
+    NoFrameYet,
+)
 
 log = logging.getLogger(__name__)
 
@@ -324,25 +331,6 @@ def _to_rgb(rs: ModuleType, frame: object) -> np.ndarray:
     raise CorruptFrame(f"unsupported RealSense image format {fmt}")
 
 
-class _RealSenseGrabber:
-    def __init__(self, rs_cam: _RealSense) -> None:
-        self.rs_cam = rs_cam
-        self.camera: StereoCamera
-
-    def open(self) -> None:
-        self.rs_cam.open()
-        self.camera = self.rs_cam.camera
-
-    def grab(self) -> StereoFrame:
-        frame = self.rs_cam.grab()
-        if frame is None:
-            raise OSError("RealSense stream ended")
-        return frame
-
-    def close(self) -> None:
-        self.rs_cam.close()
-
-
 class RealSenseSource(DeviceSource):
     """StereoFrames from a RealSense camera (live, newest frame only) or a recording (every frame)."""
 
@@ -354,7 +342,9 @@ class RealSenseSource(DeviceSource):
         self._playback_name = str(cfg.file) if not self.is_live else ""
         self._read_errors = (RuntimeError, OSError)
         if self.is_live:
-            self._live = LiveSource(_RealSenseGrabber(self._rs), cfg.live, name=self._rs._name)
+            self._live = LiveSource(
+                DeviceGrabber(self._rs, "RealSense stream ended"), cfg.live, name=self._rs._name
+            )
         else:
             self._rs.open()
         self.camera: StereoCamera = self._rs.camera

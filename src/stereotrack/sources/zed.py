@@ -21,7 +21,14 @@ from stereotrack.camera import StereoCamera
 from stereotrack.config import options
 from stereotrack.frame import StereoFrame
 from stereotrack.registry import register
-from stereotrack.sources.live import CorruptFrame, DeviceSource, LiveConfig, LiveSource, NoFrameYet
+from stereotrack.sources.live import (
+    CorruptFrame,
+    DeviceGrabber,
+    DeviceSource,
+    LiveConfig,
+    LiveSource,
+    NoFrameYet,
+)
 
 log = logging.getLogger(__name__)
 
@@ -253,27 +260,6 @@ def _bgra_to_rgb(img: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(img[..., 2::-1], dtype=np.uint8)
 
 
-class _ZedGrabber:
-    """Live Grabber: a grab that returns None (no SVO end for cameras) means the camera went away."""
-
-    def __init__(self, cam: _ZedCamera) -> None:
-        self.cam = cam
-        self.camera: StereoCamera
-
-    def open(self) -> None:
-        self.cam.open()
-        self.camera = self.cam.camera
-
-    def grab(self) -> StereoFrame:
-        frame = self.cam.grab()
-        if frame is None:
-            raise OSError("ZED stream ended")
-        return frame
-
-    def close(self) -> None:
-        self.cam.close()
-
-
 class ZedSource(DeviceSource):
     """StereoFrames from a ZED camera (live, newest frame only) or an SVO/SVO2 file (every frame)."""
 
@@ -285,7 +271,9 @@ class ZedSource(DeviceSource):
         self._playback_name = str(cfg.svo) if not self.is_live else ""
         self._read_errors = (OSError, NoFrameYet)
         if self.is_live:
-            self._live = LiveSource(_ZedGrabber(self._cam), cfg.live, name=f"zed:{cfg.serial or ''}")
+            self._live = LiveSource(
+                DeviceGrabber(self._cam, "ZED stream ended"), cfg.live, name=f"zed:{cfg.serial or ''}"
+            )
         else:
             self._cam.open()
         self.camera: StereoCamera = self._cam.camera
