@@ -638,10 +638,9 @@ def plot_aruco(results: dict[str, Any] | Sequence[tuple[str, dict[str, Any]]], p
 
     ``results``: one result, or (name, result) pairs drawn side by side (e.g. 720p and 1080p).
     """
-    import matplotlib
+    from stereotrack.eval.report import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     items = [("", results)] if isinstance(results, dict) else list(results)
     fig, axes = plt.subplots(1, len(items), figsize=(5.2 * len(items), 3.8), squeeze=False)
@@ -668,9 +667,4 @@ def plot_aruco(results: dict[str, Any] | Sequence[tuple[str, dict[str, Any]]], p
         ax.set_ylabel("RMSE of 3-D error (mm)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    return save_figure(fig, path)

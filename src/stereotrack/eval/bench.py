@@ -449,10 +449,9 @@ def bench_csv(result: dict[str, Any]) -> str:
 
 def plot_bench(result: dict[str, Any], path: str | Path) -> Path:
     """PNG: FPS bars (mean, std as error bars) per configuration, one panel per resolution."""
-    import matplotlib
+    from stereotrack.eval.report import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     cells = result["cells"]
     resolutions = list(dict.fromkeys(c["resolution"] for c in cells))
@@ -486,12 +485,7 @@ def plot_bench(result: dict[str, Any], path: str | Path) -> Path:
         ax.grid(axis="y", alpha=0.3)
     axes[0][0].legend(fontsize=8)
     fig.suptitle(f"{result['tracker']} tracker, {result['depth']} depth", fontsize=10)
-    fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    return save_figure(fig, path)
 
 
 def parse_resolutions(text: str) -> tuple[tuple[int, int], ...]:

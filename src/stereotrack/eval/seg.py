@@ -537,10 +537,9 @@ def cases_csv(result: dict[str, Any]) -> str:
 
 def plot_cases(result: dict[str, Any], path: str | Path) -> Path:
     """PNG: grouped bars of IoU and BIoU per case, one colour per run."""
-    import matplotlib
+    from stereotrack.eval.report import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     runs, cases = result["runs"], result["cases"]
     fig, axes = plt.subplots(1, 2, figsize=(max(6.0, 1.4 * len(cases) * 2), 3.8), sharey=True)
@@ -560,9 +559,4 @@ def plot_cases(result: dict[str, Any], path: str | Path) -> Path:
         ax.set_ylim(0, 1)
         ax.grid(axis="y", alpha=0.3)
     axes[0].legend(fontsize=8)
-    fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    return save_figure(fig, path)
