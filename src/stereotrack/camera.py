@@ -196,7 +196,7 @@ class StereoCamera:
             else:
                 kwargs[k] = float(v)
         try:
-            camera = cls(**kwargs)  # type: ignore[arg-type]
+            camera = cls(**kwargs)  # type: ignore[arg-type]  # keys checked against the fields above
         except ValueError as err:
             raise ValueError(f"{source}: {str(err).removeprefix('StereoCamera: ')}") from None
         return camera.check_plausible(source)

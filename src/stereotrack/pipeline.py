@@ -344,7 +344,7 @@ class Pipeline:
                 frame.timestamp, result.ids, masks, result.present, depth, frame.pose
             )
         if len(out) and getattr(getattr(self.source, "config", None), "custom_objects", False):
-            result.zed_objects = self.source.ingest_custom_masks(result.ids, masks, result.scores)  # type: ignore[attr-defined]
+            result.zed_objects = self.source.ingest_custom_masks(result.ids, masks, result.scores)  # type: ignore[attr-defined]  # only the ZED source has it (checked via custom_objects)
         timings["3d"] = (time.perf_counter() - t) * 1e3
         if focused:
             t = time.perf_counter()

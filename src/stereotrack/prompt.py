@@ -108,9 +108,9 @@ class Prompt:
         # shapes are checked (with messages naming the object) in __post_init__
         return cls(
             int(obj_id),
-            box=None if box is None else np.asarray(box, np.float64),  # type: ignore[arg-type]
-            points=() if points is None else np.asarray(points, np.float64),  # type: ignore[arg-type]
-            labels=() if labels is None else np.asarray(labels).reshape(-1),  # type: ignore[arg-type]
+            box=None if box is None else np.asarray(box, np.float64),  # type: ignore[arg-type]  # arrays in, tuples after __post_init__
+            points=() if points is None else np.asarray(points, np.float64),  # type: ignore[arg-type]  # arrays in, tuples after __post_init__
+            labels=() if labels is None else np.asarray(labels).reshape(-1),  # type: ignore[arg-type]  # arrays in, tuples after __post_init__
             mask=mask,
             label=label,
         )

@@ -476,8 +476,8 @@ def evaluate_aruco_frames(
                         target=t.name,
                         point=name,
                         pixel=(float(t.pixels[k, 0]), float(t.pixels[k, 1])),
-                        aruco_xyz=tuple(float(v) for v in t.aruco_xyz[k]),  # type: ignore[arg-type]
-                        depth_xyz=None if not np.isfinite(z[k]) else tuple(float(v) for v in xyz[k]),  # type: ignore[arg-type]
+                        aruco_xyz=tuple(float(v) for v in t.aruco_xyz[k]),  # type: ignore[arg-type]  # 3 floats (a 3-vector)
+                        depth_xyz=None if not np.isfinite(z[k]) else tuple(float(v) for v in xyz[k]),  # type: ignore[arg-type]  # 3 floats (a 3-vector)
                     )
                 )
     return _summarise(records, cfg, camera, depth_name, n_frames, n_detected, per_target, samples)

@@ -112,7 +112,7 @@ def evaluate_depth(
     ``stereotrack.eval.seg.select_frames``. Returns the JSON-able dict of the module docstring.
     """
     if z_range is not None:
-        z_range = tuple(z_range)  # type: ignore[assignment]
+        z_range = tuple(z_range)  # type: ignore[assignment]  # a 2-sequence, checked below
         if (
             len(z_range) != 2
             or not all(math.isfinite(v) for v in z_range)

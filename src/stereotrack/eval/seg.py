@@ -161,7 +161,7 @@ def select_frames(
     common = sorted(pred_set & gt_set)
     kind, arg = _parse_frames(frames)
     if kind == "list":
-        wanted = sorted(set(arg))  # type: ignore[arg-type]
+        wanted = sorted(set(arg))  # type: ignore[arg-type]  # a list of ints here (the other FramesArg kinds returned above)
         for name, have in ((pred_name, pred_set), (gt_name, gt_set)):
             missing = [f for f in wanted if f not in have]
             if missing:
@@ -181,7 +181,7 @@ def select_frames(
         "missing_in_pred": sorted(gt_set - pred_set),
         "missing_in_gt": sorted(pred_set - gt_set),
     }
-    return (common[:: int(arg)] if kind == "every" else common), skipped  # type: ignore[arg-type]
+    return (common[:: int(arg)] if kind == "every" else common), skipped  # type: ignore[arg-type]  # 'every:N' carries an int string
 
 
 def _span(frames: set[int]) -> str:

@@ -188,7 +188,7 @@ class ObjectBatch:
             s, t, real = self.coords(self.fit_pix)
             z, _ = pad([self.depth.ravel()[p].astype(np.float64) for p in self.fit_pix], fill=1.0)
             self._cache["fit"] = (s, t, real, z)
-        return self._cache["fit"]  # type: ignore[return-value]
+        return self._cache["fit"]  # type: ignore[return-value]  # the cache holds the Fit under 'fit'
 
     def pixel_coords(self, row: int, pix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Normalised float32 coordinates (s, t) of one object's flat pixel indices (no padding)."""

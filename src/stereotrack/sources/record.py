@@ -68,7 +68,7 @@ def record(
     total: int | None = frames
     if not live:
         try:
-            n = len(source)  # type: ignore[arg-type]
+            n = len(source)  # type: ignore[arg-type]  # recordings have __len__; live ones raise TypeError here
             total = n if total is None else min(total, n)
         except TypeError:
             pass
