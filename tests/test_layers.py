@@ -34,6 +34,7 @@ ROOT_LAYERS = {
     "track3d": BOTTOM,
     "objects3d": PIPELINE,
     "pipeline": PIPELINE,
+    "capture": PIPELINE,
     "pipeline_config": PIPELINE,
     "cli": TOP,
     "cli_eval": TOP,

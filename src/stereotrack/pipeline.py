@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from stereotrack import registry
+from stereotrack.capture import END, Capture
 from stereotrack.config import to_dict
 from stereotrack.frame import FrameResult, StereoFrame
 from stereotrack.objects3d import Objects3DStage
@@ -50,7 +51,6 @@ class PipelineError(RuntimeError):
 
 
 log = logging.getLogger(__name__)
-_END = object()
 
 
 class Pipeline:
@@ -87,7 +87,6 @@ class Pipeline:
         self.refine_method = cfg.refine
         self.objects3d = Objects3DStage(self.camera, cfg.objects3d) if cfg.objects3d.enabled else None
         self.labels: dict[int, str] = {}
-        self.dropped = 0
         self.frames_done = 0
         self._commands: collections.deque[Callable[[], None]] = collections.deque()
         self._paused = threading.Event()
@@ -95,6 +94,7 @@ class Pipeline:
         self._queue: queue.Queue[Any] = queue.Queue(
             maxsize=1 if self.source.is_live else max(1, cfg.queue_size)
         )
+        self._reader = Capture(self.source, self._queue, self._stop)
         self._capture: threading.Thread | None = None
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="stereotrack-depth")
         self._sink_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="stereotrack-sinks")
@@ -215,6 +215,11 @@ class Pipeline:
         self.set_refinement("none" if self.refine_method != "none" else configured)
 
     @property
+    def dropped(self) -> int:
+        """Stale live frames the capture thread replaced by newer ones."""
+        return self._reader.dropped
+
+    @property
     def paused(self) -> bool:
         return self._paused.is_set()
 
@@ -228,50 +233,6 @@ class Pipeline:
         """Finish after the current frame (safe from any thread or a signal handler)."""
         self._stop.set()
         self._paused.clear()
-
-    # ---- capture -------------------------------------------------------------------------------
-    def _capture_loop(self) -> None:
-        live = self.source.is_live
-        try:
-            it = iter(self.source)
-            while not self._stop.is_set():
-                t0 = time.perf_counter()
-                try:
-                    frame = next(it)
-                except StopIteration:
-                    break
-                item = (frame, (time.perf_counter() - t0) * 1e3)
-                if live:  # keep only the newest frame: a robot wants now, not a backlog
-                    try:
-                        self._queue.put_nowait(item)
-                    except queue.Full:
-                        try:
-                            self._queue.get_nowait()
-                            self.dropped += 1
-                        except queue.Empty:
-                            pass
-                        self._queue.put_nowait(item)
-                else:
-                    while not self._stop.is_set():
-                        try:
-                            self._queue.put(item, timeout=0.1)
-                            break
-                        except queue.Full:
-                            continue
-        except Exception as err:  # a camera that disconnects ends the run cleanly, reported
-            self._put_final(err)
-            return
-        self._put_final(_END)
-
-    def _put_final(self, item: Any) -> None:
-        while True:
-            try:
-                self._queue.put(item, timeout=0.1)
-                return
-            except queue.Full:
-                if self._stop.is_set():
-                    with contextlib.suppress(queue.Empty):
-                        self._queue.get_nowait()
 
     # ---- processing ----------------------------------------------------------------------------
     def _apply_commands(self) -> None:
@@ -391,9 +352,7 @@ class Pipeline:
         if self._closed:
             raise RuntimeError("this Pipeline is closed; build a new one")
         if self._capture is None:
-            self._capture = threading.Thread(
-                target=self._capture_loop, name="stereotrack-capture", daemon=True
-            )
+            self._capture = threading.Thread(target=self._reader.run, name="stereotrack-capture", daemon=True)
             self._capture.start()
         limit = self.config.max_frames
         try:
@@ -406,7 +365,7 @@ class Pipeline:
                 except queue.Empty:
                     self._apply_commands()
                     continue
-                if item is _END:
+                if item is END:
                     self.stop_reason = "source ended"
                     break
                 if isinstance(item, Exception):
