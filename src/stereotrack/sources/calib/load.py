@@ -89,6 +89,31 @@ def load_calibration(
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"calibration file not found: {path}")
+    try:
+        return _load(path, right, image_size, resolution, zed_section)
+    except ValueError as err:  # the readers' own messages name the file; a bare one (int(nan)) gets it
+        if path.name in str(err):
+            raise
+        raise ValueError(f"{path}: unreadable calibration ({err}); check the file's numbers") from err
+    except (TypeError, OverflowError, KeyError, IndexError, ZeroDivisionError, AttributeError) as err:
+        # A damaged file reaching a reader that assumed its shape: one line naming the file (#13).
+        where = str(path) if right is None else f"{path} + {right}"
+        raise ValueError(
+            f"{where}: unreadable calibration ({type(err).__name__}: {err}); check the file's numbers and keys"
+        ) from err
+    except Exception as err:
+        if type(err).__module__.split(".")[0] in ("cv2", "yaml"):  # cv2.error, yaml.YAMLError
+            raise ValueError(f"{path}: unreadable calibration ({' '.join(str(err).split())[:200]})") from err
+        raise
+
+
+def _load(
+    path: Path,
+    right: str | Path | None,
+    image_size: tuple[int, int] | None,
+    resolution: str | None,
+    zed_section: str | None,
+) -> StereoCalibration:
     if right is None and (path.suffix.lower() in (".conf", ".ini") or looks_like_zed(path)):
         return read_zed_conf(path, resolution=resolution, image_size=image_size, zed_section=zed_section)
     if right is not None:

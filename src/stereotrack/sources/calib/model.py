@@ -64,7 +64,9 @@ class StereoCalibration:
         if self.model not in MODELS:
             raise ValueError(f"{where}: model {self.model!r} unknown; use one of {MODELS}")
         if not np.all(
-            np.isfinite(np.concatenate([self.K1.ravel(), self.K2.ravel(), self.R.ravel(), self.T]))
+            np.isfinite(
+                np.concatenate([self.K1.ravel(), self.K2.ravel(), self.R.ravel(), self.T, self.D1, self.D2])
+            )
         ):
             raise ValueError(f"{where}: the calibration holds NaN or infinite values")
         for name in ("K1", "K2"):  # a negative focal length would mirror the rectified image silently
@@ -125,7 +127,17 @@ class StereoCalibration:
 
         ``alpha`` 0 crops to valid pixels only (no black borders, what SGBM wants); 1 keeps every source pixel.
         """
-        return Rectifier.from_calibration(self, alpha=alpha)
+        try:
+            return Rectifier.from_calibration(self, alpha=alpha)
+        except ValueError as err:  # name the file: "StereoCamera: fx must be finite" alone says not which
+            where = self.source or "calibration"
+            if where in str(err):
+                raise
+            raise ValueError(f"{where}: {err}") from err
+        except Exception as err:
+            if type(err).__module__.split(".")[0] == "cv2":
+                raise ValueError(f"{self.source or 'calibration'}: rectification failed ({err})") from err
+            raise
 
 
 def check_left_right(

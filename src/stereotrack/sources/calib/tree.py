@@ -12,6 +12,7 @@ into one tree of dicts, lists, numbers and numpy arrays:
 from __future__ import annotations
 
 import json
+import math
 import re
 from pathlib import Path
 from typing import Any
@@ -115,9 +116,12 @@ def get(tree: dict[str, Any], *names: str) -> Any:
 def number(value: Any, where: str) -> float:
     """A float from a YAML/FileStorage scalar (PyYAML leaves '1e-5' as a string)."""
     try:
-        return float(value)
+        out = float(value)
     except (TypeError, ValueError) as err:
         raise ValueError(f"{where}: expected a number, got {value!r}") from err
+    if not math.isfinite(out):  # NaN/inf in a calibration: never a valid size, focal length or offset
+        raise ValueError(f"{where}: expected a finite number, got {value!r}")
+    return out
 
 
 def matrix(value: Any, shape: tuple[int, ...], where: str) -> np.ndarray:
