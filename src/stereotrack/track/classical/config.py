@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 _FLOW_PRESETS = ("ultrafast", "fast", "medium")
+_PROPAGATION = ("auto", "grabcut", "anchored")
 
 
 @dataclass(frozen=True)
@@ -51,7 +52,8 @@ class ClassicalTrackerConfig:
     lost_min_similarity: float = 0.45
     """Object judged lost when its colour histogram's similarity to memory falls below this."""
     max_jump_m: float = 0.2
-    """Object judged lost when its 3-D centroid jumps farther than this between frames (m)."""
+    """Object judged lost when its 3-D centroid lands farther than this from the motion model's
+    prediction (m), plus the model's speed and 3x its recent deviation (see ``_jump_gate_m``)."""
     reid_threshold: float = 0.55
     """Back-projected P(object | colour) above which a pixel is a re-identification candidate."""
     reid_min_area_frac: float = 0.3
@@ -64,14 +66,48 @@ class ClassicalTrackerConfig:
     """Re-identification searches within this 3-D distance (m) of the last known position ..."""
     reid_gate_growth_m: float = 0.02
     """... plus this much per frame lost (the object may have moved while hidden)."""
+    reid_gate_frac: float = 2.0
+    """Without depth, re-identification searches within this many sqrt(area) of the object's 2-D
+    constant-velocity prediction ..."""
+    reid_gate_growth_frac: float = 0.5
+    """... plus this much per frame lost."""
     memory_rate: float = 0.2
     """Rate at which the appearance memory (histogram, area) follows confident frames (EMA weight)."""
+    propagation: str = "auto"
+    """How a tracked mask is carried into the next frame: 'grabcut' (GrabCut in a band around the
+    flow-warped mask, re-fitting its colour models every frame; depth as a soft cue), 'anchored' (one
+    graph cut with colour models frozen to the prompt frame + the last confident frame and the
+    object's current surroundings: no drift onto the background; see ``propagate.py``) or 'auto'
+    (anchored on frames without depth, grabcut with depth: what the synthetic figures were tuned on)."""
+    anchored_band_frac: float = 0.2
+    """Anchored: half-width of the uncertain band around the warped mask, fraction of sqrt(area)
+    (wider than GrabCut's: frozen models do not follow a leak, and fast motion needs the room)."""
+    anchor_weight: float = 0.8
+    """Anchored: share of prompt-frame samples in the object colour model (the rest from the last
+    confident frame): adapts to lighting and turning, cannot drift away from the prompt entirely."""
+    ring_frac: float = 0.5
+    """Anchored: the background model is sampled in a ring of this fraction of sqrt(area) around the
+    warped mask (the object's own surroundings, not the whole frame)."""
+    colour_samples: int = 2000
+    """Anchored: pixel samples per colour model (k-means GMM fit cost is linear in it)."""
+    flow_target_px: int = 160
+    """Anchored: flow runs on each object's region at the scale that brings its sqrt(area) to this
+    (never finer than the working resolution, never coarser than ``flow_scale``): small and fast
+    objects get full-resolution flow, large ones the cheaper coarse flow."""
+    roi_margin_frac: float = 0.5
+    """Anchored: the flow region is the mask's box grown by this fraction of sqrt(area) + 8 px + the
+    object's last image motion."""
+    target_px: int = 100
+    """Anchored: an object whose sqrt(area) exceeds this (working px) is cut at a reduced resolution
+    that brings it to this size: the cost per object is bounded, the mask is upsampled smoothly."""
     smooth_sigma: float = 0.0
     """Gaussian blur (px) of the image before GrabCut; 0 disables (sensor noise is mostly harmless)."""
 
     def __post_init__(self) -> None:
         if self.flow_preset not in _FLOW_PRESETS:
             raise ValueError(f"flow_preset {self.flow_preset!r} unknown; choose one of {_FLOW_PRESETS}")
+        if self.propagation not in _PROPAGATION:
+            raise ValueError(f"propagation {self.propagation!r} unknown; choose one of {_PROPAGATION}")
         if not 0.1 <= self.flow_scale <= 1.0:
             raise ValueError(f"flow_scale must be in [0.1, 1], got {self.flow_scale}")
         if self.work_long_side < 64:

@@ -36,6 +36,7 @@ from stereotrack.track.classical.appearance import (
 )
 from stereotrack.track.classical.config import ClassicalTrackerConfig
 from stereotrack.track.classical.plane import Plane, fit_plane, point_map
+from stereotrack.track.classical.propagate import ColourSamples, anchored_cut, sample_pixels, surroundings
 from stereotrack.track.classical.segment import (
     BGD,
     FGD,
@@ -47,6 +48,7 @@ from stereotrack.track.classical.segment import (
     expand_box,
     grow_from_points,
     keep_components,
+    prior_labels,
     refine_mask,
     run_grabcut,
     segment_box,
@@ -70,6 +72,8 @@ class _Memory:
     area: float
     position: np.ndarray | None
     radius_m: float
+    colour: ColourSamples | None = None
+    """Colour samples (prompt frame + last confident frame) of the anchored propagation."""
 
     def expected_area(self, z: float | None) -> float:
         """Remembered pixel area rescaled to depth ``z`` (area ~ 1/z^2), as remembered without depth."""
@@ -88,6 +92,16 @@ class _Track:
     score: float = 1.0
     quality: float = float("nan")
     position: np.ndarray | None = None
+    centre: np.ndarray | None = None
+    """Centroid (x, y) of the last mask, working px."""
+    velocity_px: np.ndarray = field(default_factory=lambda: np.zeros(2, np.float32))
+    """Image motion (px/frame) over confident frames: where a hidden object is searched for."""
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3, np.float32))
+    """3-D step per frame (m), EMA: the motion model's prediction."""
+    jitter_m: float = 0.0
+    """EMA of the 3-D step's deviation from that prediction: the model's uncertainty."""
+    shift: tuple[float, float] = (0.0, 0.0)
+    """Last image motion of the object (working px/frame): widens its flow region when it moves fast."""
     anchors: dict[int, np.ndarray] = field(default_factory=dict)
     """3-D positions of the other visible objects when this one was lost: their shift since then
     estimates the camera's own motion, which moves a hidden object in the camera frame too."""
@@ -117,6 +131,11 @@ def _robust_position(points: np.ndarray | None, mask: np.ndarray) -> tuple[np.nd
     c = np.median(p, axis=0)
     r = float(np.percentile(np.linalg.norm(p - c, axis=1), 80))
     return c.astype(np.float32), min(r, 0.5)
+
+
+def _centre(m: np.ndarray) -> np.ndarray | None:
+    ys, xs = np.nonzero(m)
+    return np.array([xs.mean(), ys.mean()], np.float32) if len(xs) else None
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -210,7 +229,8 @@ class ClassicalTracker:
         # Flow once for all objects: calc(cur, prev) gives cur(x) ~ prev(x + f(x)), the map remap needs.
         flow = None
         tracked = [t for i, t in self._tracks.items() if not t.lost and i not in self._pending]
-        if tracked and self._prev_gray is not None:
+        anchored = self._use_anchored(frame)
+        if tracked and self._prev_gray is not None and not anchored:
             flow = self._flow(frame.gray, self._prev_gray)
         grid = None
         if flow is not None:
@@ -220,7 +240,9 @@ class ClassicalTracker:
         # 1. Warp tracked objects' previous masks into this frame.
         warped: dict[int, np.ndarray] = {}
         for t in tracked:
-            if grid is None:
+            if anchored and self._prev_gray is not None:
+                warped[t.id] = self._warp_roi(t, frame.gray, self._prev_gray)
+            elif grid is None:
                 warped[t.id] = t.mask.copy()
             else:
                 m = cv2.remap(t.mask.astype(np.float32), grid[0], grid[1], cv2.INTER_LINEAR, borderValue=0)
@@ -261,15 +283,22 @@ class ClassicalTracker:
             for j, c in cores.items():
                 if j != t.id:
                     others |= c
+            here = self._current_position(t, cores[t.id] & ~prompt_union, frame)
+            band = self._band_px(prior, t.memory.expected_area(None if here is None else float(here[2])))
+            pad = 3 * band + 2
+            far = self._far(frame, here, t.memory.radius_m, prior, pad)
+            if self._use_anchored(frame) and t.memory.colour is not None:
+                proposals[t.id] = self._anchored(t, prior, others, far, here, frame)
+                continue
             proposals[t.id] = refine_mask(
                 frame.image,
                 prior,
                 core_px=self._core_px(prior),
-                band_px=self._band_px(prior),
+                band_px=band,
                 iterations=cfg.track_iterations,
                 sure_bg=others,
-                far=self._far(frame, t.position, t.memory.radius_m, prior, 3 * self._band_px(prior) + 2),
-                near=self._near(frame, t.position, t.memory.radius_m, prior, 3 * self._band_px(prior) + 2),
+                far=far,
+                near=self._near(frame, here, t.memory.radius_m, prior, pad),
             )
 
         # 4. Resolve overlaps: prompts win, then the previous owner, then the nearer object.
@@ -309,6 +338,47 @@ class ClassicalTracker:
         flow[..., 0] *= w / size[0]
         flow[..., 1] *= h / size[1]
         return flow
+
+    def _warp_roi(self, t: _Track, cur: np.ndarray, prev: np.ndarray) -> np.ndarray:
+        """The object's mask warped by flow computed on its own region only, at a resolution chosen by
+        its size (small or fast objects at full working resolution, large ones coarser)."""
+        cfg = self.config
+        box = bbox(t.mask)
+        if box is None:
+            return t.mask.copy()
+        h, w = cur.shape
+        a = float(np.sqrt(np.count_nonzero(t.mask)))
+        margin = int(cfg.roi_margin_frac * a + 8 + np.hypot(*t.shift))
+        x0, y0, x1, y1 = expand_box(box, margin, w, h)
+        fs = min(1.0, max(cfg.flow_scale, cfg.flow_target_px / max(a, 1.0)))
+        c, p = cur[y0:y1, x0:x1], prev[y0:y1, x0:x1]
+        cw, ch = x1 - x0, y1 - y0
+        size = (max(round(cw * fs), 16), max(round(ch * fs), 16))
+        if size != (cw, ch):
+            small = self._dis.calc(
+                cv2.resize(c, size, interpolation=cv2.INTER_AREA),
+                cv2.resize(p, size, interpolation=cv2.INTER_AREA),
+                None,
+            )
+            flow = cv2.resize(small, (cw, ch), interpolation=cv2.INTER_LINEAR)
+            flow[..., 0] *= cw / size[0]
+            flow[..., 1] *= ch / size[1]
+        else:
+            flow = self._dis.calc(np.ascontiguousarray(c), np.ascontiguousarray(p), None)
+        gx, gy = np.meshgrid(np.arange(cw, dtype=np.float32), np.arange(ch, dtype=np.float32))
+        m = cv2.remap(
+            t.mask[y0:y1, x0:x1].astype(np.float32),
+            gx + flow[..., 0],
+            gy + flow[..., 1],
+            cv2.INTER_LINEAR,
+            borderValue=0,
+        )
+        out = np.zeros_like(t.mask)
+        out[y0:y1, x0:x1] = m > 0.5
+        inside = out[y0:y1, x0:x1]
+        if inside.any():  # the object's own image motion (flow maps this frame to the previous one)
+            t.shift = (-float(flow[..., 0][inside].mean()), -float(flow[..., 1][inside].mean()))
+        return out
 
     # ---- per-frame preparation ------------------------------------------------------------------
     def _resize_state(self, w: int, h: int) -> None:
@@ -351,11 +421,53 @@ class ClassicalTracker:
                 frame.height = frame.plane.height(frame.points)
         return frame
 
+    def _use_anchored(self, frame: _Frame) -> bool:
+        """Anchored graph cut (frozen colour models) or plain GrabCut in a band (with depth cues)."""
+        mode = self.config.propagation
+        return mode == "anchored" or (mode == "auto" and frame.points is None)
+
+    def _anchored(
+        self,
+        t: _Track,
+        prior: np.ndarray,
+        others: np.ndarray,
+        far: np.ndarray | None,
+        here: np.ndarray | None,
+        frame: _Frame,
+    ) -> np.ndarray:
+        """One frozen-model graph cut around the warped mask (see ``propagate.py``)."""
+        cfg = self.config
+        assert t.memory.colour is not None
+        a = np.sqrt(np.count_nonzero(prior))
+        band = max(cfg.band_min_px, int(cfg.anchored_band_frac * a))
+        pad = 3 * band + 2
+        labels = prior_labels(
+            prior,
+            self._core_px(prior),
+            band,
+            sure_bg=others,
+            far=far,
+            near=self._near(frame, here, t.memory.radius_m, prior, pad),
+        )
+        bg = sample_pixels(frame.image, surroundings(prior, cfg.ring_frac), cfg.colour_samples, self._rng)
+        fg = t.memory.colour.object_samples(cfg.anchor_weight)
+        cut = anchored_cut(frame.image, labels, fg, bg, cfg.target_px)
+        if cut is None:
+            return prior & (labels != BGD)
+        return keep_components(cut, labels == FGD, min_frac=0.05)
+
     def _core_px(self, m: np.ndarray) -> int:
         return int(self.config.core_frac * np.sqrt(np.count_nonzero(m)))
 
-    def _band_px(self, m: np.ndarray) -> int:
-        return max(self.config.band_min_px, int(self.config.band_frac * np.sqrt(np.count_nonzero(m))))
+    def _band_px(self, m: np.ndarray, expected_area: float | None = None) -> int:
+        """Uncertain band around a warped mask; wide enough for the growth depth predicts (an object
+        approaching fast outgrows its flow-warped mask: at 2x the size the flow cannot follow)."""
+        area = np.count_nonzero(m)
+        band = max(self.config.band_min_px, int(self.config.band_frac * np.sqrt(area)))
+        if expected_area is not None and expected_area > area:
+            grow = (np.sqrt(expected_area) - np.sqrt(area)) / np.sqrt(np.pi)  # radius gain of a disc
+            band = max(band, int(1.2 * grow) + self.config.band_min_px)
+        return band
 
     def _far(
         self,
@@ -565,12 +677,15 @@ class ClassicalTracker:
     def _new_memory(self, m: np.ndarray, frame: _Frame) -> _Memory:
         cfg = self.config
         pos, radius = _robust_position(frame.points, m)
+        hist = colour_histogram(frame.index, m, cfg.hist_bins)
+        samples = sample_pixels(frame.image, m, cfg.colour_samples, self._rng)
         return _Memory(
-            hist=colour_histogram(frame.index, m, cfg.hist_bins),
+            hist=hist,
             bg_hist=colour_histogram(frame.index, ~dilate(m, 3), cfg.hist_bins),
             area=float(np.count_nonzero(m)),
             position=pos,
             radius_m=radius,
+            colour=ColourSamples(anchor=samples, recent=samples),
         )
 
     def _start_track(self, obj_id: int, m: np.ndarray, frame: _Frame) -> None:
@@ -582,6 +697,7 @@ class ClassicalTracker:
             lost=not m.any(),
             score=1.0 if m.any() else 0.0,
             position=mem.position,
+            centre=_centre(m),
         )
 
     def _update_track(self, t: _Track, m: np.ndarray, warped: np.ndarray, frame: _Frame) -> None:
@@ -598,7 +714,10 @@ class ClassicalTracker:
             sim = similarity(hist, mem.hist)
             lost = sim < cfg.lost_min_similarity
             if pos is not None and t.position is not None:
-                lost |= float(np.linalg.norm(pos - t.position)) > cfg.max_jump_m
+                jump = float(np.linalg.norm(pos - t.position - t.velocity)) > self._jump_gate_m(t)
+                # A jump the image vouches for (the mask continues the flow-warped one, same colours)
+                # is motion the model has not seen yet (a fast approach), not a switch to another object.
+                lost |= jump and not (_iou(m, warped) > 0.6 and sim > 0.8)
         if lost:
             self._mark_lost(t, frame.gray.shape)
             t.anchors = {
@@ -609,17 +728,26 @@ class ClassicalTracker:
             return
         ratio = min(area / expected, expected / area)
         t.mask, t.lost, t.frames_lost = m, False, 0
+        t.centre = _centre(m)
         t.score = float(np.clip(sim * np.sqrt(ratio), 0.0, 1.0))
         t.quality = _iou(m, warped)
         if pos is not None:
+            if t.position is not None:  # constant-velocity model: EMA of the 3-D step, its spread
+                step = pos - t.position
+                resid = float(np.linalg.norm(step - t.velocity))
+                t.velocity = 0.5 * t.velocity + 0.5 * step
+                t.jitter_m = 0.7 * t.jitter_m + 0.3 * resid
             t.position = pos
         # Memory follows confident frames only, so a gradual occlusion cannot rewrite it.
         if ratio > 0.75 and sim > 0.7:
             a = cfg.memory_rate
+            t.velocity_px = 0.5 * t.velocity_px + 0.5 * np.asarray(t.shift, np.float32)
             mem.hist = (1 - a) * mem.hist + a * hist
             mem.bg_hist = (1 - a) * mem.bg_hist + a * colour_histogram(
                 frame.index, ~dilate(m, 3), cfg.hist_bins
             )
+            if mem.colour is not None:
+                mem.colour.recent = sample_pixels(frame.image, m, cfg.colour_samples, self._rng)
             mem.area = (1 - a) * (expected if pos is not None else mem.area) + a * area
             if pos is not None:  # position and area stay paired: expected_area rescales by depth
                 mem.position = pos
@@ -643,6 +771,12 @@ class ClassicalTracker:
             if frame.points is not None and ref is not None:
                 gate = cfg.reid_gate_m + cfg.reid_gate_growth_m * t.frames_lost
                 cand &= ~(np.linalg.norm(frame.points - ref, axis=-1) > gate)
+        if frame.points is None and t.centre is not None:  # no depth: gate around the 2-D prediction
+            h, w = cand.shape
+            cx, cy = t.centre + t.velocity_px * t.frames_lost
+            r = np.sqrt(mem.area) * (cfg.reid_gate_frac + cfg.reid_gate_growth_frac * t.frames_lost)
+            yy, xx = np.ogrid[:h, :w]
+            cand &= (xx - cx) ** 2 + (yy - cy) ** 2 <= r * r
         cand = cv2.morphologyEx(cand.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
         _, lab, stats, _ = cv2.connectedComponentsWithStats(cand, connectivity=8)
         areas = stats[1:, cv2.CC_STAT_AREA]
@@ -681,7 +815,23 @@ class ClassicalTracker:
         t.quality = _iou(m, best)
         pos, _ = _robust_position(frame.points, m)
         t.position = pos if pos is not None else t.position
+        t.centre = _centre(m)
         frame.claimed |= m
+
+    def _current_position(self, t: _Track, core: np.ndarray, frame: _Frame) -> np.ndarray | None:
+        """Where the object is in 3-D now, for the depth cues: this frame's depth under the warped
+        mask's core when it has enough valid pixels (a fast approach moves it far from last frame's
+        position), else the motion model's prediction."""
+        pos, _ = _robust_position(frame.points, core)
+        if pos is not None:
+            return pos
+        return None if t.position is None else t.position + t.velocity
+
+    def _jump_gate_m(self, t: _Track) -> float:
+        """How far (m) the object may land from its constant-velocity prediction before it is judged
+        lost: the fixed floor ``max_jump_m`` plus its speed and the spread of its recent steps (fast
+        approaches are motion, not loss), measured from the last position plus the velocity."""
+        return self.config.max_jump_m + 0.5 * float(np.linalg.norm(t.velocity)) + 3.0 * t.jitter_m
 
     def _predicted_position(self, t: _Track) -> np.ndarray | None:
         """Where a lost object should be now in the camera frame: its last position moved by the
