@@ -54,6 +54,10 @@ class ClassicalTrackerConfig:
     max_jump_m: float = 0.2
     """Object judged lost when its 3-D centroid lands farther than this from the motion model's
     prediction (m), plus the model's speed and 3x its recent deviation (see ``_jump_gate_m``)."""
+    max_shift_frac: float = 0.25
+    """Anchored: when the flow in an object's region departs from its constant-velocity image motion by
+    more than this fraction of sqrt(area) + 8 px, the flow is an occluder's: the last mask coasts on
+    the motion model instead (0 disables)."""
     reid_threshold: float = 0.55
     """Back-projected P(object | colour) above which a pixel is a re-identification candidate."""
     reid_min_area_frac: float = 0.3
@@ -66,10 +70,10 @@ class ClassicalTrackerConfig:
     """Re-identification searches within this 3-D distance (m) of the last known position ..."""
     reid_gate_growth_m: float = 0.02
     """... plus this much per frame lost (the object may have moved while hidden)."""
-    reid_gate_frac: float = 2.0
+    reid_gate_frac: float = 1.0
     """Without depth, re-identification searches within this many sqrt(area) of the object's 2-D
     constant-velocity prediction ..."""
-    reid_gate_growth_frac: float = 0.5
+    reid_gate_growth_frac: float = 0.25
     """... plus this much per frame lost."""
     memory_rate: float = 0.2
     """Rate at which the appearance memory (histogram, area) follows confident frames (EMA weight)."""
@@ -97,7 +101,10 @@ class ClassicalTrackerConfig:
     roi_margin_frac: float = 0.5
     """Anchored: the flow region is the mask's box grown by this fraction of sqrt(area) + 8 px + the
     object's last image motion."""
-    target_px: int = 100
+    leak_guard: bool = True
+    """Anchored: sure-foreground core pixels whose colour the prompt-frame histogram hardly shows
+    (P(object | colour) < 0.25 against the surroundings) may be cut away (a leak that reached the core)."""
+    target_px: int = 160
     """Anchored: an object whose sqrt(area) exceeds this (working px) is cut at a reduced resolution
     that brings it to this size: the cost per object is bounded, the mask is upsampled smoothly."""
     smooth_sigma: float = 0.0

@@ -38,6 +38,8 @@ class ColourSamples:
 
     anchor: np.ndarray
     recent: np.ndarray
+    hist: np.ndarray
+    """The prompt frame's colour histogram (``appearance.colour_histogram``): the leak guard's model."""
 
     def object_samples(self, anchor_share: float) -> np.ndarray:
         na = round(anchor_share * len(self.anchor))
@@ -75,12 +77,19 @@ def anchored_cut(
     fg_samples: np.ndarray,
     bg_samples: np.ndarray,
     target_px: int,
+    p_object: np.ndarray | None = None,
 ) -> np.ndarray | None:
     """Graph cut of a full-size label map (cv2.GC_*) with frozen models; bool mask or None.
 
     Works on the box of the non-background labels; when that object's sqrt(area) exceeds
     ``target_px`` the crop is cut at the reduced scale and the result upsampled smoothly.
+    ``p_object`` (P(object | colour) per pixel) is the leak guard: sure-foreground pixels whose colour
+    the object hardly shows (< 0.25) become probable foreground, so the cut can give back a leak that
+    reached the eroded core of the last mask.
     """
+    if p_object is not None:
+        labels = labels.copy()
+        labels[(labels == FGD) & (p_object < 0.25)] = PR_FGD
     models = fit_models(fg_samples, bg_samples)
     box = bbox(labels != BGD)
     if models is None or box is None:

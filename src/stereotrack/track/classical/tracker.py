@@ -92,6 +92,8 @@ class _Track:
     score: float = 1.0
     quality: float = float("nan")
     position: np.ndarray | None = None
+    age: int = 0
+    """Confident frames seen (the motion model is trusted from the third)."""
     centre: np.ndarray | None = None
     """Centroid (x, y) of the last mask, working px."""
     velocity_px: np.ndarray = field(default_factory=lambda: np.zeros(2, np.float32))
@@ -376,8 +378,19 @@ class ClassicalTracker:
         out = np.zeros_like(t.mask)
         out[y0:y1, x0:x1] = m > 0.5
         inside = out[y0:y1, x0:x1]
-        if inside.any():  # the object's own image motion (flow maps this frame to the previous one)
-            t.shift = (-float(flow[..., 0][inside].mean()), -float(flow[..., 1][inside].mean()))
+        if not inside.any():
+            return out
+        # The object's own image motion (flow maps this frame to the previous one) ...
+        shift = np.array([-flow[..., 0][inside].mean(), -flow[..., 1][inside].mean()], np.float32)
+        dev = float(np.hypot(*(shift - t.velocity_px)))
+        if cfg.max_shift_frac > 0 and t.age >= 3 and dev > cfg.max_shift_frac * a + 8.0:
+            # ... departing abruptly from its constant-velocity model: the flow in its region is an
+            # occluder's or the background's (a biker passing behind a tree). Coast: move the last
+            # mask rigidly by the model and let the cut keep what is visible.
+            t.shift = (float(t.velocity_px[0]), float(t.velocity_px[1]))
+            mat = np.float32([[1, 0, t.velocity_px[0]], [0, 1, t.velocity_px[1]]])
+            return cv2.warpAffine(t.mask.astype(np.uint8), mat, (w, h), flags=cv2.INTER_NEAREST) > 0
+        t.shift = (float(shift[0]), float(shift[1]))
         return out
 
     # ---- per-frame preparation ------------------------------------------------------------------
@@ -449,9 +462,14 @@ class ClassicalTracker:
             far=far,
             near=self._near(frame, here, t.memory.radius_m, prior, pad),
         )
-        bg = sample_pixels(frame.image, surroundings(prior, cfg.ring_frac), cfg.colour_samples, self._rng)
+        ring = surroundings(prior, cfg.ring_frac)
+        bg = sample_pixels(frame.image, ring, cfg.colour_samples, self._rng)
         fg = t.memory.colour.object_samples(cfg.anchor_weight)
-        cut = anchored_cut(frame.image, labels, fg, bg, cfg.target_px)
+        p_obj = None
+        if cfg.leak_guard:
+            table = ratio_table(t.memory.colour.hist, colour_histogram(frame.index, ring, cfg.hist_bins))
+            p_obj = cv2.blur(back_project(frame.index, table), (3, 3))
+        cut = anchored_cut(frame.image, labels, fg, bg, cfg.target_px, p_obj)
         if cut is None:
             return prior & (labels != BGD)
         return keep_components(cut, labels == FGD, min_frac=0.05)
@@ -685,7 +703,7 @@ class ClassicalTracker:
             area=float(np.count_nonzero(m)),
             position=pos,
             radius_m=radius,
-            colour=ColourSamples(anchor=samples, recent=samples),
+            colour=ColourSamples(anchor=samples, recent=samples, hist=hist.copy()),
         )
 
     def _start_track(self, obj_id: int, m: np.ndarray, frame: _Frame) -> None:
@@ -715,9 +733,11 @@ class ClassicalTracker:
             lost = sim < cfg.lost_min_similarity
             if pos is not None and t.position is not None:
                 jump = float(np.linalg.norm(pos - t.position - t.velocity)) > self._jump_gate_m(t)
-                # A jump the image vouches for (the mask continues the flow-warped one, same colours)
-                # is motion the model has not seen yet (a fast approach), not a switch to another object.
-                lost |= jump and not (_iou(m, warped) > 0.6 and sim > 0.8)
+                # A jump the image vouches for (the mask holds the flow-warped one, same colours, the
+                # size its new depth predicts) is motion the model has not seen yet (a fast approach),
+                # not a switch to another object.
+                held = np.count_nonzero(m & warped) / max(np.count_nonzero(warped), 1)
+                lost |= jump and not (held > 0.6 and sim > 0.8 and area / expected > 0.6)
         if lost:
             self._mark_lost(t, frame.gray.shape)
             t.anchors = {
@@ -742,6 +762,7 @@ class ClassicalTracker:
         if ratio > 0.75 and sim > 0.7:
             a = cfg.memory_rate
             t.velocity_px = 0.5 * t.velocity_px + 0.5 * np.asarray(t.shift, np.float32)
+            t.age += 1
             mem.hist = (1 - a) * mem.hist + a * hist
             mem.bg_hist = (1 - a) * mem.bg_hist + a * colour_histogram(
                 frame.index, ~dilate(m, 3), cfg.hist_bins
