@@ -273,7 +273,7 @@ class Pipeline:
             timings["depth"] += (time.perf_counter() - t) * 1e3
 
         t = time.perf_counter()
-        if self.refine_method != "none" and len(out):
+        if self.refine_method != "none" and len(out) and getattr(self.depth, "measures_depth", True):
             from stereotrack.refine import refine_depth
 
             depth = refine_depth(
