@@ -42,7 +42,9 @@ def test_anchored_cut_recovers_object_from_a_shifted_prior_at_full_and_reduced_s
     rng = np.random.default_rng(1)
     h, w = 240, 320
     gt = _disc(h, w, 160, 120, 60)
-    img = np.where(gt[..., None], _texture(rng, h, w, (200, 50, 40), 15), _texture(rng, h, w, (60, 110, 70), 15))
+    img = np.where(
+        gt[..., None], _texture(rng, h, w, (200, 50, 40), 15), _texture(rng, h, w, (60, 110, 70), 15)
+    )
     prior = np.roll(gt, (0, 12), axis=(0, 1))  # flow was 12 px off
     labels = prior_labels(prior, core_px=10, band_px=24)
     fg = sample_pixels(img, gt, 1000, rng)
@@ -137,7 +139,7 @@ def test_fast_approach_is_motion_not_loss() -> None:
 
 def test_motion_gate_grows_with_the_model_speed() -> None:
     tr = ClassicalTracker(config=ClassicalTrackerConfig(max_jump_m=0.2))
-    images, depths, masks, cam = _approach_scene(1)
+    images, depths, masks, _cam = _approach_scene(1)
     tr.add_object(1, mask=masks[0])
     tr.step(images[0], depths[0])
     t = tr._tracks[1]

@@ -411,6 +411,8 @@ class ClassicalTracker:
             gray=cv2.cvtColor(img, cv2.COLOR_RGB2GRAY),
             index=bin_index(img, cfg.hist_bins),
         )
+        if depth is not None and not np.isfinite(depth).any():
+            depth = None  # no valid pixel (``--depth none``, a blind sensor): no depth cues, not NaN ones
         if depth is not None:
             z = np.asarray(depth, dtype=np.float32)
             if (w, h) != (W, H):
