@@ -147,3 +147,20 @@ def test_motion_gate_grows_with_the_model_speed() -> None:
     t.velocity = np.array([0.0, 0.0, -0.4], np.float32)
     t.jitter_m = 0.05
     assert np.isclose(tr._jump_gate_m(t), 0.2 + 0.5 * 0.4 + 3 * 0.05)
+
+
+def test_box_cropped_morphology_equals_whole_frame_morphology() -> None:
+    # erode/dilate work on the mask's box only (speed); they must equal OpenCV on the whole frame,
+    # image borders included.
+    from stereotrack.track.classical.segment import dilate, disk, erode
+
+    rng = np.random.default_rng(5)
+    for _ in range(100):
+        h, w = rng.integers(20, 120, 2)
+        m = np.zeros((h, w), bool)
+        x0, y0 = rng.integers(0, w), rng.integers(0, h)
+        m[y0 : y0 + rng.integers(1, 40), x0 : x0 + rng.integers(1, 40)] = True
+        m &= rng.random((h, w)) > 0.2
+        r = int(rng.integers(1, 12))
+        np.testing.assert_array_equal(erode(m, r), cv2.erode(m.astype(np.uint8), disk(r)) > 0)
+        np.testing.assert_array_equal(dilate(m, r), cv2.dilate(m.astype(np.uint8), disk(r)) > 0)

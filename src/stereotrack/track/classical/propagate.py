@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from stereotrack.track.classical.segment import BGD, FGD, PR_BGD, PR_FGD, bbox, dilate, expand_box
+from stereotrack.track.classical.segment import BGD, FGD, PR_BGD, PR_FGD, bbox, expand_box
 
 _MIN_SAMPLES = 30
 
@@ -68,7 +68,16 @@ def fit_models(fg: np.ndarray, bg: np.ndarray) -> tuple[np.ndarray, np.ndarray] 
 def surroundings(mask: np.ndarray, frac: float, gap_px: int = 2, min_px: int = 5) -> np.ndarray:
     """A ring of ``frac`` * sqrt(area) px around a mask, ``gap_px`` off its edge: its local background."""
     r = int(frac * np.sqrt(np.count_nonzero(mask))) + min_px
-    return dilate(mask, r) & ~dilate(mask, gap_px)
+    out = np.zeros_like(mask, dtype=bool)
+    box = bbox(mask)
+    if box is None:
+        return out
+    h, w = mask.shape
+    x0, y0, x1, y1 = expand_box(box, r + 1, w, h)
+    # Distance to the mask on its box only: linear time, where a large dilation kernel is not.
+    dist = cv2.distanceTransform((~mask[y0:y1, x0:x1]).astype(np.uint8), cv2.DIST_L2, 3)
+    out[y0:y1, x0:x1] = (dist > gap_px) & (dist <= r)
+    return out
 
 
 def anchored_cut(

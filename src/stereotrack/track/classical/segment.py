@@ -15,16 +15,28 @@ def disk(radius: int) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
 
 
-def erode(mask: np.ndarray, radius: int) -> np.ndarray:
+def _morph(op: int, mask: np.ndarray, radius: int) -> np.ndarray:
+    """Erosion/dilation by a disk on the mask's box grown by radius + 1 only: the same result as on
+    the whole frame (nothing farther than the radius can change; the image border is kept), at the
+    cost of the object instead of the frame."""
     if radius <= 0:
-        return mask.copy()
-    return cv2.erode(mask.astype(np.uint8), disk(radius)).astype(bool)
+        return mask.astype(bool, copy=True)
+    out = np.zeros(mask.shape, bool)
+    box = bbox(mask)
+    if box is None:
+        return out
+    h, w = mask.shape
+    x0, y0, x1, y1 = expand_box(box, radius + 1, w, h)
+    out[y0:y1, x0:x1] = cv2.morphologyEx(mask[y0:y1, x0:x1].astype(np.uint8), op, disk(radius)) > 0
+    return out
+
+
+def erode(mask: np.ndarray, radius: int) -> np.ndarray:
+    return _morph(cv2.MORPH_ERODE, mask, radius)
 
 
 def dilate(mask: np.ndarray, radius: int) -> np.ndarray:
-    if radius <= 0:
-        return mask.copy()
-    return cv2.dilate(mask.astype(np.uint8), disk(radius)).astype(bool)
+    return _morph(cv2.MORPH_DILATE, mask, radius)
 
 
 def bbox(mask: np.ndarray) -> tuple[int, int, int, int] | None:
