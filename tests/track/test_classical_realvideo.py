@@ -164,3 +164,24 @@ def test_box_cropped_morphology_equals_whole_frame_morphology() -> None:
         r = int(rng.integers(1, 12))
         np.testing.assert_array_equal(erode(m, r), cv2.erode(m.astype(np.uint8), disk(r)) > 0)
         np.testing.assert_array_equal(dilate(m, r), cv2.dilate(m.astype(np.uint8), disk(r)) > 0)
+
+
+def test_a_run_repeats_exactly_in_the_same_process() -> None:
+    # GrabCut's k-means uses OpenCV's thread RNG; the tracker seeds it per frame, so two trackers on
+    # the same frames agree bit for bit whatever ran before (a run's config reproduces the run).
+    rng = np.random.default_rng(6)
+    h, w = 120, 160
+    bg = _texture(rng, h, w, (90, 110, 90), 25)
+    fg = _texture(rng, h, w, (170, 80, 60), 25)
+    frames = []
+    for k in range(4):
+        m = _disc(h, w, 60 + 5 * k, 60, 22)
+        frames.append(np.where(m[..., None], fg, bg))
+    outs = []
+    for _ in range(2):
+        tr = ClassicalTracker(config=ClassicalTrackerConfig(propagation="grabcut"))
+        tr.add_object(1, box=np.array([36.0, 36.0, 84.0, 84.0]))
+        outs.append([tr.step(f).masks[0] for f in frames])
+        cv2.kmeans(rng.random((50, 3)).astype(np.float32), 3, None, (3, 10, 1.0), 1, cv2.KMEANS_PP_CENTERS)
+    for a, b in zip(*outs, strict=True):
+        np.testing.assert_array_equal(a, b)

@@ -166,6 +166,7 @@ class ClassicalTracker:
         self._pending: dict[int, Prompt] = {}
         self._prev_gray: np.ndarray | None = None
         self._work_size: tuple[int, int] | None = None
+        self._steps = 0
         self.last_plane: Plane | None = None
         """Support plane found in the last frame (working-resolution camera frame), None if none."""
 
@@ -203,6 +204,8 @@ class ClassicalTracker:
         self._pending.clear()
         self._prev_gray = None
         self._work_size = None
+        self._steps = 0
+        self._rng = np.random.default_rng(0)
         self.last_plane = None
 
     @property
@@ -219,6 +222,10 @@ class ClassicalTracker:
         if depth is not None and np.asarray(depth).shape != (H, W):
             raise ValueError(f"step: depth is {np.asarray(depth).shape}, the image is {(H, W)}")
         self._pending = {i: p.validate(W, H) for i, p in self._pending.items()}
+        # GrabCut's k-means draws from OpenCV's thread RNG: seed it per frame so that a run repeats
+        # exactly (same frames, same masks) whatever ran before in this thread.
+        cv2.setRNGSeed(self._steps)
+        self._steps += 1
         cfg = self.config
         for t in self._tracks.values():
             t.frames_lost += int(t.lost)
