@@ -395,7 +395,7 @@ class ClassicalTracker:
             # occluder's or the background's (a biker passing behind a tree). Coast: move the last
             # mask rigidly by the model and let the cut keep what is visible.
             t.shift = (float(t.velocity_px[0]), float(t.velocity_px[1]))
-            mat = np.float32([[1, 0, t.velocity_px[0]], [0, 1, t.velocity_px[1]]])
+            mat = np.array([[1, 0, t.velocity_px[0]], [0, 1, t.velocity_px[1]]], np.float32)
             return cv2.warpAffine(t.mask.astype(np.uint8), mat, (w, h), flags=cv2.INTER_NEAREST) > 0
         t.shift = (float(shift[0]), float(shift[1]))
         return out
