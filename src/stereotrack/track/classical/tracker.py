@@ -776,7 +776,7 @@ class ClassicalTracker:
             mem.bg_hist = (1 - a) * mem.bg_hist + a * colour_histogram(
                 frame.index, ~dilate(m, 3), cfg.hist_bins
             )
-            if mem.colour is not None:
+            if mem.colour is not None and self._use_anchored(frame):
                 mem.colour.recent = sample_pixels(frame.image, m, cfg.colour_samples, self._rng)
             mem.area = (1 - a) * (expected if pos is not None else mem.area) + a * area
             if pos is not None:  # position and area stay paired: expected_area rescales by depth
@@ -852,9 +852,11 @@ class ClassicalTracker:
         """Where the object is in 3-D now, for the depth cues: this frame's depth under the warped
         mask's core when it has enough valid pixels (a fast approach moves it far from last frame's
         position), else the motion model's prediction."""
-        pos, _ = _robust_position(frame.points, core)
-        if pos is not None:
-            return pos
+        if frame.points is not None and core.any():
+            p = frame.points[core][::4]  # a median of a quarter of the core is plenty for a cue
+            p = p[np.isfinite(p[:, 2])]
+            if len(p) >= _MIN_DEPTH_POINTS:
+                return np.median(p, axis=0).astype(np.float32)
         return None if t.position is None else t.position + t.velocity
 
     def _jump_gate_m(self, t: _Track) -> float:
