@@ -47,9 +47,24 @@ def _delays(n: int, hi: float) -> Iterator[float]:
         yield rng.uniform(0.0, hi)
 
 
+def _window(args: list[str], marker: Path) -> float:
+    """Seconds from ``marker`` appearing to the end of an unkilled run: the kills are drawn inside it
+    (scaled to the machine's speed, so every kill lands mid-stream whatever the load)."""
+    proc = cli(*args)
+    deadline = time.monotonic() + 60
+    while not marker.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+    t0 = time.monotonic()
+    proc.wait(timeout=120)
+    return max(0.05, 0.9 * (time.monotonic() - t0))
+
+
 def test_sigkill_record_always_leaves_a_replayable_recording(recording: Path, tmp_path: Path) -> None:
     killed, counts = 0, []
-    for k, delay in enumerate(_delays(KILLS, 0.6)):
+    hi = _window(
+        ["record", "--source", str(recording), "--out", str(tmp_path / "w")], tmp_path / "w/frames.jsonl"
+    )
+    for k, delay in enumerate(_delays(KILLS, hi)):
         out = tmp_path / f"rec{k}"
         proc = cli("record", "--source", str(recording), "--out", str(out))
         killed += _kill_when_started(proc, out / "frames.jsonl", delay)
@@ -60,7 +75,11 @@ def test_sigkill_record_always_leaves_a_replayable_recording(recording: Path, tm
 
 def test_sigkill_run_keeps_every_finished_frame(recording: Path, tmp_path: Path) -> None:
     killed = 0
-    for k, delay in enumerate(_delays(KILLS, 1.5)):
+    w = tmp_path / "w"
+    hi = _window(
+        ["run", "--source", str(recording), "--box", BOX, "--out", str(w), "--quiet"], w / "results.jsonl"
+    )
+    for k, delay in enumerate(_delays(KILLS, hi)):
         run = tmp_path / f"run{k}"
         video = run.parent / f"run{k}.mp4"
         proc = cli(
@@ -79,8 +98,10 @@ def test_sigkill_run_keeps_every_finished_frame(recording: Path, tmp_path: Path)
         n = check_run_folder(run)
         assert decoded_frames(video) >= n - 1  # each frame's video fragment is out when the next is muxed
         info = json.loads((run / "run.json").read_text())
-        if proc.returncode == -signal.SIGKILL:
-            assert info["complete"] is False and "running" in info["stop_reason"]
+        if proc.returncode == -signal.SIGKILL and not info["complete"]:
+            assert "running" in info["stop_reason"]
+        elif proc.returncode == -signal.SIGKILL:  # killed while exiting, after the run had finished
+            assert n == 120
     assert killed >= KILLS - 2
 
 
