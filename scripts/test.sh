@@ -7,11 +7,9 @@ cd "$(dirname "$0")/.."
 . scripts/_venv.sh
 venv_setup
 venv_install torch "torch==2.13.0" "transformers==5.27.1"
-venv_install test -e ".[dev,models,sim,mesh,viewer,realsense]"
+venv_install test -e ".[dev,models,sim,mesh,viewer,realsense,ros,foxglove,ray,video]"
 export PATH="$VENV/bin:$PATH"
 ruff check src tests benchmarks
 ruff format --check src tests benchmarks
-if grep -q '^\[tool.mypy\]' pyproject.toml; then
-  mypy
-fi
+mypy  # config in pyproject.toml: the whole package, strict on the bottom layer
 python -m pytest -q "$@"
