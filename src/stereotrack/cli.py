@@ -97,22 +97,28 @@ def _one_line_warnings(prefix: str) -> None:
 
 
 MAX_FRAMES_ENV = "STEREOTRACK_MAX_FRAMES"
-"""Caps every --frames (synth, run, demo, record, bench) for smoke tests, e.g. the README example test."""
+"""Caps every --frames (synth, run, demo, record, bench; a sweep's runs) for smoke tests, e.g. the README
+example test."""
 
 
 def _cap_frames(args: argparse.Namespace) -> None:
     import os
 
     text = os.environ.get(MAX_FRAMES_ENV, "").strip()
-    if not text or args.command not in ("synth", "run", "demo", "record", "bench"):
+    if not text or args.command not in ("synth", "run", "demo", "record", "bench", "sweep"):
         return
     if not text.isdigit() or int(text) < 1:
         raise argparse.ArgumentTypeError(f"${MAX_FRAMES_ENV}={text!r}: expected a positive integer")
     cap = int(text)
+    if args.command == "sweep":  # a run key fixed in every run (as --set frames=N)
+        args.set = [*[(k, v) for k, v in args.set if k != "frames"], ("frames", cap)]
+        return
+    if args.command == "bench":  # generated flags (cfg:FIELD); no warm-up: a capped recording is short
+        setattr(args, "cfg:frames", min(getattr(args, "cfg:frames", cap), cap))
+        setattr(args, "cfg:warmup", 0)
+        return
     if hasattr(args, "frames"):
         args.frames = cap if args.frames is None else min(args.frames, cap)
-    if getattr(args, "warmup", None):
-        args.warmup = min(args.warmup, 1)
 
 
 def cmd_ros2(args: argparse.Namespace) -> int:
