@@ -138,6 +138,9 @@ def _run_config(args: argparse.Namespace) -> PipelineConfig:
     for text in args.set or []:
         key, value = parse_assignment(text, "--set")
         overrides[key] = value
+    if getattr(args, "allow_pickle_weights", False):
+        detector = overrides.get("detector", config.detector)
+        overrides[f"{detector}.allow_pickle_weights"] = True  # the detector's own config field
     config = config.override(overrides)
     changes: dict[str, Any] = {}
     if args.box or args.point:
@@ -310,6 +313,12 @@ def _add_run_parser(sub: Any, fmt: Any) -> None:
     )
     p.add_argument(
         "--source-option", action="append", metavar="K=V", help="source option, e.g. stream=ir (repeatable)"
+    )
+    p.add_argument(
+        "--allow-pickle-weights",
+        action="store_true",
+        help="let the text detector load .bin (pickle) weights when its checkpoint has no safetensors: only "
+        "for checkpoints you trust (pickle files can run code)",
     )
     p.add_argument("--calib", help="calibration file for stereo video / UVC sources")
     p.add_argument("--zed-section", metavar="SECTION", help=ZED_SECTION_HELP)
