@@ -37,7 +37,7 @@ import json
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,26 +45,8 @@ from typing import Any
 import numpy as np
 
 from stereotrack.camera import StereoCamera
+from stereotrack.eval.bench import MemorySource
 from stereotrack.frame import FrameResult, StereoFrame
-
-
-class MemorySource:
-    """Frames already in memory, every one delivered (a recording)."""
-
-    is_live = False
-
-    def __init__(self, frames: Sequence[StereoFrame]) -> None:
-        self.frames = list(frames)
-        self.camera: StereoCamera = self.frames[0].camera
-
-    def __iter__(self) -> Iterator[StereoFrame]:
-        return iter(self.frames)
-
-    def __len__(self) -> int:
-        return len(self.frames)
-
-    def close(self) -> None:
-        pass
 
 
 def make_depth(name: str, camera: StereoCamera) -> Any:

@@ -25,20 +25,8 @@ class ListSource:
 
 
 def test_rrd_file_holds_images_segmentation_and_objects(tmp_path) -> None:
-    frames = [textured_frame(i) for i in range(3)]
     path = tmp_path / "run.rrd"
-    sink = RerunSink(save=path)
-    config = PipelineConfig(prompts=(Prompt(1, box=(50, 40, 80, 70), label="box"),))
-    with Pipeline(
-        config,
-        source=ListSource(frames),
-        tracker=ReplayTracker(frames),
-        depth=GroundTruthDepth(),
-        sinks=[sink],
-    ) as p:
-        results = list(p)
-    assert len(results) == 3
-    rr.disconnect()
+    _run_into(RerunSink(save=path), 3)
     chunk_reader = pytest.importorskip("rerun.chunk", reason="reading .rrd files needs rerun-sdk >= 0.40")
     chunks = list(chunk_reader.RrdReader(path).stream())
     entities = {str(c.entity_path) for c in chunks}

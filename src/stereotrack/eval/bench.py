@@ -157,7 +157,7 @@ def load_bench_frames(config: BenchConfig) -> list[StereoFrame]:
     return [_resize_frame(rec[i], largest, rec[i].index) for i in range(n)]
 
 
-class _MemorySource:
+class MemorySource:
     """Frames already in memory, delivered in order (a recording: every frame, none dropped)."""
 
     is_live = False
@@ -275,7 +275,7 @@ def run_cell(
     timings: list[dict[str, float]] = []
     walls: list[float] = []
     tracked = 0
-    with Pipeline(pcfg, source=_MemorySource(frames), tracker=tracker) as pipe:
+    with Pipeline(pcfg, source=MemorySource(frames), tracker=tracker) as pipe:
         last = time.perf_counter()
         for k, result in enumerate(pipe):
             now = time.perf_counter()
