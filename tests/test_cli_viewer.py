@@ -84,3 +84,44 @@ def test_eval_seg_match_flag(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert json.loads(capsys.readouterr().out)["mean"]["iou"] == 1.0
     assert main([*base, "--match", "id"]) == 0
     assert json.loads(capsys.readouterr().out)["mean"]["iou"] == 0.0
+
+
+def test_table_and_log_outputs_need_an_existing_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--md/--csv/--plot/--rrd never create folders outside what the user named, nor follow a symlink."""
+    from stereotrack.sources.recording import write_uint16
+
+    a = np.zeros((20, 20), np.uint16)
+    a[2:8, 2:8] = 1
+    for sub in ("rec/gt/masks", "run/masks"):
+        (tmp_path / sub).mkdir(parents=True)
+        write_uint16(tmp_path / sub / "000000.png", a)
+    base = ["eval", "seg", "--pred", str(tmp_path / "run"), "--gt", str(tmp_path / "rec")]
+    missing = tmp_path / "no" / "such" / "t.md"
+    assert main([*base, "--md", str(missing)]) == 2
+    assert f"folder {missing.parent} does not exist" in capsys.readouterr().err
+    assert not (tmp_path / "no").exists()
+    target = tmp_path / "elsewhere.md"
+    target.write_text("keep me")
+    (tmp_path / "link.md").symlink_to(target)
+    assert main([*base, "--md", str(tmp_path / "link.md")]) != 0
+    assert "symlink" in capsys.readouterr().err and target.read_text() == "keep me"
+    assert main([*base, "--md", str(tmp_path / "t.md")]) == 0 and (tmp_path / "t.md").is_file()
+    code = main(
+        [
+            "run",
+            "--source",
+            "synth:apple",
+            "--frames",
+            "1",
+            "--resolution",
+            "160x90",
+            "--box",
+            "1:70,37,83,50",
+            "--viewer",
+            f"rerun:{tmp_path / 'none' / 'x.rrd'}",
+            "--quiet",
+        ]
+    )
+    assert code == 2 and "does not exist" in capsys.readouterr().err

@@ -110,6 +110,7 @@ def _nested(flat: dict[str, Any]) -> dict[str, Any]:
 
 
 def cmd_eval_aruco(args: argparse.Namespace) -> int:
+    _check_outputs(args)
     from stereotrack.config import from_dict
     from stereotrack.eval.aruco import evaluate_aruco, format_aruco_table, plot_aruco
     from stereotrack.eval.report import json_dumps
@@ -126,6 +127,7 @@ def cmd_eval_aruco(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    _check_outputs(args)
     from stereotrack.config import from_dict, to_dict
     from stereotrack.eval.bench import bench_csv, format_bench_markdown, plot_bench, run_bench
 
@@ -183,6 +185,7 @@ def _seg_cases(args: argparse.Namespace) -> tuple[list[Any], list[str]]:
 
 
 def cmd_eval_seg(args: argparse.Namespace) -> int:
+    _check_outputs(args)
     from stereotrack.eval.report import json_dumps
     from stereotrack.eval.seg import (
         cases_csv,
@@ -207,6 +210,16 @@ def cmd_eval_seg(args: argparse.Namespace) -> int:
         table.update(evaluate_segmentation(args.pred[0], args.gt, frames=frames, only=only, match=args.match))
     _emit_tables(args, table, format_cases_markdown(table), cases_csv, plot_cases)
     return 0
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """--md/--csv/--plot go into folders that exist, never through a symlink (checked before any work)."""
+    from stereotrack.safe_io import require_parent
+
+    for flag in ("md", "csv", "plot"):
+        value = getattr(args, flag, None)
+        if value:
+            require_parent(Path(value), f"--{flag}")
 
 
 def _emit_tables(

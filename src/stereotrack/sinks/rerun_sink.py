@@ -29,6 +29,7 @@ import numpy as np
 
 from stereotrack.frame import FrameResult
 from stereotrack.registry import register
+from stereotrack.safe_io import require_parent
 from stereotrack.sinks.video import colour_of
 
 
@@ -116,6 +117,7 @@ class RerunSink:
             if save is None:
                 raise ValueError("rerun sink mode 'save' needs a file path")
             self.path = Path(save)
+            require_parent(self.path, "the rerun log")
             self.rr.save(str(self.path))
 
     def _start_viewer(self, args: list[str], host: str, port: int, timeout_s: float) -> str | None:
