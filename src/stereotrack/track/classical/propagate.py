@@ -59,7 +59,7 @@ def fit_models(fg: np.ndarray, bg: np.ndarray) -> tuple[np.ndarray, np.ndarray] 
     lab = np.concatenate([np.full(len(fg), FGD, np.uint8), np.full(len(bg), BGD, np.uint8)])[None]
     bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
     try:
-        cv2.grabCut(img, lab, None, bgd, fgd, 0, cv2.GC_INIT_WITH_MASK)
+        cv2.grabCut(img, lab, (0, 0, 0, 0), bgd, fgd, 0, cv2.GC_INIT_WITH_MASK)  # rect unused with a mask
     except cv2.error:  # degenerate samples (a flat colour): no model
         return None
     return bgd, fgd
@@ -119,7 +119,7 @@ def anchored_cut(
     lab = lab.copy()
     bgd, fgd = models
     try:
-        cv2.grabCut(np.ascontiguousarray(img), lab, None, bgd, fgd, 1, cv2.GC_EVAL_FREEZE_MODEL)
+        cv2.grabCut(np.ascontiguousarray(img), lab, (0, 0, 0, 0), bgd, fgd, 1, cv2.GC_EVAL_FREEZE_MODEL)
     except cv2.error:
         return None
     fg = (lab == FGD) | (lab == PR_FGD)
