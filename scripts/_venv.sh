@@ -2,6 +2,7 @@
 # the requested pip arguments only when they (or pyproject.toml) changed since the last install.
 set -euo pipefail
 VENV="${VENV:-.venv}"
+case "$VENV" in /*) ;; *) VENV="$PWD/$VENV" ;; esac  # absolute: tests run commands from other folders
 
 find_python() {
   for py in "${PYTHON:-}" python3.13 python3.12 python3.11 python3.10 python3; do

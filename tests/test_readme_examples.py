@@ -87,7 +87,7 @@ def test_every_readme_example_runs(tmp_path: Path) -> None:
         STEREOTRACK_MAX_FRAMES="2",
         HF_HUB_OFFLINE="1",
         MPLBACKEND="Agg",
-        PATH=f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}",
+        PATH=f"{Path(os.path.abspath(sys.executable)).parent}{os.pathsep}{env.get('PATH', '')}",
     )
     failures = []
     for command in COMMANDS:
@@ -115,7 +115,11 @@ def test_readme_python_api_example_runs(tmp_path: Path) -> None:
     script = tmp_path / "example.py"
     script.write_text(block)
     proc = subprocess.run(
-        [sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=600
+        [os.path.abspath(sys.executable), str(script)],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     last = [line.split()[:4] for line in proc.stdout.splitlines() if line[:1].isdigit()]
