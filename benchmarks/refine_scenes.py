@@ -26,9 +26,9 @@ from collections import defaultdict
 import numpy as np
 
 from stereotrack.camera import StereoCamera
-from stereotrack.geometry import objects_3d
 from stereotrack.refine import refine_depth
 from stereotrack.refine.synth import add_stereo_noise, ellipsoid, planar_patch, punch_holes, rotation_xy
+from stereotrack.summaries import objects_3d
 
 METHODS = ("thesis", "plane", "quadric", "auto", "auto+ro")
 """``auto+ro``: auto with ``replace_outliers=True`` (measured pixels > 4 robust sigmas off the fit replaced)."""

@@ -10,12 +10,12 @@ from stereotrack.frame import FrameResult
 from stereotrack.geometry import (
     dominant_normal,
     mask_indices,
-    objects_3d,
     pca_box,
     robust_centroid,
     voxel_downsample,
 )
 from stereotrack.refine.synth import planar_patch, rotation_xy
+from stereotrack.summaries import objects_3d
 
 CAM = StereoCamera.from_fov(1280, 720, 700.0, 0.063)
 R_BOOK = rotation_xy(np.deg2rad(30), np.deg2rad(20))
@@ -143,6 +143,7 @@ def test_mask_indices_conventions() -> None:
         mask_indices(stack.astype(np.uint8), (4, 5))
 
 
+@pytest.mark.slow
 def test_fruit1_apple_centroids_from_sgbm_within_5mm() -> None:
     """Issue 5's claim: centroid from SGBM depth + GT mask within 5 mm of the centroid from GT depth + GT
     mask, for each apple of ``fruit-1`` at 640x360, median over frames (camera ~0.85 m -> ~0.25 m)."""
@@ -166,7 +167,7 @@ def test_fruit1_apple_centroids_from_sgbm_within_5mm() -> None:
 
 def test_frame_summaries_match_full_resolution_objects() -> None:
     """The pipeline's batched fast path against the per-object full-resolution statistics."""
-    from stereotrack.geometry import frame_summaries
+    from stereotrack.summaries import frame_summaries
 
     book_depth, book = planar_patch(CAM, tuple(C_BOOK), (0.2, 0.15), R_BOOK)
     tile_depth, tile = planar_patch(CAM, (-0.15, 0.05, 0.6), (0.06, 0.04), np.eye(3))  # a small one too

@@ -24,6 +24,7 @@ ROOT_LAYERS = {
     "frame": BOTTOM,
     "config": BOTTOM,
     "geometry": BOTTOM,
+    "summaries": BOTTOM,
     "registry": BOTTOM,
     "prompt": BOTTOM,
     "safe_io": BOTTOM,

@@ -83,7 +83,7 @@ class ScenarioScore:
 
     def add(self, result: FrameResult) -> None:
         from stereotrack.eval.metrics import boundary_iou, iou
-        from stereotrack.geometry import objects_3d
+        from stereotrack.summaries import objects_3d
 
         frame = result.frame
         assert frame is not None and frame.gt is not None and frame.gt.masks is not None

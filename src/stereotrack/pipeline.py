@@ -284,7 +284,7 @@ class Pipeline:
         t = time.perf_counter()
         fields3d: dict[str, Any] = {}
         if len(out):
-            from stereotrack.geometry import frame_summaries
+            from stereotrack.summaries import frame_summaries
 
             fields3d = frame_summaries(depth, masks, self.camera).as_fields()  # batched: the fast path
         result = FrameResult(  # validated: every per-object field has one row per id

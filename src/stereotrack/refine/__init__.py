@@ -13,7 +13,7 @@ rule by hole ratio, for comparison). Only hole pixels inside masks change (unles
 pixels outside every mask are never touched. All objects of a frame are fitted in one batched pass.
 Options are the fields of :class:`RefineConfig`; new methods register with ``@register("name")``.
 
-The 3-D summaries of the refined objects come from :func:`stereotrack.geometry.objects_3d`.
+The 3-D summaries of the refined objects come from :func:`stereotrack.summaries.objects_3d`.
 """
 
 from __future__ import annotations
