@@ -37,6 +37,7 @@ import cv2
 import numpy as np
 
 from stereotrack.camera import StereoCamera
+from stereotrack.depth.roi_regions import ObjectTrack, Region, merge_regions, predict, region_of, widen
 from stereotrack.depth.sgbm import SGBMConfig, SGBMDepth
 from stereotrack.frame import FrameResult, StereoFrame
 from stereotrack.registry import register
@@ -81,44 +82,6 @@ class SGBMRoiConfig:
 
 
 @dataclass
-class _Object:
-    """What the last frames said about one object."""
-
-    box: tuple[float, float, float, float]
-    """Last mask's box (x0, y0, x1, y1), exclusive end, full-resolution px."""
-    previous_box: tuple[float, float, float, float] | None
-    """The box one frame earlier (velocity and scale), None for a new object."""
-    band: tuple[float, float] | None
-    """(low, high) disparities the object's box held, None when unknown."""
-    d_change: float = 0.0
-    """Last frame-to-frame change of the object's median disparity, px."""
-    median_d: float = float("nan")
-    """Median disparity inside the last mask."""
-    valid: float = 0.0
-    """Fraction of the last mask with valid disparity (a drop means the band missed the object)."""
-
-
-@dataclass(frozen=True)
-class Region:
-    """One box to match: pixels ``[y0:y1, x0:x1]``, disparities ``low .. low + count - 1``."""
-
-    x0: int
-    y0: int
-    x1: int
-    y1: int
-    low: int
-    """Smallest disparity searched (px)."""
-    count: int
-    """Disparities searched, a multiple of 16."""
-    obj_ids: tuple[int, ...] = ()
-    """Objects inside (the clipping check reads their predicted masks)."""
-
-    @property
-    def area(self) -> int:
-        return (self.x1 - self.x0) * (self.y1 - self.y0)
-
-
-@dataclass
 class RoiStats:
     """What the last :meth:`SGBMRoiDepth.estimate` did (benchmarks and tests read it)."""
 
@@ -152,10 +115,14 @@ class SGBMRoiDepth:
         cfg = config or SGBMRoiConfig()
         if cfg.context_px < 0 or cfg.margin_px < 0 or cfg.full_every < 0:
             raise ValueError("sgbm-roi: context_px, margin_px and full_every must be >= 0")
-        zr = {k: v for k, v in (("z_min_m", z_min_m), ("z_max_m", z_max_m)) if v is not None}
-        cfg = replace(cfg, sgbm=replace(cfg.sgbm, **zr))  # type: ignore[arg-type]
-        self.config = cfg
         sg = cfg.sgbm
+        sg = replace(
+            sg,
+            z_min_m=sg.z_min_m if z_min_m is None else z_min_m,
+            z_max_m=sg.z_max_m if z_max_m is None else z_max_m,
+        )
+        cfg = replace(cfg, sgbm=sg)
+        self.config = cfg
         self.full = SGBMDepth(camera, z_min_m=sg.z_min_m, z_max_m=sg.z_max_m, config=sg)
         if self.full.config.post_filter != "none":
             raise ValueError(
@@ -164,7 +131,7 @@ class SGBMRoiDepth:
             )
         self.camera = camera
         self._matchers: dict[int, cv2.StereoSGBM] = {}
-        self._objects: dict[int, _Object] = {}
+        self._objects: dict[int, ObjectTrack] = {}
         self._masks: dict[int, np.ndarray] = {}
         self._force_full: str | None = "first"
         self._seen_ids: set[int] | None = None
@@ -198,7 +165,7 @@ class SGBMRoiDepth:
         if self.config.full_while_lost and not all(bool(p) for p in present):
             self.request_full("lost")
         disp = self._last_disp
-        new: dict[int, _Object] = {}
+        new: dict[int, ObjectTrack] = {}
         self._masks = {}
         for obj_id, m, p in zip(ids, masks, present, strict=True):
             if not p or not m.any():
@@ -224,79 +191,21 @@ class SGBMRoiDepth:
                     d_change = median_d - old.median_d
             if band is None and old is not None:
                 band = old.band
-            new[obj_id] = _Object(box, old.box if old else None, band, d_change, median_d, valid)
+            new[obj_id] = ObjectTrack(box, old.box if old else None, band, d_change, median_d, valid)
             self._masks[obj_id] = m
         self._objects = new
 
-    # ---- prediction ---------------------------------------------------------------------------
-    def _predict(self, obj: _Object) -> tuple[tuple[float, float, float, float], tuple[float, float]]:
-        """Predicted box (constant velocity and scale, plus margins) and disparity band."""
-        x0, y0, x1, y1 = obj.box
-        cx, cy, w, h = (x0 + x1) / 2, (y0 + y1) / 2, x1 - x0, y1 - y0
-        vx = vy = 0.0
-        scale = 1.0
-        if obj.previous_box is not None:
-            px0, py0, px1, py1 = obj.previous_box
-            vx, vy = cx - (px0 + px1) / 2, cy - (py0 + py1) / 2
-            scale = float(np.clip(math.sqrt(max(w * h, 1.0) / max((px1 - px0) * (py1 - py0), 1.0)), 0.5, 2.5))
-        cfg = self.config
-        pw, ph = w * max(scale, 1.0), h * max(scale, 1.0)
-        mx = cfg.margin_frac * pw + cfg.margin_px + 0.5 * abs(vx)
-        my = cfg.margin_frac * ph + cfg.margin_px + 0.5 * abs(vy)
-        # The predicted box always includes the last one: a wrong velocity must not lose the object.
-        box = (
-            min(x0, cx + vx - pw / 2) - mx,
-            min(y0, cy + vy - ph / 2) - my,
-            max(x1, cx + vx + pw / 2) + mx,
-            max(y1, cy + vy + ph / 2) + my,
-        )
-        lo, hi = obj.band if obj.band is not None else (self.full.min_disparity, self._d_max())
-        dc = obj.d_change
-        lo = min(lo, lo + dc) - cfg.band_margin_px - 0.5 * abs(dc)
-        hi = max(hi, hi + dc) + cfg.band_margin_px + 0.5 * abs(dc)
-        return box, (lo, hi)
-
+    # ---- planning (stereotrack.depth.roi_regions) ------------------------------------------------
     def _d_max(self) -> int:
         return self.full.min_disparity + self.full.num_disparities - 1
 
-    def _region(self, box: tuple[float, ...], band: tuple[float, float], ids: tuple[int, ...]) -> Region:
-        W, H = self.camera.width, self.camera.height
-        x0, y0 = max(0, math.floor(box[0])), max(0, math.floor(box[1]))
-        x1, y1 = min(W, math.ceil(box[2])), min(H, math.ceil(box[3]))
-        lo = max(self.full.min_disparity, math.floor(band[0]))
-        hi = min(self._d_max(), math.ceil(band[1]))
-        count = max(16, math.ceil((hi - lo + 1) / 16) * 16)
-        lo = max(0, min(lo, self._d_max() + 1 - count))
-        return Region(x0, y0, x1, y1, lo, count, ids)
-
-    @staticmethod
-    def _merge(regions: list[Region], gap: int) -> list[Region]:
-        """Union boxes that overlap (or nearly: shared context) into one with the union band."""
-        out = list(regions)
-        merged = True
-        while merged:
-            merged = False
-            for i in range(len(out)):
-                for j in range(i + 1, len(out)):
-                    a, b = out[i], out[j]
-                    if a.x0 - gap < b.x1 and b.x0 - gap < a.x1 and a.y0 - gap < b.y1 and b.y0 - gap < a.y1:
-                        lo = min(a.low, b.low)
-                        hi = max(a.low + a.count, b.low + b.count)
-                        out[i] = Region(
-                            min(a.x0, b.x0),
-                            min(a.y0, b.y0),
-                            max(a.x1, b.x1),
-                            max(a.y1, b.y1),
-                            lo,
-                            math.ceil((hi - lo) / 16) * 16,
-                            a.obj_ids + b.obj_ids,
-                        )
-                        del out[j]
-                        merged = True
-                        break
-                if merged:
-                    break
-        return out
+    def _plan(self, obj_id: int, obj: ObjectTrack) -> Region:
+        """The region one object is matched in this frame: its predicted box and band."""
+        cfg = self.config
+        full_band = (float(self.full.min_disparity), float(self._d_max()))
+        box, band = predict(obj, full_band, cfg.margin_frac, cfg.margin_px, cfg.band_margin_px)
+        size = (self.camera.width, self.camera.height)
+        return region_of(box, band, (obj_id,), size, self.full.min_disparity, self._d_max())
 
     # ---- matching -----------------------------------------------------------------------------
     def _matcher(self, count: int) -> cv2.StereoSGBM:
@@ -351,10 +260,8 @@ class SGBMRoiDepth:
         reason = self._full_reason()
         regions: list[Region] = []
         if reason is None:
-            for obj_id, obj in self._objects.items():
-                box, band = self._predict(obj)
-                regions.append(self._region(box, band, (obj_id,)))
-            regions = self._merge(regions, 2 * self.config.context_px)
+            regions = [self._plan(obj_id, obj) for obj_id, obj in self._objects.items()]
+            regions = merge_regions(regions, 2 * self.config.context_px)
             if sum(r.area for r in regions) > self.config.max_area_fraction * W * H:
                 reason = "area"
         coarse = reason in ("periodic", "lost") and self.config.coarse_scale < 1.0
@@ -371,9 +278,7 @@ class SGBMRoiDepth:
             self.stats = RoiStats(full=True, reason=reason, computed_fraction=1.0)
         else:
             if coarse:
-                regions = self._merge(
-                    [self._region(*self._predict(o), (i,)) for i, o in self._objects.items()], 0
-                )
+                regions = merge_regions([self._plan(i, o) for i, o in self._objects.items()], 0)
             disp, depth, retries = self._match_regions(frame, regions)
             if coarse:
                 self._fill_coarse(frame, disp, depth)
@@ -424,7 +329,9 @@ class SGBMRoiDepth:
                 if side == 0 or region.count >= self.full.num_disparities:
                     break
                 retries += 1
-                region = self._widen(region, side, full=attempt >= self.config.retries)
+                region = widen(
+                    region, side, attempt >= self.config.retries, self.full.min_disparity, self._d_max()
+                )
             sl = np.s_[region.y0 : region.y1, region.x0 : region.x1]
             d = self.full.finish(d, region.x0)
             disp[sl] = d
@@ -459,21 +366,6 @@ class SGBMRoiDepth:
         if np.isfinite(disp[pred]).mean() < valid_before - self.config.valid_drop:
             return 2
         return 0
-
-    def _widen(self, region: Region, side: int, full: bool) -> Region:
-        lo, n = region.low, region.count
-        if full:
-            lo, n = self.full.min_disparity, self.full.num_disparities
-        else:
-            if side in (-1, 2):
-                lo = max(self.full.min_disparity, lo - n)
-            if side in (1, 2):
-                n = 2 * n
-            n = n + (region.low - lo)
-        n = min(n, self._d_max() + 1 - lo)
-        n = max(16, math.ceil(n / 16) * 16)
-        lo = max(0, min(lo, self._d_max() + 1 - n))
-        return Region(region.x0, region.y0, region.x1, region.y1, lo, n, region.obj_ids)
 
     # ---- after tracking -------------------------------------------------------------------------
     def complete(self, frame: StereoFrame, depth: np.ndarray, masks: np.ndarray) -> np.ndarray:
