@@ -26,7 +26,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from ros_helpers import ZED, write_bag
-from stereotrack import FrameResult, StereoCamera, StereoFrame
+from stereotrack import FrameResult, StereoCamera, StereoFrame, ros_codec
 from stereotrack.sinks import ros_msgs
 from stereotrack.sinks.mcap_sink import McapSink
 from stereotrack.sources.bag import open_bag
@@ -101,7 +101,9 @@ def main() -> None:
         rows.append(
             (
                 "messages (all channels + CDR)",
-                median_ms(lambda r: [ros_msgs.serialize(m) for _, m in ros_msgs.result_messages(r)], results),
+                median_ms(
+                    lambda r: [ros_codec.serialize(m) for _, m in ros_msgs.result_messages(r)], results
+                ),
             )
         )
         for codec in ("zstd", "lz4", "none"):

@@ -24,6 +24,7 @@ ROOT_LAYERS = {
     "frame": BOTTOM,
     "config": BOTTOM,
     "geometry": BOTTOM,
+    "ros_codec": BOTTOM,
     "summaries": BOTTOM,
     "registry": BOTTOM,
     "prompt": BOTTOM,
@@ -46,15 +47,6 @@ ROOT_LAYERS = {
 }
 BOTTOM_IN_PACKAGES = {"eval.metrics"}
 """Pure metric functions that live beside the eval tools but import nothing of the package above."""
-KNOWN_EXCEPTIONS = {
-    "stage stereotrack.sources.bag imports another stage's stereotrack.sinks",
-    "stage stereotrack.sources.bag imports another stage's stereotrack.sinks.ros_msgs",
-    "stage stereotrack.sources.stereo_sync imports another stage's stereotrack.sinks",
-    "stage stereotrack.sources.stereo_sync imports another stage's stereotrack.sinks.ros_msgs",
-}
-"""Listed, not allowed: the ROS message conversion (sinks/ros_msgs.py) is shared by the bag source and
-the MCAP/Foxglove sinks; it belongs in a neutral module (stereotrack/ros_msgs.py, with the colours it
-takes from sinks/overlay). Exact match: a new violation fails, and a fixed one must leave this list."""
 TOP_PACKAGES = {"eval", "sweep"}
 
 
@@ -195,7 +187,7 @@ def test_every_module_has_a_layer() -> None:
 
 
 def test_no_layer_or_stage_violation() -> None:
-    assert set(violations(import_graph())) == KNOWN_EXCEPTIONS
+    assert violations(import_graph()) == []
 
 
 def test_no_import_cycle() -> None:

@@ -148,7 +148,7 @@ def node_module(monkeypatch: pytest.MonkeyPatch) -> ModuleType:
 def _decode(pub: FakePublisher, msgtype: str, i: int = -1) -> Any:
     from mcap.records import Schema
 
-    from stereotrack.sinks.ros_msgs import msgdef
+    from stereotrack.ros_codec import msgdef
 
     dec = mcap_ros2_decoder.DecoderFactory().decoder_for(
         "cdr", Schema(1, msgdef(msgtype).encode(), "ros2msg", msgtype)

@@ -33,6 +33,7 @@ except ImportError as err:  # pragma: no cover - exercised only without ROS 2
         "workspace with stereotrack_interfaces built; see README 'ROS 2 node'"
     ) from err
 
+from stereotrack import ros_codec
 from stereotrack.frame import FrameResult, StereoFrame
 from stereotrack.pipeline import Pipeline
 from stereotrack.pipeline_config import PipelineConfig
@@ -106,7 +107,7 @@ class PublisherSink:
 
     def write(self, result: FrameResult) -> None:
         for topic, msg in ros_msgs.result_messages(result, self.topics):
-            self.publishers[topic].publish(ros_msgs.serialize(msg))
+            self.publishers[topic].publish(ros_codec.serialize(msg))
         self.frames += 1
 
     def close(self) -> None:
@@ -151,13 +152,13 @@ class StereotrackNode(Node):
             topic: self.create_publisher(get_message(msgtype), topic, 10)
             for topic, msgtype in self.topics.channels().items()
         }
-        image_type = ros_msgs.COMPRESSED if p["compressed"] else ros_msgs.IMAGE
+        image_type = ros_codec.COMPRESSED if p["compressed"] else ros_codec.IMAGE
         self.subscriptions_by_role = {}
         for role, topic in self.roles.items():
             msgtype = (
-                ros_msgs.CAMERA_INFO
+                ros_codec.CAMERA_INFO
                 if role.endswith("_info")
-                else ros_msgs.IMAGE
+                else ros_codec.IMAGE
                 if role == "depth"
                 else image_type
             )
@@ -177,7 +178,7 @@ class StereotrackNode(Node):
     # ---- inputs ------------------------------------------------------------------------------------
     def _callback(self, role: str, msgtype: str) -> Callable[[bytes], None]:
         def on_message(data: bytes) -> None:
-            msg = ros_msgs.deserialize(bytes(data), msgtype)
+            msg = ros_codec.deserialize(bytes(data), msgtype)
             if role.endswith("_info"):
                 self._on_info(role, msg)
             else:
@@ -189,7 +190,7 @@ class StereotrackNode(Node):
         with self._lock:
             if self.pipeline is not None or role in self._infos:
                 return
-            self._infos[role] = ros_msgs.info_matrices(msg)
+            self._infos[role] = ros_codec.info_matrices(msg)
             if len(self._infos) < 2:
                 return
             build = FrameBuilder.from_infos(
@@ -222,7 +223,7 @@ class StereotrackNode(Node):
         if self.source is None:
             self.waiting_dropped += 1
             return
-        for pair in self.sync.push(role, ros_msgs.stamp_of(msg.header), msg):
+        for pair in self.sync.push(role, ros_codec.stamp_of(msg.header), msg):
             self.source.put(pair)
 
     # ---- services and parameters -------------------------------------------------------------------

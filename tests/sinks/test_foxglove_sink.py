@@ -35,7 +35,7 @@ def _point_cdr(p: np.ndarray, frame_id: str) -> bytes:
     """PointStamped CDR built with mcap_ros2's own encoder (not stereotrack's)."""
     from mcap_ros2._dynamic import serialize_dynamic
 
-    from stereotrack.sinks.ros_msgs import msgdef
+    from stereotrack.ros_codec import msgdef
 
     enc = serialize_dynamic("geometry_msgs/msg/PointStamped", msgdef("geometry_msgs/msg/PointStamped"))
     msg = {

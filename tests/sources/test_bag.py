@@ -324,7 +324,7 @@ def test_zed_wrapper_5_topic_names() -> None:
 def test_truncated_image_buffer_is_an_error() -> None:
     from types import SimpleNamespace
 
-    from stereotrack.sinks.ros_msgs import image_to_rgb
+    from stereotrack.ros_codec import image_to_rgb
 
     msg = SimpleNamespace(
         encoding="rgb8", height=4, width=4, step=12, is_bigendian=0, data=np.zeros(40, np.uint8)

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from stereotrack import ros_codec
 from stereotrack.camera import StereoCamera
 from stereotrack.frame import FrameResult
 from stereotrack.registry import register, require_extra
@@ -70,7 +71,7 @@ class FoxgloveSink:
         self._channels = {
             topic: fg.Channel(
                 topic,
-                schema=fg.Schema(name=msgtype, encoding="ros2msg", data=ros_msgs.msgdef(msgtype).encode()),
+                schema=fg.Schema(name=msgtype, encoding="ros2msg", data=ros_codec.msgdef(msgtype).encode()),
                 message_encoding="cdr",
                 context=self._ctx,
             )
@@ -108,7 +109,7 @@ class FoxgloveSink:
             return
         ns = max(0, round(float(result.timestamp) * 1e9))
         for topic, msg in ros_msgs.result_messages(result, self.topics, self.max_points, only=wanted):
-            self._channels[topic].log(ros_msgs.serialize(msg), log_time=ns)
+            self._channels[topic].log(ros_codec.serialize(msg), log_time=ns)
 
     # ---- client publishing --------------------------------------------------------------------------
     def _advertised(self, client_id: int, channel: Any) -> None:
@@ -171,7 +172,7 @@ def _parse_point(data: bytes, encoding: str) -> tuple[np.ndarray, str]:
             msg.get("header", {}).get("frame_id", "")
         )
     if encoding == "cdr":
-        msg = ros_msgs.deserialize(bytes(data), ros_msgs.POINT_STAMPED)
+        msg = ros_codec.deserialize(bytes(data), ros_codec.POINT_STAMPED)
         return np.array([msg.point.x, msg.point.y, msg.point.z]), str(msg.header.frame_id)
     raise ValueError(f"encoding {encoding!r} not supported (cdr or json)")
 

@@ -13,6 +13,7 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 
+from stereotrack import ros_codec
 from stereotrack.frame import FrameResult
 from stereotrack.registry import register, require_extra
 from stereotrack.sinks import ros_msgs
@@ -79,7 +80,7 @@ class McapSink:
         for topic, msgtype in self.topics.channels().items():
             if msgtype not in schemas:
                 schemas[msgtype] = self._writer.register_schema(
-                    name=msgtype, encoding="ros2msg", data=ros_msgs.msgdef(msgtype).encode()
+                    name=msgtype, encoding="ros2msg", data=ros_codec.msgdef(msgtype).encode()
                 )
             self._channels[topic] = self._writer.register_channel(
                 topic=topic, message_encoding="cdr", schema_id=schemas[msgtype]
@@ -121,7 +122,7 @@ class McapSink:
             self._writer.add_message(
                 self._channels[topic],
                 log_time=ns,
-                data=ros_msgs.serialize(msg),
+                data=ros_codec.serialize(msg),
                 publish_time=ns,
                 sequence=self.frames,
             )

@@ -21,12 +21,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from stereotrack import ros_codec
 from stereotrack.frame import StereoFrame
 from stereotrack.registry import register, require_extra
-from stereotrack.sinks import ros_msgs
 from stereotrack.sources.stereo_sync import FrameBuilder, StereoSync
 
-IMAGE_TYPES = (ros_msgs.IMAGE, ros_msgs.COMPRESSED)
+IMAGE_TYPES = (ros_codec.IMAGE, ros_codec.COMPRESSED)
 ROLES = ("left", "right", "left_info", "right_info", "depth")
 
 # (layout, left image pattern, right image = left with this substitution, depth patterns in preference order)
@@ -144,7 +144,7 @@ def detect_topics(available: dict[str, str], given: dict[str, str], where: str) 
                 f"Topics in the bag: {listing}. {_EXPECTED}"
             )
         info = roles.setdefault(f"{role}_info", info_topic_of(topic))
-        if available.get(info) != ros_msgs.CAMERA_INFO:
+        if available.get(info) != ros_codec.CAMERA_INFO:
             raise BagTopicError(
                 f"{where}: no sensor_msgs/msg/CameraInfo for the {role} image ({info} "
                 f"{'is ' + available[info] if info in available else 'is not in the bag'}); pass "
@@ -153,12 +153,12 @@ def detect_topics(available: dict[str, str], given: dict[str, str], where: str) 
     if "depth" not in roles and layout is not None:
         ns, _, depth_topics = layout
         for name in depth_topics:
-            if available.get(ns + name) == ros_msgs.IMAGE:
+            if available.get(ns + name) == ros_codec.IMAGE:
                 roles["depth"] = ns + name
                 break
     if roles.get("depth") == "":
         roles.pop("depth")
-    elif "depth" in roles and available.get(roles["depth"]) != ros_msgs.IMAGE:
+    elif "depth" in roles and available.get(roles["depth"]) != ros_codec.IMAGE:
         raise BagTopicError(
             f"{where}: depth topic {roles['depth']} is not a sensor_msgs/msg/Image in the bag: {listing}"
         )
@@ -180,7 +180,7 @@ class BagSource:
         if not self.path.exists():
             raise FileNotFoundError(f"bag not found: {self.path}")
         highlevel = require_extra("rosbags.highlevel", "ros", "the ROS bag source")
-        self._reader = highlevel.AnyReader([self.path], default_typestore=ros_msgs.typestore())
+        self._reader = highlevel.AnyReader([self.path], default_typestore=ros_codec.typestore())
         try:
             self._reader.open()
         except Exception as err:
@@ -210,7 +210,7 @@ class BagSource:
         found: dict[str, dict[str, Any]] = {}
         for conn, _t, raw in self._reader.messages(connections=self._connections("left_info", "right_info")):
             role = "left_info" if conn.topic == self.roles["left_info"] else "right_info"
-            found.setdefault(role, ros_msgs.info_matrices(self._reader.deserialize(raw, conn.msgtype)))
+            found.setdefault(role, ros_codec.info_matrices(self._reader.deserialize(raw, conn.msgtype)))
             if conn.topic == self.roles["left_info"] == self.roles["right_info"]:
                 found.setdefault("right_info", found["left_info"])
             if len(found) == 2:
@@ -225,7 +225,7 @@ class BagSource:
         by_topic = {self.roles[r]: r for r in ("left", "right", "depth") if r in self.roles}
         for conn, _t, raw in self._reader.messages(connections=self._connections(*by_topic.values())):
             msg = self._reader.deserialize(raw, conn.msgtype)
-            yield by_topic[conn.topic], ros_msgs.stamp_of(msg.header), msg
+            yield by_topic[conn.topic], ros_codec.stamp_of(msg.header), msg
 
     def __iter__(self) -> Iterator[StereoFrame]:
         sync = StereoSync(self.config.tolerance_s, has_depth="depth" in self.roles)

@@ -12,9 +12,9 @@ from typing import Any
 import cv2
 import numpy as np
 
+from stereotrack import ros_codec
 from stereotrack.camera import StereoCamera
 from stereotrack.frame import StereoFrame
-from stereotrack.sinks import ros_msgs
 
 Pair = tuple[float, Any, Any, Any | None]
 """(stamp s, left msg, right msg, depth msg or None)."""
@@ -160,7 +160,7 @@ class FrameBuilder:
     def __call__(self, index: int, pair: Pair) -> StereoFrame:
         ts, lm, rm, dm = pair
         cam = self.camera
-        left, right = ros_msgs.image_to_rgb(lm), ros_msgs.image_to_rgb(rm)
+        left, right = ros_codec.image_to_rgb(lm), ros_codec.image_to_rgb(rm)
         size = (cam.height, cam.width)
         for role, img in (("left", left), ("right", right)):
             if img.shape[:2] != size:
@@ -174,7 +174,7 @@ class FrameBuilder:
             right = cv2.remap(right, rx, ry, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
         depth = None
         if dm is not None:
-            depth = ros_msgs.depth_to_metres(dm)
+            depth = ros_codec.depth_to_metres(dm)
             if depth.shape != size:
                 raise ValueError(
                     f"{self.where}: depth {self.names.get('depth', 'depth')} is {depth.shape[1]}x{depth.shape[0]}, "
