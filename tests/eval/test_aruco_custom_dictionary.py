@@ -10,7 +10,8 @@ import pytest
 
 from calib_helpers import FIXTURES
 from stereotrack import GroundTruth, StereoCamera, StereoFrame
-from stereotrack.eval.aruco import ArucoConfig, _dictionary, evaluate_aruco_frames
+from stereotrack.eval.aruco import ArucoConfig, evaluate_aruco_frames
+from stereotrack.eval.aruco_detect import load_dictionary
 
 DICT = FIXTURES / "aruco_custom_4x4_8.yml"
 BITS = [
@@ -39,7 +40,7 @@ def _frame() -> StereoFrame:
 
 
 def test_custom_dictionary_file_is_read_and_detected() -> None:
-    d = _dictionary(str(DICT))
+    d = load_dictionary(str(DICT))
     assert d.markerSize == 4 and d.maxCorrectionBits == 2 and len(d.bytesList) == 8
     result = evaluate_aruco_frames(
         [_frame()], CAM, ArucoConfig(dictionary=str(DICT), marker_size_m=SIDE), depth="gt"
@@ -51,14 +52,14 @@ def test_custom_dictionary_file_is_read_and_detected() -> None:
 
 def test_bad_dictionary_files_name_the_fix(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match="ArUco dictionary file not found"):
-        _dictionary(str(tmp_path / "missing.yml"))
+        load_dictionary(str(tmp_path / "missing.yml"))
     with pytest.raises(
         ValueError,
         match=r"opencv_mm_T\.yml: not an ArUco dictionary file; expected cv2\.aruco's readDictionary",
     ):
-        _dictionary(str(FIXTURES / "opencv_mm_T.yml"))
+        load_dictionary(str(FIXTURES / "opencv_mm_T.yml"))
     with pytest.raises(ValueError, match=r"DICT_4X4_5000.*or a dictionary file"):
-        _dictionary("DICT_4X4_5000")
+        load_dictionary("DICT_4X4_5000")
 
 
 def test_eval_aruco_cli_takes_a_dictionary_file(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from stereotrack.eval.aruco import bin_errors, fit_error_curves, pose_error_model, sample_depth
+from stereotrack.eval.aruco_fits import bin_errors, fit_error_curves, pose_error_model, sample_depth
 
 
 def test_bins_hand_computed() -> None:

@@ -15,7 +15,8 @@ import pytest
 pytest.importorskip("pybullet")
 
 from stereotrack.cli import main
-from stereotrack.eval.aruco import ArucoConfig, bin_errors, evaluate_aruco
+from stereotrack.eval.aruco import ArucoConfig, evaluate_aruco
+from stereotrack.eval.aruco_fits import bin_errors
 from stereotrack.sources.synthetic import SCENARIOS, SynthConfig, render_recording
 
 
@@ -126,6 +127,7 @@ def test_wrong_dictionary_is_reported(aruco_rec: Path) -> None:
     assert "no marker of DICT_4X4_50" in r["warnings"][0]
 
 
+@pytest.mark.slow
 def test_charuco_board_is_far_more_accurate(tmp_path: Path) -> None:
     rec = tmp_path / "charuco"
     render_recording(SynthConfig("charuco", frames=4, resolution=(640, 360)), rec, progress=False)

@@ -43,24 +43,25 @@ import cv2
 import numpy as np
 
 from stereotrack.camera import StereoCamera
+from stereotrack.eval.aruco_detect import MarkerDetector
+from stereotrack.eval.aruco_fits import (
+    backproject,
+    bin_errors,
+    fit_error_curves,
+    pose_error_model,
+    sample_depth,
+)
 from stereotrack.frame import StereoFrame
 
 __all__ = [
     "ArucoConfig",
     "PointSample",
-    "bin_errors",
     "detect_targets",
     "evaluate_aruco",
     "evaluate_aruco_frames",
-    "fit_error_curves",
     "format_aruco_table",
     "plot_aruco",
-    "sample_depth",
 ]
-
-CORNER_ERROR_PX = 0.42
-"""Effective corner noise of the pose-error model Z^2 * px / (fx * size): DESIGN.md §6's ~12 mm at 1 m
-for a 50 mm marker at fx = 700 px."""
 
 
 @dataclass(frozen=True)
@@ -153,258 +154,18 @@ class PointSample:
         return float(np.linalg.norm(np.subtract(self.depth_xyz, self.aruco_xyz)))
 
 
-@dataclass(frozen=True)
-class _Target:
-    name: str
-    points: list[str]
-    pixels: np.ndarray  # (N, 2) where the depth is sampled
-    aruco_xyz: np.ndarray  # (N, 3)
-
-
-# ---- detection and pose ---------------------------------------------------------------------------------
-def _dictionary(name: str) -> cv2.aruco.Dictionary:
-    """A predefined dictionary (``DICT_6X6_250``) or a custom one from a file in ``cv2.aruco``'s
-    ``readDictionary`` format (``nmarkers``, ``markersize``, ``maxCorrectionBits``, ``marker_0``...)."""
-    path = Path(name)
-    if not name.startswith("DICT_") and (
-        path.suffix.lower() in (".yml", ".yaml", ".json", ".xml") or path.is_file()
-    ):
-        if not path.is_file():
-            raise FileNotFoundError(f"ArUco dictionary file not found: {path}")
-        dictionary = cv2.aruco.Dictionary()
-        try:
-            fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-            ok = fs.isOpened() and dictionary.readDictionary(fs.root())
-            fs.release()
-        except (cv2.error, SystemError):
-            ok = False
-        if (
-            not ok
-            or dictionary.markerSize <= 0
-            or dictionary.bytesList is None
-            or not len(dictionary.bytesList)
-        ):
-            raise ValueError(
-                f"{path}: not an ArUco dictionary file; expected cv2.aruco's readDictionary format (nmarkers, "
-                'markersize, maxCorrectionBits, marker_0: "0101...", ...; write one with Dictionary.writeDictionary)'
-            )
-        return dictionary
-    if not name.startswith("DICT_") or not hasattr(cv2.aruco, name):
-        known = sorted(n for n in dir(cv2.aruco) if n.startswith("DICT_"))
-        raise ValueError(
-            f"unknown ArUco dictionary {name!r}; use one of: {', '.join(known)}, or a dictionary file (FILE.yml)"
-        )
-    return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name))
-
-
-def _detector_parameters() -> cv2.aruco.DetectorParameters:
-    params = cv2.aruco.DetectorParameters()
-    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
-    params.cornerRefinementWinSize = 4
-    params.cornerRefinementMinAccuracy = 0.01
-    params.cornerRefinementMaxIterations = 50
-    return params
-
-
-class _Detector:
-    """ArucoDetector / CharucoDetector built once per config."""
-
-    def __init__(self, cfg: ArucoConfig) -> None:
-        self.cfg = cfg
-        dictionary = _dictionary(cfg.dictionary)
-        if cfg.charuco is None:
-            self.aruco = cv2.aruco.ArucoDetector(dictionary, _detector_parameters())
-            s = cfg.marker_size_m / 2
-            # IPPE_SQUARE's required order: top-left, top-right, bottom-right, bottom-left (z = 0 plane).
-            self.marker_obj = np.array([[-s, s, 0], [s, s, 0], [s, -s, 0], [-s, -s, 0]], np.float64)
-        else:
-            assert cfg.square_m is not None
-            self.board = cv2.aruco.CharucoBoard(cfg.charuco, cfg.square_m, cfg.marker_size_m, dictionary)
-            charuco_params = cv2.aruco.CharucoParameters()
-            self.charuco = cv2.aruco.CharucoDetector(self.board, charuco_params, _detector_parameters())
-            self.board_corners = np.asarray(self.board.getChessboardCorners(), np.float64).reshape(-1, 3)
-
-    def targets(self, gray: np.ndarray, camera: StereoCamera) -> list[_Target]:
-        K, dist = camera.K.astype(np.float64), np.zeros(5)
-        out: list[_Target] = []
-        if self.cfg.charuco is not None:
-            corners, ids, _, _ = self.charuco.detectBoard(gray)
-            if ids is None or len(ids) < self.cfg.min_charuco_corners:
-                return out
-            img = np.asarray(corners, np.float64).reshape(-1, 2)
-            ids = np.asarray(ids).ravel()
-            obj = self.board_corners[ids]
-            ok, rvec, tvec = cv2.solvePnP(obj, img, K, dist, flags=cv2.SOLVEPNP_SQPNP)
-            if not ok:
-                return out
-            ok, rvec, tvec = cv2.solvePnP(obj, img, K, dist, rvec, tvec, True, cv2.SOLVEPNP_ITERATIVE)
-            R, _ = cv2.Rodrigues(rvec)
-            xyz = obj @ R.T + tvec.reshape(1, 3)
-            out.append(_Target("charuco", [f"k{int(i)}" for i in ids], img, xyz))
-            return out
-        corners, ids, _ = self.aruco.detectMarkers(gray)
-        if ids is None:
-            return out
-        for c, marker_id in zip(corners, np.asarray(ids).ravel(), strict=True):
-            if self.cfg.marker_ids is not None and int(marker_id) not in self.cfg.marker_ids:
-                continue
-            img = np.asarray(c, np.float64).reshape(4, 2)
-            # IPPE gives both planar solutions; keep the one that reprojects best.
-            n, rvecs, tvecs, errs = cv2.solvePnPGeneric(
-                self.marker_obj, img, K, dist, flags=cv2.SOLVEPNP_IPPE_SQUARE
-            )
-            if n < 1:
-                continue
-            best = int(np.argmin(np.asarray(errs).ravel())) if errs is not None else 0
-            R, _ = cv2.Rodrigues(rvecs[best])
-            t = np.asarray(tvecs[best], np.float64).reshape(1, 3)
-            obj = np.vstack([self.marker_obj, np.zeros((1, 3))])
-            xyz = obj @ R.T + t
-            pixels = np.vstack([img, _diagonal_crossing(img)])
-            name = f"{self.cfg.dictionary}:{int(marker_id)}"
-            out.append(_Target(name, ["c0", "c1", "c2", "c3", "centre"], pixels, xyz))
-        return out
-
-
-def _diagonal_crossing(quad: np.ndarray) -> np.ndarray:
-    """Where the diagonals c0-c2 and c1-c3 cross: the image of the square's centre under any homography."""
-    p0, p1, p2, p3 = (np.r_[q, 1.0] for q in quad)
-    x = np.cross(np.cross(p0, p2), np.cross(p1, p3))
-    return (x[:2] / x[2]).reshape(1, 2)
-
-
 def detect_targets(gray: np.ndarray, camera: StereoCamera, config: ArucoConfig) -> list[dict[str, Any]]:
     """Markers (or the board) found in one grey image: name, point names, pixels, ArUco 3-D points."""
     return [
         {"target": t.name, "points": t.points, "pixels": t.pixels, "aruco_xyz": t.aruco_xyz}
-        for t in _Detector(config).targets(gray, camera)
+        for t in _detector(config).targets(gray, camera)
     ]
 
 
-# ---- depth sampling --------------------------------------------------------------------------------------
-def sample_depth(depth: np.ndarray, pixels: np.ndarray) -> np.ndarray:
-    """Bilinear depth at sub-pixel (u, v) (pixel centres at integers), over the valid neighbours only.
-
-    A NaN/0 neighbour is left out and the others' weights renormalised, so a hole next to a corner does
-    not poison it; NaN where no neighbour is valid or the pixel is outside the image.
-    """
-    h, w = depth.shape
-    uv = np.asarray(pixels, np.float64).reshape(-1, 2)
-    out = np.full(len(uv), np.nan)
-    for k, (u, v) in enumerate(uv):
-        if not (0 <= u <= w - 1 and 0 <= v <= h - 1):
-            continue
-        u0, v0 = min(math.floor(u), w - 2), min(math.floor(v), h - 2)
-        fu, fv = u - u0, v - v0
-        patch = depth[v0 : v0 + 2, u0 : u0 + 2].astype(np.float64)
-        weights = np.array([[(1 - fu) * (1 - fv), fu * (1 - fv)], [(1 - fu) * fv, fu * fv]])
-        valid = np.isfinite(patch) & (patch > 0)
-        total = weights[valid].sum()
-        if total > 1e-9:
-            out[k] = float((weights[valid] * patch[valid]).sum() / total)
-    return out
-
-
-def _backproject(camera: StereoCamera, pixels: np.ndarray, z: np.ndarray) -> np.ndarray:
-    u, v = pixels[:, 0], pixels[:, 1]
-    return np.stack([(u - camera.cx) / camera.fx * z, (v - camera.cy) / camera.fy * z, z], axis=1)
-
-
-# ---- binning and fits ------------------------------------------------------------------------------------
-def bin_errors(
-    z: Sequence[float] | np.ndarray,
-    errors: Sequence[float] | np.ndarray,
-    bin_m: float,
-    z_min: float = 0.0,
-    z_max: float | None = None,
-) -> list[dict[str, Any]]:
-    """Group errors by depth into bins [k*bin_m, (k+1)*bin_m); RMSE, mean, max and count per bin.
-
-    NaN errors (no valid depth) are left out; empty bins are not listed; ``z_m`` is the bin centre.
-    """
-    z_arr, e_arr = np.asarray(z, np.float64), np.asarray(errors, np.float64)
-    keep = np.isfinite(z_arr) & np.isfinite(e_arr) & (z_arr >= z_min)
-    if z_max is not None:
-        keep &= z_arr <= z_max
-    z_arr, e_arr = z_arr[keep], e_arr[keep]
-    # A tiny epsilon keeps values like 0.3 (= 15 * 0.02 in decimal) in their own bin despite binary rounding.
-    k = np.floor(z_arr / bin_m + 1e-9).astype(np.int64)
-    bins = []
-    for b in np.unique(k):
-        e = e_arr[k == b]
-        bins.append(
-            {
-                "z_m": float((b + 0.5) * bin_m),
-                "z_lo_m": float(b * bin_m),
-                "z_hi_m": float((b + 1) * bin_m),
-                "rmse_m": float(np.sqrt(np.mean(e**2))),
-                "n": len(e),
-                "mean_m": float(np.mean(e)),
-                "max_m": float(np.max(e)),
-            }
-        )
-    return bins
-
-
-def _r2(y: np.ndarray, fit: np.ndarray) -> float | None:
-    ss_tot = float(np.sum((y - y.mean()) ** 2))
-    if ss_tot <= 0:
-        return None
-    return 1.0 - float(np.sum((y - fit) ** 2)) / ss_tot
-
-
-def fit_error_curves(z: Sequence[float] | np.ndarray, rmse: Sequence[float] | np.ndarray) -> dict[str, Any]:
-    """Fit ``a*Z^2 + b*Z + c`` and ``a*exp(b*Z)`` to (z, rmse) with scipy's curve_fit; R^2 of each.
-
-    Returns ``{"poly": {"a", "b", "c", "r2"} | None, "exp": {"a", "b", "r2"} | None}``: poly needs >= 3
-    points, exp >= 2 with positive RMSE (it is started from the log-linear least-squares line).
-    """
-    import warnings
-
-    from scipy.optimize import OptimizeWarning
-    from scipy.optimize import curve_fit as _scipy_curve_fit
-
-    def curve_fit(*args: Any, **kwargs: Any) -> Any:
-        # With as many points as parameters the fit is exact and scipy warns that the covariance is
-        # undefined; only the coefficients are used here.
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", OptimizeWarning)
-            return _scipy_curve_fit(*args, **kwargs)
-
-    x, y = np.asarray(z, np.float64), np.asarray(rmse, np.float64)
-    ok = np.isfinite(x) & np.isfinite(y)
-    x, y = x[ok], y[ok]
-    out: dict[str, Any] = {"poly": None, "exp": None}
-    if len(x) >= 3:
-
-        def poly(zz: np.ndarray, a: float, b: float, c: float) -> np.ndarray:
-            return a * zz**2 + b * zz + c
-
-        p0 = np.polyfit(x, y, 2)
-        (a, b, c), _ = curve_fit(poly, x, y, p0=p0)
-        out["poly"] = {"a": float(a), "b": float(b), "c": float(c), "r2": _r2(y, poly(x, a, b, c))}
-    if len(x) >= 2 and np.all(y > 0):
-
-        def expo(zz: np.ndarray, a: float, b: float) -> np.ndarray:
-            return a * np.exp(b * zz)
-
-        slope, intercept = np.polyfit(x, np.log(y), 1)
-        try:
-            (a, b), _ = curve_fit(expo, x, y, p0=(math.exp(intercept), slope), maxfev=10000)
-        except RuntimeError:  # no convergence: the log-linear start is the honest fallback
-            a, b = math.exp(intercept), slope
-        out["exp"] = {"a": float(a), "b": float(b), "r2": _r2(y, expo(x, a, b))}
-    return out
-
-
-def pose_error_model(z: float | np.ndarray, size_m: float, fx: float, points: int = 4) -> float | np.ndarray:
-    """Modelled pose error at depth z of a target of ``size_m`` whose pose rests on ``points`` corners:
-    Z^2 * CORNER_ERROR_PX / (fx * size) * sqrt(4 / points) (independent corner noise averages out).
-
-    On the synthetic scenes (1280x720) it tracks the pose error measured with GT depth: 60 / 150 mm
-    markers within ~25%; the 7x5 ChArUco board (24 corners) within ~1.5x beyond 0.5 m (nearer, the GT
-    depth's 1 mm quantisation dominates)."""
-    return np.asarray(z) ** 2 * CORNER_ERROR_PX / (fx * size_m) * math.sqrt(4 / points)
+def _detector(cfg: ArucoConfig) -> MarkerDetector:
+    return MarkerDetector(
+        cfg.dictionary, cfg.marker_size_m, cfg.charuco, cfg.square_m, cfg.marker_ids, cfg.min_charuco_corners
+    )
 
 
 # ---- evaluation ------------------------------------------------------------------------------------------
@@ -434,7 +195,8 @@ def evaluate_aruco_frames(
     """Run the protocol over frames; ``depth`` is "sgbm" | "camera" | "gt" | "auto" (the frame's camera
     depth when it has one, else SGBM) or a function frame -> depth map (m, NaN unknown)."""
     cfg = config or ArucoConfig()
-    detector = _Detector(cfg)
+    detector = _detector(cfg)
+    fn: DepthFn | None
     if callable(depth):
         depth_name, fn = "custom", depth
     else:
@@ -465,7 +227,7 @@ def evaluate_aruco_frames(
             )
         for t in targets:
             z = sample_depth(dmap, t.pixels)
-            xyz = _backproject(camera, t.pixels, z)
+            xyz = backproject(camera, t.pixels, z)
             counts = per_target.setdefault(t.name, [0, 0])
             counts[0] += 1
             for k, name in enumerate(t.points):
@@ -476,11 +238,15 @@ def evaluate_aruco_frames(
                         target=t.name,
                         point=name,
                         pixel=(float(t.pixels[k, 0]), float(t.pixels[k, 1])),
-                        aruco_xyz=tuple(float(v) for v in t.aruco_xyz[k]),  # type: ignore[arg-type]  # 3 floats (a 3-vector)
-                        depth_xyz=None if not np.isfinite(z[k]) else tuple(float(v) for v in xyz[k]),  # type: ignore[arg-type]  # 3 floats (a 3-vector)
+                        aruco_xyz=_xyz(t.aruco_xyz[k]),
+                        depth_xyz=None if not np.isfinite(z[k]) else _xyz(xyz[k]),
                     )
                 )
     return _summarise(records, cfg, camera, depth_name, n_frames, n_detected, per_target, samples)
+
+
+def _xyz(v: np.ndarray) -> tuple[float, float, float]:
+    return float(v[0]), float(v[1]), float(v[2])
 
 
 def _summarise(
