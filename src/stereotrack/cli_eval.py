@@ -149,7 +149,7 @@ def _frames_arg(text: str | None) -> Any:
 
 def _seg_cases(args: argparse.Namespace) -> tuple[list[Any], list[str]]:
     """--case NAME GT PRED... (repeatable) or --gt with one or more --pred -> SegCases and run names."""
-    from stereotrack.eval.seg import SegCase
+    from stereotrack.eval.seg_cases import SegCase
 
     raw = [(c[0], c[1], c[2:]) for c in args.case or []]
     for c in args.case or []:
@@ -187,14 +187,8 @@ def _seg_cases(args: argparse.Namespace) -> tuple[list[Any], list[str]]:
 def cmd_eval_seg(args: argparse.Namespace) -> int:
     _check_outputs(args)
     from stereotrack.eval.report import json_dumps
-    from stereotrack.eval.seg import (
-        cases_csv,
-        evaluate_cases,
-        evaluate_segmentation,
-        format_cases_markdown,
-        format_seg_table,
-        plot_cases,
-    )
+    from stereotrack.eval.seg import evaluate_segmentation, format_seg_table
+    from stereotrack.eval.seg_cases import cases_csv, evaluate_cases, format_cases_markdown, plot_cases
 
     frames = _frames_arg(args.frames)
     only = [int(v) if v.strip().isdigit() else v.strip() for v in args.only.split(",")] if args.only else None

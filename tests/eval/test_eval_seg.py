@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from stereotrack.eval import boundary_iou, iou, j_and_f
-from stereotrack.eval.seg import evaluate_segmentation, format_seg_table, select_frames
+from stereotrack.eval.seg import evaluate_segmentation, format_seg_table
+from stereotrack.eval.selection import select_frames
 from stereotrack.sources.recording import write_uint16
 
 H, W = 60, 80

@@ -39,7 +39,7 @@ def test_text_prompt_fruit3_scores_every_apple(tmp_path: Path) -> None:
     )
     assert code == 0
     r = evaluate_segmentation(run, rec, only=["apple"])
-    from stereotrack.eval.seg import read_labels
+    from stereotrack.eval.selection import read_labels
 
     gt_apples = sorted(i for i, name in read_labels(rec).items() if name == "apple")
     assert [o["id"] for o in r["per_object"]] == gt_apples and len(gt_apples) == 4

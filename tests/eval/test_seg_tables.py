@@ -13,15 +13,9 @@ import pytest
 
 from stereotrack.cli import main
 from stereotrack.eval import boundary_iou, iou
-from stereotrack.eval.seg import (
-    SegCase,
-    cases_csv,
-    evaluate_cases,
-    evaluate_segmentation,
-    format_cases_markdown,
-    keyframes,
-    plot_cases,
-)
+from stereotrack.eval.seg import evaluate_segmentation
+from stereotrack.eval.seg_cases import SegCase, cases_csv, evaluate_cases, format_cases_markdown, plot_cases
+from stereotrack.eval.selection import keyframes
 from stereotrack.sources.recording import write_uint16
 
 H, W = 60, 80

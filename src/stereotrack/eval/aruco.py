@@ -337,7 +337,7 @@ def evaluate_aruco(
 ) -> dict[str, Any]:
     """The protocol on a recording folder; ``depth``: "auto" (its depth/ when present, else SGBM),
     "sgbm", "camera" or "gt"; ``frames``: every:N, a list, or keyframes[:FLAG] (as in ``eval seg``)."""
-    from stereotrack.eval.seg import keyframes, select_frames
+    from stereotrack.eval.selection import keyframes, select_frames
     from stereotrack.sources.recording import RecordingSource
 
     source = RecordingSource(recording)

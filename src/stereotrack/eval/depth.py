@@ -33,7 +33,8 @@ import numpy as np
 import yaml
 
 from stereotrack.eval.metrics import DepthErrors, errors_from_residuals
-from stereotrack.eval.seg import FramesArg, _fmt, frame_stems, read_labels, select_frames
+from stereotrack.eval.report import fmt_value
+from stereotrack.eval.selection import FramesArg, frame_stems, read_labels, select_frames
 from stereotrack.formats import DEFAULT_DEPTH_SCALE, check_depth_scale, decode_depth, read_uint16
 
 __all__ = ["evaluate_depth", "format_depth_table"]
@@ -219,6 +220,6 @@ def format_depth_table(result: dict[str, Any]) -> str:
     for region, label, e in rows:
         lines.append(
             f"| {region} | {label} | {_mm(e['mae_m'])} | {_mm(e['rmse_m'])} | {_mm(e['median_abs_m'])} | "
-            f"{_mm(e['bias_m'])} | {_fmt(e['valid_fraction'])} | {e['n']} |"
+            f"{_mm(e['bias_m'])} | {fmt_value(e['valid_fraction'])} | {e['n']} |"
         )
     return "\n".join(lines)

@@ -14,7 +14,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["csv_table", "json_dumps", "markdown_table", "write_text"]
+__all__ = ["csv_table", "fmt_value", "json_dumps", "markdown_table", "write_text"]
+
+
+def fmt_value(v: float | None, digits: int = 3) -> str:
+    """A table cell: ``v`` with ``digits`` decimals, "-" for None or NaN."""
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{digits}f}"
 
 
 def markdown_table(

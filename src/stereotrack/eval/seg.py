@@ -32,162 +32,31 @@ JSON format (``evaluate_segmentation``'s return value, also ``stereotrack eval s
 ``j`` (DAVIS J) equals ``iou``; ``f`` is the DAVIS boundary F-measure; ``frames`` per object is the
 number of frames it was scored on. ``label`` is null when gt/objects.json does not name the id; ``mean`` values are null without objects.
 
-Frame selection (``frames``): None/"all", "every:N", a list ("3,10,17"), or "keyframes" / "keyframes:FLAG":
-the frames whose line in the GT recording's frames.jsonl has ``"keyframe": true`` (or ``FLAG``), e.g.
-the annotated keyframes of a real recording.
-
-Several runs side by side, per test case (the thesis' Table 5.1): ``evaluate_cases`` scores every
-(case, run) pair and ``format_cases_markdown`` / ``cases_csv`` / the returned dict give the table::
-
-    {"runs": ["720p", "1080p"],
-     "cases": [{"case": "apple", "gt": "data/apple",
-                "runs": {"720p": {"iou": 0.91, "biou": 0.88, "j_and_f": ..., "objects": 2, "frames": 10,
-                                  "pred": "runs/apple-720"}, "1080p": {...}}}, ...],
-     "mean": {"720p": {"iou": ..., "biou": ...}, "1080p": {...}}}
-
-A case's value for a run is ``mean`` of ``evaluate_segmentation`` (objects weigh the same); the
-``mean`` row averages over cases.
+Several runs side by side, per test case (the thesis' Table 5.1): :mod:`stereotrack.eval.seg_cases`.
+Frame selection and the mask folders: :mod:`stereotrack.eval.selection`.
 """
 
 from __future__ import annotations
 
-import json
-import math
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from stereotrack.eval.metrics import boundary_iou, j_and_f_scores
+from stereotrack.eval.report import fmt_value
+from stereotrack.eval.selection import (
+    FramesArg,
+    find_mask_dir,
+    frame_stems,
+    keyframes,
+    read_labels,
+    select_frames,
+)
 from stereotrack.formats import read_uint16
 
-__all__ = [
-    "SegCase",
-    "cases_csv",
-    "evaluate_cases",
-    "evaluate_segmentation",
-    "find_mask_dir",
-    "format_cases_markdown",
-    "format_seg_table",
-    "frame_stems",
-    "keyframes",
-    "plot_cases",
-    "read_labels",
-    "select_frames",
-]
-
-FramesArg = str | Sequence[int] | None
-
-
-def find_mask_dir(root: str | Path, prefer: str = "masks", what: str = "mask") -> Path:
-    """The mask folder of ``root``: ``root/masks`` or ``root/gt/masks``, ``prefer`` ("masks" or
-    "gt/masks") first; ``root`` itself when it directly holds numbered PNGs."""
-    root = Path(root)
-    if not root.is_dir():
-        raise FileNotFoundError(f"{what} folder not found: {root}")
-    order = ["masks", "gt/masks"] if prefer == "masks" else ["gt/masks", "masks"]
-    for sub in order:
-        if (root / sub).is_dir():
-            return root / sub
-    if frame_stems(root):
-        return root
-    raise FileNotFoundError(
-        f"{root} holds neither masks/ nor gt/masks/: pass a run folder (stereotrack run --out DIR "
-        f"writes DIR/masks/) or a recording with ground truth (stereotrack synth writes DIR/gt/masks/)"
-    )
-
-
-def frame_stems(folder: Path) -> dict[int, Path]:
-    """Frame index -> PNG path for the numbered PNGs (``000000.png``) of a folder."""
-    if not folder.is_dir():
-        return {}
-    return {int(p.stem): p for p in sorted(folder.glob("*.png")) if p.stem.isdigit()}
-
-
-def read_labels(root: str | Path) -> dict[int, str]:
-    """Instance id -> label from ``root/gt/objects.json`` (or ``root/objects.json``); {} when absent."""
-    root = Path(root)
-    for path in (root / "gt/objects.json", root / "objects.json"):
-        if path.is_file():
-            try:
-                data = json.loads(path.read_text())
-            except json.JSONDecodeError as err:
-                raise ValueError(f"{path}: not valid JSON ({err})") from err
-            return {int(k): (v["label"] if isinstance(v, dict) else str(v)) for k, v in data.items()}
-    return {}
-
-
-def _parse_frames(frames: FramesArg) -> tuple[str, int | list[int] | None]:
-    if frames is None:
-        return "all", None
-    if isinstance(frames, str):
-        text = frames.strip()
-        if text in ("", "all"):
-            return "all", None
-        if text.startswith("every:"):
-            try:
-                step = int(text[len("every:") :])
-            except ValueError:
-                step = 0
-            if step < 1:
-                raise ValueError(f"frames={frames!r}: 'every:N' needs a positive integer N, e.g. 'every:5'")
-            return "every", step
-        text = text.removeprefix("list:")
-        try:
-            return "list", [int(t) for t in text.replace(" ", "").split(",") if t]
-        except ValueError:
-            raise ValueError(
-                f"frames={frames!r}: expected 'every:N' or a comma-separated list of frame indices like '3,10,17'"
-            ) from None
-    return "list", [int(f) for f in frames]
-
-
-def select_frames(
-    pred_frames: Iterable[int],
-    gt_frames: Iterable[int],
-    frames: FramesArg = None,
-    pred_name: str = "prediction",
-    gt_name: str = "ground truth",
-) -> tuple[list[int], dict[str, list[int]]]:
-    """Frames to evaluate, and those skipped because one side lacks them.
-
-    ``frames``: None or "all" = every frame both sides have; "every:N" = every N-th of those, starting
-    with the first; a list, "3,10,17" or "list:3,10,17" = exactly those (each must exist on both sides, else an error
-    naming the folder).
-    """
-    pred_set, gt_set = set(pred_frames), set(gt_frames)
-    common = sorted(pred_set & gt_set)
-    kind, arg = _parse_frames(frames)
-    if kind == "list":
-        wanted = sorted(set(arg))  # type: ignore[arg-type]  # a list of ints here (the other FramesArg kinds returned above)
-        for name, have in ((pred_name, pred_set), (gt_name, gt_set)):
-            missing = [f for f in wanted if f not in have]
-            if missing:
-                raise ValueError(
-                    f"frames {missing} are not in {name}; it has {_span(have)}. Pick frames both folders hold"
-                )
-        if not wanted:
-            raise ValueError("frames: the list of frames is empty")
-        return wanted, {"missing_in_pred": [], "missing_in_gt": []}
-    if not common:
-        raise ValueError(
-            f"no frame is in both {pred_name} ({_span(pred_set)}) and {gt_name} ({_span(gt_set)}): "
-            "masks are matched by file name (000000.png = frame 0); check that --pred and --gt "
-            "belong to the same recording"
-        )
-    skipped = {
-        "missing_in_pred": sorted(gt_set - pred_set),
-        "missing_in_gt": sorted(pred_set - gt_set),
-    }
-    return (common[:: int(arg)] if kind == "every" else common), skipped  # type: ignore[arg-type]  # 'every:N' carries an int string
-
-
-def _span(frames: set[int]) -> str:
-    if not frames:
-        return "no numbered PNGs"
-    return f"{len(frames)} frames, {min(frames)}..{max(frames)}"
+__all__ = ["MATCH_MODES", "evaluate_segmentation", "format_seg_table", "match_by_overlap"]
 
 
 def _read_mask(path: Path, shape: tuple[int, int] | None, other: Path) -> np.ndarray:
@@ -369,10 +238,6 @@ class _Relabel:
         return self.back.get(obj, obj - _UNMATCHED)
 
 
-def _fmt(v: float | None, digits: int = 3) -> str:
-    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{digits}f}"
-
-
 def format_seg_table(result: dict[str, Any]) -> str:
     """Markdown table of an ``evaluate_segmentation`` result: one row per object, then the mean."""
     lines = [
@@ -381,13 +246,13 @@ def format_seg_table(result: dict[str, Any]) -> str:
     ]
     for o in result["per_object"]:
         lines.append(
-            f"| {o['id']} | {o['label'] or '-'} | {o['frames']} | {_fmt(o['iou'])} | {_fmt(o['biou'])} | "
-            f"{_fmt(o.get('f'))} | {_fmt(o['j_and_f'])} |"
+            f"| {o['id']} | {o['label'] or '-'} | {o['frames']} | {fmt_value(o['iou'])} | {fmt_value(o['biou'])} | "
+            f"{fmt_value(o.get('f'))} | {fmt_value(o['j_and_f'])} |"
         )
     m = result["mean"]
     lines.append(
-        f"| **mean** | {len(result['per_object'])} objects | {len(result['frames'])} | {_fmt(m['iou'])} | "
-        f"{_fmt(m['biou'])} | {_fmt(m.get('f'))} | {_fmt(m['j_and_f'])} |"
+        f"| **mean** | {len(result['per_object'])} objects | {len(result['frames'])} | {fmt_value(m['iou'])} | "
+        f"{fmt_value(m['biou'])} | {fmt_value(m.get('f'))} | {fmt_value(m['j_and_f'])} |"
     )
     notes = []
     skipped = result.get("skipped", {})
@@ -409,154 +274,3 @@ def format_seg_table(result: dict[str, Any]) -> str:
 def _compact(frames: list[int], limit: int = 12) -> str:
     text = ", ".join(str(f) for f in frames[:limit])
     return text + (f", ... ({len(frames)} in all)" if len(frames) > limit else "")
-
-
-# ---- keyframes -------------------------------------------------------------------------------------------
-def keyframes(recording: str | Path, flag: str = "keyframe") -> list[int]:
-    """Indices of the frames flagged ``"<flag>": true`` in ``recording/frames.jsonl`` (annotated keyframes)."""
-    path = Path(recording) / "frames.jsonl"
-    if not path.is_file():
-        raise FileNotFoundError(
-            f"{path} not found: frames=keyframes reads the flags of the GT recording's frames.jsonl; "
-            "pass the recording folder as --gt, or select frames with every:N or a list"
-        )
-    from stereotrack.formats import read_jsonl  # the recording reader's error policy
-
-    flagged = []
-    for _, rec in read_jsonl(path):
-        if isinstance(rec, dict) and rec.get(flag) is True:
-            flagged.append(int(rec["index"]))
-    if not flagged:
-        raise ValueError(
-            f'no frame of {path} is flagged "{flag}": true; add the flag to the annotated frames\' lines '
-            "or select frames with every:N or a list"
-        )
-    return sorted(flagged)
-
-
-# ---- several runs x test cases (thesis Table 5.1) ------------------------------------------------------
-@dataclass(frozen=True)
-class SegCase:
-    """One test case: a GT recording and, per named run, the predicted masks to score against it."""
-
-    name: str
-    """Row label (e.g. "apple", "fruit set 1")."""
-    gt: str | Path
-    """Recording with gt/masks/ (used for every run without its own GT)."""
-    preds: dict[str, str | Path]
-    """Run name (column, e.g. "720p") -> folder with masks/."""
-    gts: dict[str, str | Path] = field(default_factory=dict)
-    """Run name -> its own GT recording, when runs differ in resolution (each annotated at its size)."""
-
-
-def evaluate_cases(
-    cases: Sequence[SegCase],
-    frames: FramesArg = None,
-    runs: Sequence[str] | None = None,
-    only: Sequence[int | str] | None = None,
-    match: str = "overlap",
-) -> dict[str, Any]:
-    """IoU / BIoU / J&F mean per (case, run); see the module docstring for the returned dict.
-
-    ``runs`` orders the columns (default: first appearance). A case lacking a run gets null values.
-    """
-    names: list[str] = list(runs) if runs else []
-    for case in cases:
-        for run in case.preds:
-            if run not in names:
-                names.append(run)
-    rows = []
-    for case in cases:
-        entry: dict[str, Any] = {"case": case.name, "gt": str(case.gt), "runs": {}}
-        for run in names:
-            if run not in case.preds:
-                entry["runs"][run] = None
-                continue
-            gt = case.gts.get(run, case.gt)
-            try:
-                r = evaluate_segmentation(case.preds[run], gt, frames=frames, only=only, match=match)
-            except (FileNotFoundError, ValueError) as err:
-                raise type(err)(f"case {case.name!r}, run {run!r}: {err}") from err
-            entry["runs"][run] = {
-                **{k: r["mean"][k] for k in ("iou", "biou", "j_and_f")},
-                "objects": len(r["per_object"]),
-                "frames": len(r["frames"]),
-                "pred": str(case.preds[run]),
-                "gt": str(gt),
-                "per_object": r["per_object"],
-            }
-        rows.append(entry)
-    mean: dict[str, dict[str, float | None]] = {}
-    for run in names:
-        vals = [row["runs"][run] for row in rows if row["runs"].get(run)]
-        mean[run] = {
-            k: (
-                float(np.mean([v[k] for v in vals if v[k] is not None]))
-                if any(v[k] is not None for v in vals)
-                else None
-            )
-            for k in ("iou", "biou", "j_and_f")
-        }
-    # "mean_per_run" repeats "mean" under a key the single-run JSON keys (merged in by `eval seg`
-    # with one --pred) do not overwrite; the tables read it.
-    return {"runs": names, "cases": rows, "mean": mean, "mean_per_run": mean}
-
-
-def _table_rows(result: dict[str, Any], digits: int = 3) -> tuple[list[str], list[list[str]]]:
-    runs = result["runs"]
-    header = ["case"] + [f"IoU {r}" for r in runs] + [f"BIoU {r}" for r in runs] + ["frames"]
-    body = []
-    for row in [*result["cases"], {"case": "mean", "runs": result.get("mean_per_run", result["mean"])}]:
-        cells = [row["case"]]
-        for metric in ("iou", "biou"):
-            for r in runs:
-                v = row["runs"].get(r)
-                cells.append(_fmt(v[metric] if v else None, digits))
-        frames = sorted({v["frames"] for v in row["runs"].values() if v and "frames" in v})
-        cells.append("/".join(str(f) for f in frames) if frames else "")
-        body.append(cells)
-    return header, body
-
-
-def format_cases_markdown(result: dict[str, Any]) -> str:
-    """Markdown table like the thesis' Table 5.1: a row per case, IoU then BIoU per run, a mean row."""
-    from stereotrack.eval.report import markdown_table
-
-    header, body = _table_rows(result)
-    body[-1] = [f"**{body[-1][0]}**", *body[-1][1:]]
-    return markdown_table(header, body, align=["l"] + ["r"] * (len(header) - 1))
-
-
-def cases_csv(result: dict[str, Any]) -> str:
-    """The same table as CSV (full precision, empty cells for missing values)."""
-    from stereotrack.eval.report import csv_table
-
-    header, body = _table_rows(result, digits=6)
-    return csv_table(header, [[("" if c == "-" else c) for c in row] for row in body])
-
-
-def plot_cases(result: dict[str, Any], path: str | Path) -> Path:
-    """PNG: grouped bars of IoU and BIoU per case, one colour per run."""
-    from stereotrack.eval.report import pyplot, save_figure
-
-    plt = pyplot()
-
-    runs, cases = result["runs"], result["cases"]
-    fig, axes = plt.subplots(1, 2, figsize=(max(6.0, 1.4 * len(cases) * 2), 3.8), sharey=True)
-    width = 0.8 / max(1, len(runs))
-    x = np.arange(len(cases))
-    for ax, metric, title in ((axes[0], "iou", "IoU"), (axes[1], "biou", "Boundary IoU")):
-        for k, run in enumerate(runs):
-            vals = [(c["runs"].get(run) or {}).get(metric) for c in cases]
-            ax.bar(
-                x + (k - (len(runs) - 1) / 2) * width,
-                [v if v is not None else 0 for v in vals],
-                width,
-                label=run,
-            )
-        ax.set_xticks(x, [c["case"] for c in cases], rotation=20, ha="right", fontsize=8)
-        ax.set_title(title)
-        ax.set_ylim(0, 1)
-        ax.grid(axis="y", alpha=0.3)
-    axes[0].legend(fontsize=8)
-    return save_figure(fig, path)
