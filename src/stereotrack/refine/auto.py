@@ -64,7 +64,7 @@ def refine_auto(batch: ObjectBatch, cfg: RefineConfig) -> Fit:
     rp, rz = outliers(batch, plane, cfg, prows if cfg.replace_outliers else prows[:0])
     if cfg.replace_outliers:
         qp, qz = outliers(batch, quad, cfg, qrows)
-        for i in qrows:
+        for i in qrows.tolist():
             rp[i], rz[i] = qp[i], qz[i]
     return Fit(
         method=["none" if not ok[i] else ("quadric" if use_quad[i] else "plane") for i in range(len(batch))],

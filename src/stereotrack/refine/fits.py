@@ -323,7 +323,7 @@ def refine_thesis(batch: ObjectBatch, cfg: RefineConfig) -> Fit:
     rp = [np.zeros(0, dtype=np.int64) for _ in range(n)]
     rz = [np.zeros(0) for _ in range(n)]
     residual = np.full(n, np.nan)
-    for i in np.flatnonzero(fitted):
+    for i in np.flatnonzero(fitted).tolist():
         zi = zhat[i, : len(target[i])]
         if cfg.thesis_replace_all:
             valid = np.isfinite(flat_depth[target[i]]) & (flat_depth[target[i]] > 0)

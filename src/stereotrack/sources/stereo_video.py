@@ -95,11 +95,11 @@ def _load_rectifier(
 ) -> tuple[StereoCamera, Rectifier | None]:
     if isinstance(calib, Rectifier):
         return calib.camera, calib
+    cam: StereoCamera | None = None
     if isinstance(calib, StereoCamera):
         cam = calib
     else:
         path = Path(calib)
-        cam = None
         if calib_right is None and path.suffix.lower() in (".yaml", ".yml") and path.is_file():
             raw = (
                 yaml.safe_load(path.read_text())
@@ -112,6 +112,7 @@ def _load_rectifier(
             calib_ = load_calibration(path, right=calib_right, image_size=eye_size, zed_section=zed_section)
             rect = calib_.rectify(alpha=alpha)
             return rect.camera, rect
+    assert cam is not None  # set by the StereoCamera branch or the camera.yaml one, else returned above
     if cam.size != eye_size:
         cam = cam.resized(*eye_size)
     return cam, None
@@ -342,7 +343,7 @@ def open_stereo_video(arg: str, **options: object) -> StereoVideoSource:
         calib, calib_right = calib.split(",", 1)
     config = options.pop("config", None)
     if options:  # the rest are StereoVideoConfig fields (plus calib, calib_right above)
-        config = build_options(StereoVideoConfig, options, "stereo video source", config)  # type: ignore[arg-type]
+        config = build_options(StereoVideoConfig, options, "stereo video source", config)
     return StereoVideoSource(
         left or "0",
         calib=calib,  # type: ignore[arg-type]
