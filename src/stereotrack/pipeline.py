@@ -3,7 +3,8 @@
 Threads: a capture thread reads the source into a bounded queue (live sources keep only the newest
 frame and count drops; recordings block, so every frame is processed); depth runs in a worker thread
 while the tracker runs on the calling thread (OpenCV and torch release the GIL), or before it when the
-tracker reads depth; the run-folder recorder writes frame k on a sink thread while frame k+1 is
+tracker reads depth, unless that tracker takes depth later (``depth_later``: the classical tracker
+starts its flow and colour work, then waits for the depth); the run-folder recorder writes frame k on a sink thread while frame k+1 is
 processed (other sinks run after each frame). An object-focused depth backend (one with ``observe``,
 ``sgbm-roi``) learns where the objects are from each result, and the prompts of a frame are known
 before its depth so that a frame that brings a new object gets a full pass. Runtime commands (reset, prompts, refinement toggle, pause, stop) are queued from any thread
@@ -249,19 +250,30 @@ class Pipeline:
             self._detect(frame, timings)
         depth_future = None
         depth: np.ndarray | None = None
-        if needs_depth:
+        later = needs_depth and bool(getattr(self.tracker, "depth_later", False))
+        if needs_depth and not later:
             t = time.perf_counter()
             depth = self.depth.estimate(frame)
             timings["depth"] = (time.perf_counter() - t) * 1e3
-        else:
+        else:  # beside tracking; a tracker that takes depth later asks for it after its flow started
             depth_future = self._pool.submit(_timed, self.depth.estimate, frame)
 
         if not focused:
             self._detect(frame, timings)
 
+        waited = [0.0]
+
+        def depth_now() -> np.ndarray:
+            assert depth_future is not None
+            t_wait = time.perf_counter()
+            value = depth_future.result()[0]
+            waited[0] = (time.perf_counter() - t_wait) * 1e3
+            return value
+
         t = time.perf_counter()
-        out: TrackOutput = self.tracker.step(frame.left, depth)
-        timings["track"] = (time.perf_counter() - t) * 1e3
+        step: Callable[..., TrackOutput] = self.tracker.step  # depth_later: takes a callable too
+        out = step(frame.left, depth_now if later else depth)
+        timings["track"] = (time.perf_counter() - t) * 1e3 - waited[0]  # not the wait for depth
         if depth_future is not None:
             depth, timings["depth"] = depth_future.result()
         assert depth is not None

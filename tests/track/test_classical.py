@@ -247,3 +247,33 @@ def test_occlusion_apple_is_refound_with_its_id() -> None:
         elif k > hidden[-1] and areas[k] > 0.5 * areas[0]:
             refound.append(bool(out.present[r]) and iou(out.masks[r], gt == apple) > 0.7)
     assert refound and all(refound[-2:]), refound
+
+
+@pytest.mark.slow
+def test_worker_threads_and_late_depth_give_the_same_masks() -> None:
+    """Per-object GrabCut on worker threads (each object its own seed) and depth handed over as a
+    callable (the pipeline computes it beside the flow) change no pixel: the masks equal those of the
+    single-threaded tracker given the depth up front, frame by frame."""
+    from stereotrack.track.classical.tracker import ClassicalTracker as Tracker
+
+    camera, seq = _render("fruit-1", frames=5, resolution=(640, 360))
+    ids = [int(i) for i in np.unique(seq[0][2]) if i]
+    runs = []
+    for workers, late in ((1, False), (3, True)):
+        tr = Tracker(camera, ClassicalTrackerConfig(workers=workers))
+        for i in ids:
+            tr.add_object(i, box=_gt_box(seq[0][2] == i))
+        calls: list[int] = []
+
+        def later(d: np.ndarray, calls: list[int] = calls) -> np.ndarray:
+            calls.append(1)
+            return d
+
+        runs.append(
+            [tr.step(left, (lambda d=depth: later(d)) if late else depth).masks for left, depth, _ in seq]
+        )
+        assert len(calls) == (len(seq) if late else 0)
+    single, threaded = runs
+    assert len(ids) >= 3 and all(m.any(axis=(1, 2)).all() for m in single)  # every object tracked
+    for k, (a, b) in enumerate(zip(single, threaded, strict=True)):
+        assert np.array_equal(a, b), f"frame {k}: {np.count_nonzero(a != b)} pixels differ"

@@ -109,6 +109,9 @@ class ClassicalTrackerConfig:
     that brings it to this size: the cost per object is bounded, the mask is upsampled smoothly."""
     smooth_sigma: float = 0.0
     """Gaussian blur (px) of the image before GrabCut; 0 disables (sensor noise is mostly harmless)."""
+    workers: int = 2
+    """Threads for the per-object GrabCut and the flow (OpenCV releases the GIL): 1 runs everything on
+    the calling thread. Results do not depend on it (each object's GrabCut draws from its own seed)."""
 
     def __post_init__(self) -> None:
         if self.flow_preset not in _FLOW_PRESETS:
@@ -121,5 +124,7 @@ class ClassicalTrackerConfig:
             raise ValueError(f"work_long_side must be >= 64 px, got {self.work_long_side}")
         if not 2 <= self.hist_bins <= 64:
             raise ValueError(f"hist_bins must be in 2..64, got {self.hist_bins}")
+        if not 1 <= self.workers <= 16:
+            raise ValueError(f"workers must be in 1..16, got {self.workers}")
         if self.init_iterations < 1 or self.track_iterations < 1:
             raise ValueError("init_iterations and track_iterations must be >= 1")

@@ -19,7 +19,10 @@ only confident frames, like SAM2's memory bank keeps only valid frames.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
+from typing import Any, TypeVar
 
 import cv2
 import numpy as np
@@ -61,6 +64,10 @@ _FLOW_PRESETS = {
 }
 _MIN_AREA_PX = 20  # below this (working resolution) a mask carries no usable appearance
 _MIN_DEPTH_POINTS = 20  # valid depth pixels needed for a 3-D position
+_T = TypeVar("_T")
+DepthArg = np.ndarray | Callable[[], np.ndarray | None] | None
+"""``step``'s depth: an array, None, or a callable that returns it (called after the flow has started,
+so that depth computed on another thread overlaps the tracker's colour-only work)."""
 
 
 @dataclass
@@ -156,6 +163,8 @@ class ClassicalTracker:
 
     uses_depth = True
     """The pipeline computes this frame's depth before ``step`` (instead of beside it) and passes it in."""
+    depth_later = True
+    """``step`` also takes depth as a callable, resolved after the flow started (``DepthArg``)."""
 
     def __init__(self, camera: StereoCamera | None = None, config: ClassicalTrackerConfig | None = None):
         self.camera = camera
@@ -167,6 +176,7 @@ class ClassicalTracker:
         self._prev_gray: np.ndarray | None = None
         self._work_size: tuple[int, int] | None = None
         self._steps = 0
+        self._pool: ThreadPoolExecutor | None = None
         self.last_plane: Plane | None = None
         """Support plane found in the last frame (working-resolution camera frame), None if none."""
 
@@ -213,14 +223,15 @@ class ClassicalTracker:
         return sorted(set(self._tracks) | set(self._pending))
 
     # ---- frame ------------------------------------------------------------------------------------
-    def step(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> TrackOutput:
-        """Track every object into this (H, W, 3) uint8 RGB frame (depth in m, NaN unknown, optional)."""
+    def step(self, rgb: np.ndarray, depth: DepthArg = None) -> TrackOutput:
+        """Track every object into this (H, W, 3) uint8 RGB frame (depth in m, NaN unknown, optional;
+        or a callable returning it, see ``DepthArg``)."""
         rgb = np.asarray(rgb)
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
             raise ValueError(f"step: expected an (H, W, 3) uint8 RGB image, got {rgb.shape} {rgb.dtype}")
         H, W = rgb.shape[:2]
-        if depth is not None and np.asarray(depth).shape != (H, W):
-            raise ValueError(f"step: depth is {np.asarray(depth).shape}, the image is {(H, W)}")
+        if depth is not None and not callable(depth):
+            self._check_depth(depth, H, W)
         self._pending = {i: p.validate(W, H) for i, p in self._pending.items()}
         # GrabCut's k-means draws from OpenCV's thread RNG: seed it per frame so that a run repeats
         # exactly (same frames, same masks) whatever ran before in this thread.
@@ -233,13 +244,26 @@ class ClassicalTracker:
         w, h = max(round(W * s), 1), max(round(H * s), 1)
         if self._work_size != (w, h):
             self._resize_state(w, h)
-        frame = self._prepare(rgb, depth, W, H, w, h)
+        frame = self._prepare_image(rgb, w, h)
 
         # Flow once for all objects: calc(cur, prev) gives cur(x) ~ prev(x + f(x)), the map remap needs.
-        flow = None
+        # It runs on a worker beside the colour preparation, this frame's depth (when the caller computes
+        # it on another thread) and the point map.
         tracked = [t for i, t in self._tracks.items() if not t.lost and i not in self._pending]
+        flow_job: Future[np.ndarray] | None = None
+        if tracked and self._prev_gray is not None and self._expects_grabcut(depth):
+            flow_job = self._submit(self._flow, frame.gray, self._prev_gray)
+        self._prepare_colour(frame)
+        if callable(depth):
+            depth = depth()
+            if depth is not None:
+                self._check_depth(depth, H, W)
+        self._prepare_depth(frame, depth, W, H, w, h)
         anchored = self._use_anchored(frame)
-        if tracked and self._prev_gray is not None and not anchored:
+        flow = None if flow_job is None else flow_job.result()  # also before the anchored warp: one DIS
+        if anchored:
+            flow = None
+        elif tracked and self._prev_gray is not None and flow is None:
             flow = self._flow(frame.gray, self._prev_gray)
         grid = None
         if flow is not None:
@@ -282,33 +306,30 @@ class ClassicalTracker:
         prompt_union = np.zeros((h, w), bool)
         for m in prompted.values():
             prompt_union |= m
-        proposals: dict[int, np.ndarray] = {}
+        # GrabCut objects run on the worker threads, each with its own seed (the same masks whatever
+        # the thread count); the anchored cut draws from the shared numpy RNG and stays sequential.
+        found: dict[int, np.ndarray | Future[np.ndarray]] = {}
         for t in tracked:
             prior = warped[t.id] & ~prompt_union
             if np.count_nonzero(prior) < _MIN_AREA_PX:
-                proposals[t.id] = np.zeros((h, w), bool)
+                found[t.id] = np.zeros((h, w), bool)
                 continue
             others = prompt_union.copy()
             for j, c in cores.items():
                 if j != t.id:
                     others |= c
-            here = self._current_position(t, cores[t.id] & ~prompt_union, frame)
-            band = self._band_px(prior, t.memory.expected_area(None if here is None else float(here[2])))
-            pad = 3 * band + 2
-            far = self._far(frame, here, t.memory.radius_m, prior, pad)
+            core = cores[t.id] & ~prompt_union
             if self._use_anchored(frame) and t.memory.colour is not None:
-                proposals[t.id] = self._anchored(t, prior, others, far, here, frame)
+                here = self._current_position(t, core, frame)
+                band = self._band_px(prior, t.memory.expected_area(None if here is None else float(here[2])))
+                far = self._far(frame, here, t.memory.radius_m, prior, 3 * band + 2)
+                found[t.id] = self._anchored(t, prior, others, far, here, frame)
                 continue
-            proposals[t.id] = refine_mask(
-                frame.image,
-                prior,
-                core_px=self._core_px(prior),
-                band_px=band,
-                iterations=cfg.track_iterations,
-                sure_bg=others,
-                far=far,
-                near=self._near(frame, here, t.memory.radius_m, prior, pad),
-            )
+            seed = (self._steps * 1_000_003 + t.id * 7919) % 2**31
+            found[t.id] = self._submit(self._propose, t, prior, others, core, frame, seed)
+        proposals = {i: m if isinstance(m, np.ndarray) else m.result() for i, m in found.items()}
+        if any(isinstance(m, Future) for m in found.values()):  # re-identification's GrabCut below:
+            cv2.setRNGSeed(self._steps + 2**30)  # the same draws whether the cuts ran here or on workers
 
         # 4. Resolve overlaps: prompts win, then the previous owner, then the nearer object.
         self._resolve_overlaps(proposals, warped, frame)
@@ -330,6 +351,48 @@ class ClassicalTracker:
         self._prev_gray = frame.gray
         self.last_plane = frame.plane
         return self._output(W, H, s)
+
+    def _propose(
+        self, t: _Track, prior: np.ndarray, others: np.ndarray, core: np.ndarray, frame: _Frame, seed: int
+    ) -> np.ndarray:
+        """One tracked object's GrabCut in a band around its warped mask (any thread: reads only)."""
+        cv2.setRNGSeed(seed)  # OpenCV's RNG is per thread
+        here = self._current_position(t, core, frame)
+        band = self._band_px(prior, t.memory.expected_area(None if here is None else float(here[2])))
+        pad = 3 * band + 2
+        return refine_mask(
+            frame.image,
+            prior,
+            core_px=self._core_px(prior),
+            band_px=band,
+            iterations=self.config.track_iterations,
+            sure_bg=others,
+            far=self._far(frame, here, t.memory.radius_m, prior, pad),
+            near=self._near(frame, here, t.memory.radius_m, prior, pad),
+        )
+
+    def _submit(self, fn: Callable[..., _T], *args: Any) -> Future[_T]:
+        """``fn(*args)`` on the worker pool, or right here with ``workers=1``."""
+        if self.config.workers > 1:
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(self.config.workers, thread_name_prefix="classical")
+            return self._pool.submit(fn, *args)
+        done: Future[_T] = Future()
+        done.set_result(fn(*args))
+        return done
+
+    @staticmethod
+    def _check_depth(depth: np.ndarray, H: int, W: int) -> None:
+        if np.asarray(depth).shape != (H, W):
+            raise ValueError(f"step: depth is {np.asarray(depth).shape}, the image is {(H, W)}")
+
+    def _expects_grabcut(self, depth: DepthArg) -> bool:
+        """Whether this frame will propagate with GrabCut (which needs the dense flow), known before
+        the depth: a callable is assumed to bring valid depth (its flow is only wasted if not)."""
+        mode = self.config.propagation
+        if mode != "auto":
+            return mode == "grabcut"
+        return callable(depth) or (depth is not None and bool(np.isfinite(depth).any()))
 
     def _flow(self, cur: np.ndarray, prev: np.ndarray) -> np.ndarray:
         """Dense flow cur -> prev at ``flow_scale`` of the working size, returned at working size."""
@@ -408,16 +471,24 @@ class ClassicalTracker:
         self._prev_gray = None
         self._work_size = (w, h)
 
-    def _prepare(self, rgb: np.ndarray, depth: np.ndarray | None, W: int, H: int, w: int, h: int) -> _Frame:
-        cfg = self.config
+    def _prepare_image(self, rgb: np.ndarray, w: int, h: int) -> _Frame:
+        """The working-size image and its grey (all the flow needs); colour and depth follow."""
+        H, W = rgb.shape[:2]
         img = rgb if (w, h) == (W, H) else cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
         img = np.ascontiguousarray(img)
-        seg_img = img if cfg.smooth_sigma <= 0 else cv2.GaussianBlur(img, (0, 0), cfg.smooth_sigma)
-        frame = _Frame(
-            image=seg_img,
-            gray=cv2.cvtColor(img, cv2.COLOR_RGB2GRAY),
-            index=bin_index(img, cfg.hist_bins),
-        )
+        return _Frame(image=img, gray=cv2.cvtColor(img, cv2.COLOR_RGB2GRAY), index=np.zeros(0, np.int32))
+
+    def _prepare_colour(self, frame: _Frame) -> None:
+        cfg = self.config
+        img = frame.image
+        frame.index = bin_index(img, cfg.hist_bins)
+        if cfg.smooth_sigma > 0:
+            frame.image = cv2.GaussianBlur(img, (0, 0), cfg.smooth_sigma)
+
+    def _prepare_depth(
+        self, frame: _Frame, depth: np.ndarray | None, W: int, H: int, w: int, h: int
+    ) -> _Frame:
+        cfg = self.config
         if depth is not None and not np.isfinite(depth).any():
             depth = None  # no valid pixel (``--depth none``, a blind sensor): no depth cues, not NaN ones
         if depth is not None:
