@@ -19,6 +19,7 @@ import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import cv2
 import numpy as np
@@ -92,8 +93,8 @@ class _RealSense:
             raise ValueError(f"RealSense stream {config.stream!r} unknown; use 'color' or 'ir'")
         self.rs = require_pyrealsense2()
         self.config = config
-        self.pipe: object | None = None
-        self.playback: object | None = None
+        self.pipe: Any = None  # pyrealsense2 has no type stubs: its handles are Any
+        self.playback: Any = None
         self.camera: StereoCamera
         self.index = 0
         self.depth_scale = 0.001
@@ -168,14 +169,14 @@ class _RealSense:
             f"({cfg.stream}): {err}; check the USB 3 connection (rs-enumerate-devices) and that the mode exists"
         )
 
-    def _stream(self, kind: str, index: int = 0) -> object | None:
+    def _stream(self, kind: str, index: int = 0) -> Any:
         st = getattr(self.rs.stream, kind)
         for (t, i), s in self._streams.items():
             if t == st and (index == 0 or i == index):
                 return s
         return None
 
-    def _baseline(self, depth_sensor: object | None) -> float | None:
+    def _baseline(self, depth_sensor: Any) -> float | None:
         ir1, ir2 = self._stream("infrared", 1), self._stream("infrared", 2)
         if ir1 is not None and ir2 is not None:
             t = ir1.get_extrinsics_to(ir2).translation
@@ -184,7 +185,7 @@ class _RealSense:
             return float(depth_sensor.get_option(self.rs.option.stereo_baseline)) / 1000.0  # mm
         return None
 
-    def _read_camera(self, depth_sensor: object | None) -> StereoCamera:
+    def _read_camera(self, depth_sensor: Any) -> StereoCamera:
         cfg = self.config
         baseline = self._baseline(depth_sensor)
         if cfg.stream == "ir":
@@ -265,7 +266,7 @@ class _RealSense:
         self.index += 1
         return frame
 
-    def _fresh_frameset(self) -> object | None:
+    def _fresh_frameset(self) -> Any:
         """Wait for a frameset in which every needed stream has a frame not delivered before.
 
         The pipeline emits a frameset whenever any stream has a new frame, padding the others with
@@ -281,7 +282,7 @@ class _RealSense:
         if self.config.depth and self._stream("depth") is not None:
             needed.append((rs.stream.depth, 0))
         while True:
-            ok, frames = self.pipe.try_wait_for_frames(self.config.timeout_ms)  # type: ignore[attr-defined]
+            ok, frames = self.pipe.try_wait_for_frames(self.config.timeout_ms)
             if not ok:
                 if self.playback is not None:
                     return None  # nothing more within the timeout: the file is done (or cut short)
@@ -305,15 +306,15 @@ class _RealSense:
     def close(self) -> None:
         if self.pipe is not None:
             try:
-                self.pipe.stop()  # type: ignore[attr-defined]
+                self.pipe.stop()
             finally:
                 self.pipe = None
                 self.playback = None
 
 
-def _to_rgb(rs: ModuleType, frame: object) -> np.ndarray:
-    data = np.asanyarray(frame.get_data())  # type: ignore[attr-defined]
-    fmt = frame.get_profile().format()  # type: ignore[attr-defined]
+def _to_rgb(rs: ModuleType, frame: Any) -> np.ndarray:
+    data = np.asanyarray(frame.get_data())
+    fmt = frame.get_profile().format()
     if fmt == rs.format.rgb8:
         return np.array(data, dtype=np.uint8, copy=True)
     if fmt == rs.format.bgr8:
