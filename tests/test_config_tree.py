@@ -84,6 +84,7 @@ def _rows(run: Path) -> list[dict]:
     return rows
 
 
+@pytest.mark.slow
 def test_config_of_an_earlier_run_reproduces_it(tmp_path: Path) -> None:
     first = _run(
         tmp_path,

@@ -55,6 +55,7 @@ def _match(ours: np.ndarray, ref: np.ndarray) -> np.ndarray:
 # --- GroundingDINO -----------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_grounding_dino_end_to_end_matches_transformers_postprocessing(gdino_dir: Path) -> None:
     from transformers import AutoTokenizer, GroundingDinoImageProcessorPil, GroundingDinoProcessor
 

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 from stereotrack.hub import WeightsNotFoundError, check_hub_weights, how_to_get, looks_like_path
 
@@ -71,6 +72,25 @@ def load_pretrained(
         ) from e
 
 
+@dataclass(frozen=True)
+class TransformersDetectorConfig:
+    """Options every transformers-backed detector has; a backend's config adds its thresholds and
+    sets its own ``model_id`` (and ``nms_iou``) default."""
+
+    model_id: str = ""
+    """Hub id or local folder (saved with save_pretrained) holding model, tokenizer and preprocessor config."""
+    nms_iou: float | None = 0.5
+    """Suppress boxes of the same phrase overlapping a better one by more than this IoU (None: off)."""
+    max_detections: int = 50
+    """Return at most this many boxes (best first)."""
+    device: str = "cpu"
+    """torch device the model runs on."""
+    local_files_only: bool = False
+    """Never touch the network: load from a folder or the local Hugging Face cache only."""
+    allow_pickle_weights: bool = False
+    """Also load pickle-based weights (pytorch_model.bin) when no safetensors exist; pickle runs code."""
+
+
 def require_models_extra(what: str) -> None:
     """Fail with the pip extra to install when torch/transformers are missing."""
     missing = []
@@ -97,9 +117,14 @@ class TransformersDetector:
 
     backend: str = ""
     title: str = ""
-    config_class: type = object
+    config_class: type[TransformersDetectorConfig] = TransformersDetectorConfig
+    config: TransformersDetectorConfig
+    # transformers objects (no useful static types here): model, tokenizer, image processor
+    model: Any
+    tokenizer: Any
+    image_processor: Any
 
-    def __init__(self, config: object | None = None, **options: object) -> None:
+    def __init__(self, config: TransformersDetectorConfig | None = None, **options: object) -> None:
         from stereotrack.detect.base import apply_options
 
         self.config = apply_options(config or self.config_class(), options, self.backend)
@@ -110,28 +135,40 @@ class TransformersDetector:
         from transformers import AutoTokenizer
 
         model_class, processor_class = self._classes()
-        common = {"what": what, "local_files_only": cfg.local_files_only}
         # Safetensors only, unless the user opts in: a .bin checkpoint is a pickle, which can run code.
-        pickle_ok = bool(getattr(cfg, "allow_pickle_weights", False))
+        safetensors: dict[str, bool] = {} if cfg.allow_pickle_weights else {"use_safetensors": True}
         self._init_parts(
             load_pretrained(
                 model_class.from_pretrained,
                 cfg.model_id,
+                what=what,
+                local_files_only=cfg.local_files_only,
                 part="model",
-                **common,
-                **({} if pickle_ok else {"use_safetensors": True}),
+                **safetensors,
             ),
-            load_pretrained(AutoTokenizer.from_pretrained, cfg.model_id, part="tokenizer", **common),
-            load_pretrained(processor_class.from_pretrained, cfg.model_id, part="image processor", **common),
+            load_pretrained(
+                AutoTokenizer.from_pretrained,
+                cfg.model_id,
+                what=what,
+                local_files_only=cfg.local_files_only,
+                part="tokenizer",
+            ),
+            load_pretrained(
+                processor_class.from_pretrained,
+                cfg.model_id,
+                what=what,
+                local_files_only=cfg.local_files_only,
+                part="image processor",
+            ),
         )
 
     @classmethod
     def from_parts(
         cls: type[D],
-        model: object,
-        tokenizer: object,
-        image_processor: object,
-        config: object | None = None,
+        model: Any,
+        tokenizer: Any,
+        image_processor: Any,
+        config: TransformersDetectorConfig | None = None,
         **options: object,
     ) -> D:
         """Wrap an already-built model, tokenizer and image processor (no loading); options as for __init__."""
@@ -142,10 +179,10 @@ class TransformersDetector:
         self._init_parts(model, tokenizer, image_processor)
         return self
 
-    def _init_parts(self, model: object, tokenizer: object, image_processor: object) -> None:
+    def _init_parts(self, model: Any, tokenizer: Any, image_processor: Any) -> None:
         import torch
 
-        self.model = model.to(self.config.device).eval()  # type: ignore[attr-defined]
+        self.model = model.to(self.config.device).eval()
         self.tokenizer = tokenizer
         self.image_processor = image_processor
         self._torch = torch
@@ -154,7 +191,7 @@ class TransformersDetector:
     def _require(self, what: str) -> None:
         """Extra imports a backend needs beyond the models extra (raise ImportError naming them)."""
 
-    def _classes(self) -> tuple[type, type]:
+    def _classes(self) -> tuple[Any, Any]:
         raise NotImplementedError
 
     def _setup(self) -> None:

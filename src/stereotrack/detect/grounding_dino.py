@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stereotrack.detect._loading import TransformersDetector
+from stereotrack.detect._loading import TransformersDetector, TransformersDetectorConfig
 from stereotrack.detect.base import (
     Detections,
     check_rgb,
@@ -30,11 +30,10 @@ BERT_SPECIAL_IDS = {"[CLS]": 101, "[SEP]": 102, ".": 1012, "?": 1029}
 
 
 @dataclass(frozen=True)
-class GroundingDinoDetectorConfig:
+class GroundingDinoDetectorConfig(TransformersDetectorConfig):
     """Options of the ``grounding-dino`` detector."""
 
     model_id: str = "IDEA-Research/grounding-dino-tiny"
-    """Hub id or local folder (saved with save_pretrained) holding model, tokenizer and preprocessor config."""
     box_threshold: float = 0.35
     """Keep a query box when its best token probability exceeds this (GroundingDINO's box threshold)."""
     text_threshold: float = 0.25
@@ -46,15 +45,6 @@ class GroundingDinoDetectorConfig:
     longest_edge: int | None = None
     """Cap on the long side after resizing (see ``shortest_edge``)."""
     nms_iou: float | None = 0.7
-    """Suppress boxes of the same phrase overlapping a better one by more than this IoU (None: off)."""
-    max_detections: int = 50
-    """Return at most this many boxes (best first)."""
-    device: str = "cpu"
-    """torch device the model runs on."""
-    local_files_only: bool = False
-    """Never touch the network: load from a folder or the local Hugging Face cache only."""
-    allow_pickle_weights: bool = False
-    """Also load pickle-based weights (pytorch_model.bin) when no safetensors exist; pickle runs code."""
 
 
 @register(
@@ -76,7 +66,7 @@ class GroundingDinoDetector(TransformersDetector):
     config_class = GroundingDinoDetectorConfig
     config: GroundingDinoDetectorConfig
 
-    def _classes(self) -> tuple[type, type]:
+    def _classes(self) -> tuple[Any, Any]:
         from transformers import GroundingDinoForObjectDetection, GroundingDinoImageProcessorPil
 
         return GroundingDinoForObjectDetection, GroundingDinoImageProcessorPil

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stereotrack.detect._loading import TransformersDetector
+from stereotrack.detect._loading import TransformersDetector, TransformersDetectorConfig
 from stereotrack.detect.base import (
     Detections,
     check_rgb,
@@ -26,25 +26,16 @@ if TYPE_CHECKING:
 
 
 @dataclass(frozen=True)
-class Owlv2DetectorConfig:
+class Owlv2DetectorConfig(TransformersDetectorConfig):
     """Options of the ``owlv2`` detector."""
 
     model_id: str = "google/owlv2-base-patch16-ensemble"
-    """Hub id or local folder (saved with save_pretrained) holding model, tokenizer and preprocessor config."""
     score_threshold: float = 0.1
     """Keep a box when the sigmoid of its best query logit exceeds this (transformers' default 0.1)."""
     query_template: str = "{}"
     """Text sent per phrase; ``"a photo of a {}"`` is the CLIP-style alternative."""
     nms_iou: float | None = 0.3
     """OWLv2 emits one box per patch, so overlapping boxes of a phrase are suppressed above this IoU."""
-    max_detections: int = 50
-    """Return at most this many boxes (best first)."""
-    device: str = "cpu"
-    """torch device the model runs on."""
-    local_files_only: bool = False
-    """Never touch the network: load from a folder or the local Hugging Face cache only."""
-    allow_pickle_weights: bool = False
-    """Also load pickle-based weights (pytorch_model.bin) when no safetensors exist; pickle runs code."""
 
 
 @register(
@@ -68,7 +59,7 @@ class Owlv2Detector(TransformersDetector):
         except ImportError as e:
             raise ImportError(f"{what} needs scipy for its image processor; `pip install scipy`") from e
 
-    def _classes(self) -> tuple[type, type]:
+    def _classes(self) -> tuple[Any, Any]:
         from transformers import Owlv2ForObjectDetection, Owlv2ImageProcessorPil
 
         return Owlv2ForObjectDetection, Owlv2ImageProcessorPil

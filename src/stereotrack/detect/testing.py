@@ -58,7 +58,7 @@ def grounding_dino_parts(
     else:
         vocab = vocab or bert_vocab()
         cfg = GroundingDinoConfig(
-            backbone_config=SwinConfig(
+            backbone_config=SwinConfig(  # type: ignore[call-arg]  # transformers 5 annotates _out_features/_out_indices; out_features= is the documented kwarg it still accepts
                 embed_dim=8,
                 depths=[1, 1, 1, 1],
                 num_heads=[1, 1, 1, 1],
@@ -162,7 +162,7 @@ def owlv2_parts(size: Size = "tiny", seed: int = 0) -> tuple[Any, Any, Any]:
         proc = Owlv2ImageProcessorPil(size={"height": 64, "width": 64})
     model = Owlv2ForObjectDetection(cfg).eval()
     # OWLv2's hub tokenizer pads with "!" and caps text at 16 tokens; mirror that.
-    tok = CLIPTokenizer(vocab=vocab, merges=merges, pad_token="!", model_max_length=16)
+    tok = CLIPTokenizer(vocab=vocab, merges=merges, pad_token="!", model_max_length=16)  # type: ignore[arg-type]  # the tokenizers backend takes (a, b) merge pairs; the annotation lists only strings
     return model, tok, proc
 
 
