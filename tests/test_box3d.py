@@ -78,6 +78,32 @@ def test_half_seen_object_keeps_its_bottom_on_the_plane() -> None:
     assert not pca.on_plane and pca.transformed(POSE).corners()[:, 2].min() > 0.08
 
 
+def _visible_cylinder_points(radius, length, centre_xy, T_world_cam, n=20000, seed=0) -> np.ndarray:
+    """Points of a cylinder lying on z = 0 along world x that face the camera (convex: facing = seen)."""
+    rng = np.random.default_rng(seed)
+    phi, x = rng.uniform(0, 2 * np.pi, n), rng.uniform(-length / 2, length / 2, n)
+    normal = np.stack([np.zeros(n), np.cos(phi), np.sin(phi)], 1)
+    p = np.array([centre_xy[0], centre_xy[1], radius]) + normal * radius + np.outer(x, [1.0, 0.0, 0.0])
+    p = p[np.einsum("ij,ij->i", normal, T_world_cam[:3, 3] - p) > 0]
+    return (p - T_world_cam[:3, 3]) @ T_world_cam[:3, :3]
+
+
+@pytest.mark.parametrize("eye_z", [0.3, 0.45])
+def test_round_object_gets_its_hidden_back(eye_z: float) -> None:
+    # A lying bottle seen from the side and above shows 1 + sin(elevation) of its two radii in depth:
+    # without the ridge rule its width would be 13-19 % short and its centre 0.5-0.8 cm towards the camera.
+    r, length = 0.033, 0.2
+    pose = _look_at(np.array([0.0, -0.4, eye_z]), np.array([0.0, 0.0, 0.0]))
+    p = _visible_cylinder_points(r, length, (0.0, 0.0), pose)
+    seen = support_box(p, *plane_in_camera(pose), hidden_back=False)
+    box = support_box(p, *plane_in_camera(pose))
+    assert seen is not None and box is not None
+    elevation = np.arctan2(eye_z, 0.4)
+    assert seen.size_m[1] < r * (1 + np.sin(elevation)) < 0.9 * 2 * r  # the visible depth only
+    np.testing.assert_allclose(box.size_m, [length, 2 * r, 2 * r], rtol=0.05)  # top set a little lopsided
+    np.testing.assert_allclose(box.transformed(pose).center_m, [0.0, 0.0, r], atol=0.002)
+
+
 def test_outliers_and_table_points_do_not_inflate_the_box() -> None:
     size = (0.15, 0.08, 0.1)
     p = _visible_box_points(size, 0.7, (0.0, 0.0), POSE)

@@ -89,6 +89,8 @@ def support_box(
     height_percentile: float = 95.0,
     min_height_m: float = 0.004,
     sample: int = 1024,
+    hidden_back: bool = True,
+    top_fraction: float = 0.9,
 ) -> Box3D | None:
     """Box upright on the plane ``normal . x + d = 0`` (camera frame) from an object's (N, 3) points.
 
@@ -100,6 +102,14 @@ def support_box(
     where visible heights pile up, so a lower percentile loses little and ignores what a translucent or
     mis-matched patch puts above); the bottom is the plane. None when
         fewer than 10 points are above the plane.
+
+        ``hidden_back``: a round object (a lying bottle, a fruit) shows its front and top but hides the
+        lower back, so its visible footprint stops short on the far side (a cylinder seen from 40 deg
+        above shows 1 + sin 40 = 1.64 of its 2 radii in depth) and its centre is pulled towards the
+        camera. Its highest points (within ``top_fraction`` of the height) sit over its middle, and so
+        do a flat top's: per footprint axis with a near end (the camera beyond it), the extent becomes
+        twice the distance from that near end to the middle of the top points when that is longer than
+        what is seen (never more than twice it); a box with its top in view keeps its visible extent.
     """
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     n = np.asarray(normal, dtype=np.float64)
@@ -138,6 +148,8 @@ def support_box(
     spans = np.minimum((lo_hi[1] - lo_hi[0]) / frac, full)
     mids = (lo_hi[1] + lo_hi[0]) / 2
     height = float(np.percentile(h, height_percentile))
+    if hidden_back:
+        spans, mids = _hidden_back(local, h, height, spans, mids, percentile, top_fraction)
     center = mids[0] * u + mids[1] * v + (height / 2 - d) * n
     size = np.array([spans[0], spans[1], height])
     rot = np.stack([u, v, n], axis=1)
@@ -213,6 +225,46 @@ def trim_occlusion_edges(
             grown = cv2.dilate(near, kernel) > 0
             out[i, r0:r1, c0:c1] &= ~grown
     return out
+
+
+RIDGE_FRACTION = 0.85
+"""A round top's highest points cover ~70 % of its visible depth (1.2 of 1.64 radii from 40 deg up), a
+flat top's all of it: only narrower top sets are taken for a ridge over the middle of a hidden back."""
+
+
+def _hidden_back(
+    local: np.ndarray,
+    h: np.ndarray,
+    height: float,
+    spans: np.ndarray,
+    mids: np.ndarray,
+    percentile: float,
+    top_fraction: float,
+    ridge_fraction: float = RIDGE_FRACTION,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Extents and middles of the footprint axes grown to the far side a round object hides (see
+    ``support_box``): ``local`` (N, 2) in-plane coordinates (the camera's foot at the origin)."""
+    top = local[h >= top_fraction * height]
+    if len(top) < 10:
+        return spans, mids
+    t_lo, t_hi = _spans(top.T, percentile)
+    middle = (t_lo + t_hi) / 2
+    spans, mids = spans.copy(), mids.copy()
+    for a in range(2):
+        lo, hi = mids[a] - spans[a] / 2, mids[a] + spans[a] / 2
+        if lo > 0:  # the camera's foot is below lo along this axis: lo is the near end
+            near, sign = lo, 1.0
+        elif hi < 0:
+            near, sign = hi, -1.0
+        else:
+            continue  # the camera is over the object along this axis: both ends are in view
+        if t_hi[a] - t_lo[a] > ridge_fraction * spans[a]:
+            continue  # a flat top spans the footprint: nothing hidden behind it
+        full = min(2.0 * sign * (middle[a] - near), 2.0 * spans[a])
+        if full > spans[a]:
+            spans[a] = full
+            mids[a] = near + sign * full / 2
+    return spans, mids
 
 
 def _spans(a: np.ndarray, percentile: float) -> np.ndarray:

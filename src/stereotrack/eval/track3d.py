@@ -24,7 +24,7 @@ import numpy as np
 
 from stereotrack.objects3d import Objects3DConfig, Objects3DStage
 
-__all__ = ["Record", "Run", "run_synthetic", "summarize"]
+__all__ = ["Inputs", "Record", "Run", "render_inputs", "run_synthetic", "score_inputs", "summarize"]
 
 
 @dataclass
@@ -57,6 +57,51 @@ class Run:
     records: list[Record] = field(default_factory=list)
 
 
+@dataclass
+class Inputs:
+    """What the 3-D stage sees of one rendered scenario (SGBM depth, GT masks, poses) and its truth:
+    rendering and SGBM dominate the cost, so a sweep of 3-D settings renders once and scores many times."""
+
+    scenario: str
+    fps: float
+    labels: dict[int, str]
+    gt_sizes: dict[int, np.ndarray]
+    gt_poses: dict[str, dict[str, dict[str, Any]]]
+    camera: Any
+    ids: np.ndarray
+    frames: list[tuple[int, float, np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list)
+    """(index, timestamp, T_world_cam, depth, masks) per frame."""
+
+
+def render_inputs(
+    scenario: str,
+    frames: int = 30,
+    resolution: tuple[int, int] = (640, 360),
+    seed: int = 0,
+    clean: bool = False,
+) -> Inputs:
+    """Render ``scenario`` and compute its SGBM depth and GT masks per frame."""
+    from stereotrack.depth.sgbm import SGBMDepth
+    from stereotrack.sources.synthetic import SynthConfig, SyntheticSource
+
+    with SyntheticSource(
+        SynthConfig(scenario, frames=frames, resolution=resolution, seed=seed, clean=clean)
+    ) as src:
+        sizes = {}
+        for k, obj in enumerate(src.scene.objects):
+            e = obj.extent
+            sizes[k + 1] = np.r_[sorted(e[:2])[::-1], e[2]]
+        labels = dict(src.labels)
+        ids = np.array(sorted(labels), dtype=np.int64)
+        out = Inputs(scenario, src.config.fps, labels, sizes, src.object_poses(), src.camera, ids)
+        sgbm = SGBMDepth(src.camera, 0.2, 2.0)
+        for frame in src:
+            assert frame.gt is not None and frame.gt.masks is not None and frame.pose is not None  # synthetic
+            masks = np.stack([frame.gt.masks == i for i in ids])
+            out.frames.append((frame.index, frame.timestamp, frame.pose, sgbm.estimate(frame), masks))
+    return out
+
+
 def run_synthetic(
     scenario: str,
     frames: int = 30,
@@ -67,67 +112,55 @@ def run_synthetic(
     clean: bool = False,
 ) -> Run:
     """Render ``scenario`` and run the 3-D stage on SGBM depth with GT masks (see the module docstring)."""
-    from stereotrack.depth.sgbm import SGBMDepth
-    from stereotrack.sources.synthetic import SynthConfig, SyntheticSource
+    return score_inputs(render_inputs(scenario, frames, resolution, seed, clean), config, latency_s)
 
-    with SyntheticSource(
-        SynthConfig(scenario, frames=frames, resolution=resolution, seed=seed, clean=clean)
-    ) as src:
-        gt = src.object_poses()
-        labels = dict(src.labels)
-        sizes = {}
-        for k, obj in enumerate(src.scene.objects):
-            e = obj.extent
-            sizes[k + 1] = np.r_[sorted(e[:2])[::-1], e[2]]
-        cam = src.camera
-        sgbm = SGBMDepth(cam, 0.2, 2.0)
-        stage = Objects3DStage(cam, config)
-        ids = np.array(sorted(labels), dtype=np.int64)
-        run = Run(scenario, frames, src.config.fps, sizes)
-        for frame in src:
-            assert frame.gt is not None and frame.gt.masks is not None and frame.pose is not None  # synthetic
-            depth = sgbm.estimate(frame)
-            masks = np.stack([frame.gt.masks == i for i in ids])
-            pixels = masks.sum(axis=(1, 2))
-            out = stage.step(frame.timestamp, ids, masks, pixels > 0, depth, frame.pose)
-            R, t = frame.pose[:3, :3], frame.pose[:3, 3]
-            poses = gt.get(str(frame.index), {})
-            for row, obj_id in enumerate(ids):
-                truth = poses.get(str(obj_id))
-                if truth is None:  # out of the scene this frame
-                    continue
-                gp, gv = np.array(truth["position_m"]), np.array(truth["velocity_mps"])
-                box = out.boxes[row]
-                bottom = np.nan
-                size = None
-                if box is not None:
-                    bw = box.transformed(frame.pose)
-                    size = box.size_m.copy()
-                    if box.on_plane:
-                        bottom = float(bw.center_m[2] - box.size_m[2] / 2)
-                track = stage.tracker.tracks.get(int(obj_id))
-                lat = np.full(3, np.nan)
-                if track is not None:
-                    lat = stage.predict_world(int(obj_id), frame.timestamp + latency_s).position_m
-                run.records.append(
-                    Record(
-                        frame=frame.index,
-                        obj_id=int(obj_id),
-                        label=labels[int(obj_id)],
-                        gt_pixels=int(pixels[row]),
-                        gt_position=gp,
-                        gt_velocity=gv,
-                        position=np.asarray(out.states.position_world_m)[row].copy(),
-                        velocity=np.asarray(out.states.velocity_world_mps)[row].copy(),
-                        predicted=bool(out.states.predicted[row]),
-                        measured=R @ out.measured_m[row] + t,
-                        box_size=size,
-                        box_bottom_m=bottom,
-                        latency_position=lat,
-                        gt_latency_position=gp + gv * latency_s,
-                        track_updates=0 if track is None else track.updates,
-                    )
+
+def score_inputs(inputs: Inputs, config: Objects3DConfig | None = None, latency_s: float = 0.2) -> Run:
+    """Run the 3-D stage over rendered ``inputs`` and record estimate beside truth per frame and object."""
+    stage = Objects3DStage(inputs.camera, config)
+    ids, labels, gt = inputs.ids, inputs.labels, inputs.gt_poses
+    run = Run(inputs.scenario, len(inputs.frames), inputs.fps, inputs.gt_sizes)
+    for index, timestamp, pose, depth, masks in inputs.frames:
+        pixels = masks.sum(axis=(1, 2))
+        out = stage.step(timestamp, ids, masks, pixels > 0, depth, pose)
+        R, t = pose[:3, :3], pose[:3, 3]
+        poses = gt.get(str(index), {})
+        for row, obj_id in enumerate(ids):
+            truth = poses.get(str(obj_id))
+            if truth is None:  # out of the scene this frame
+                continue
+            gp, gv = np.array(truth["position_m"]), np.array(truth["velocity_mps"])
+            box = out.boxes[row]
+            bottom = np.nan
+            size = None
+            if box is not None:
+                bw = box.transformed(pose)
+                size = box.size_m.copy()
+                if box.on_plane:
+                    bottom = float(bw.center_m[2] - box.size_m[2] / 2)
+            track = stage.tracker.tracks.get(int(obj_id))
+            lat = np.full(3, np.nan)
+            if track is not None:
+                lat = stage.predict_world(int(obj_id), timestamp + latency_s).position_m
+            run.records.append(
+                Record(
+                    frame=index,
+                    obj_id=int(obj_id),
+                    label=labels[int(obj_id)],
+                    gt_pixels=int(pixels[row]),
+                    gt_position=gp,
+                    gt_velocity=gv,
+                    position=np.asarray(out.states.position_world_m)[row].copy(),
+                    velocity=np.asarray(out.states.velocity_world_mps)[row].copy(),
+                    predicted=bool(out.states.predicted[row]),
+                    measured=R @ out.measured_m[row] + t,
+                    box_size=size,
+                    box_bottom_m=bottom,
+                    latency_position=lat,
+                    gt_latency_position=gp + gv * latency_s,
+                    track_updates=0 if track is None else track.updates,
                 )
+            )
     return run
 
 
