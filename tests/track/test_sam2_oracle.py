@@ -84,6 +84,7 @@ def test_model_depends_on_memory(tiny_model_dir: Path) -> None:
     assert iou(out.masks[0], out.masks[1]) < 0.98
 
 
+@pytest.mark.slow
 def test_float64_matches_transformers_session(tiny_model_dir: Path) -> None:
     """Exact: float64 on both sides, memories kept in float64 on both sides (no bf16 rounding to flip)."""
     agreement = run_against_oracle(tiny_model_dir, torch.float64, SAM2_FULL)
@@ -91,6 +92,7 @@ def test_float64_matches_transformers_session(tiny_model_dir: Path) -> None:
     assert agreement.max_score_diff <= 1e-6, agreement
 
 
+@pytest.mark.slow
 def test_float64_bf16_memories_match_transformers_session(tiny_model_dir: Path) -> None:
     """Unpatched oracle (bf16 memories on both sides): 1e-15 batching noise sometimes flips one bf16 rounding
     (a 2^-8 relative jump), which random weights then carry forward; still masks agree closely."""
@@ -99,6 +101,7 @@ def test_float64_bf16_memories_match_transformers_session(tiny_model_dir: Path) 
     assert agreement.max_score_diff <= 0.01, agreement
 
 
+@pytest.mark.slow
 def test_float32_matches_transformers_session(tiny_model_dir: Path) -> None:
     # float32 batching noise (~1e-5 in the decoder) is amplified by bf16 memories and random weights
     agreement = run_against_oracle(tiny_model_dir, torch.float32, SAM2_BF16)
@@ -106,6 +109,7 @@ def test_float32_matches_transformers_session(tiny_model_dir: Path) -> None:
     assert agreement.max_score_diff <= 0.05, agreement
 
 
+@pytest.mark.slow
 def test_wrong_memory_rule_fails_equivalence(tiny_model_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Dropping the oldest tracked memory (5 recent frames instead of 6) must be caught by the comparison."""
     original = memory_mod.ObjectMemory._read_sam2
@@ -120,6 +124,7 @@ def test_wrong_memory_rule_fails_equivalence(tiny_model_dir: Path, monkeypatch: 
     assert agreement.min_iou < 0.999, agreement
 
 
+@pytest.mark.slow
 def test_without_transformers_quirk_differs(tiny_model_dir: Path) -> None:
     """Per-object binarisation (the correct rule) differs from transformers' whole-batch quirk once an object
     is added mid-stream (frame 10), so the compatibility flag is needed and is exercised."""
@@ -153,6 +158,7 @@ def test_mask_prompt_matches_transformers_session(tiny_model_dir: Path) -> None:
             assert iou(mine.masks[i], ref.masks[i]) >= 0.999
 
 
+@pytest.mark.slow
 def test_sam3_tracker_matches_its_transformers_session(tmp_path: Path) -> None:
     """SAM3-tracker checkpoints share the engine; its config limits prompted frames to the 4 closest
     (max_cond_frame_num=4), which ``policy="sam2"`` must reproduce: object 1 is re-prompted 5 times."""

@@ -97,6 +97,7 @@ def test_cli_bad_sam2_option_is_a_clear_error(tmp_path: Path, capsys: pytest.Cap
     assert "multiple of 32" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_bench_runs_sam2_with_its_settings(tiny_model_dir: Path, built_trackers: list) -> None:
     pytest.importorskip("pybullet")
     import torch

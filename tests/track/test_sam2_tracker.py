@@ -100,6 +100,7 @@ def test_correction_re_anchors_an_object(tracker: Sam2Tracker) -> None:
     tracker.reset()
 
 
+@pytest.mark.slow
 def test_batched_padded_memories_equal_objects_run_alone(tiny_model_dir: Path) -> None:
     """Objects with different memory layouts (one added at frame 3, one corrected at 5) are padded into one
     batch; each must come out as if tracked alone (float64, full-precision memories so no bf16 flips)."""

@@ -99,13 +99,13 @@ def _rope(x: torch.Tensor, cos: torch.Tensor, sin: torch.Tensor) -> torch.Tensor
     return x
 
 
-def _heads(x: torch.Tensor, attn: torch.nn.Module) -> torch.Tensor:
+def _heads(x: torch.Tensor, attn: Any) -> torch.Tensor:
     """(B, N, heads * head_dim) -> (B, heads, N, head_dim)."""
     return x.unflatten(-1, (attn.num_attention_heads, attn.head_dim)).transpose(1, 2)
 
 
 def _attend(
-    attn: torch.nn.Module,
+    attn: Any,
     q: torch.Tensor,
     k: torch.Tensor,
     v: torch.Tensor,
@@ -122,7 +122,7 @@ def _attend(
 
 
 def _self_attention(
-    layer: torch.nn.Module, out: torch.Tensor, rope: tuple[torch.Tensor, torch.Tensor], fn: Any
+    layer: Any, out: torch.Tensor, rope: tuple[torch.Tensor, torch.Tensor], fn: Any
 ) -> torch.Tensor:
     sa = layer.self_attn
     x = layer.layer_norm1(out)
@@ -132,7 +132,7 @@ def _self_attention(
 
 
 def _memory_attention(
-    module: torch.nn.Module,
+    module: Any,
     feats: torch.Tensor,
     feats_pos: torch.Tensor,
     memory: torch.Tensor,
@@ -204,22 +204,22 @@ class Sam2Tracker:
         from transformers.modeling_utils import ALL_ATTENTION_FUNCTIONS
         from transformers.models.sam2_video.modeling_sam2_video import eager_attention_forward
 
-        self.model = model.eval()
-        self.config = model.config
+        # transformers submodules and Sam2VideoModel's own attributes are not on PreTrainedModel's type
+        sam: Any = model
+        self.model = sam.eval()
+        self.config = sam.config
         self.memory_config = memory or MemoryConfig()
         self.rule = ResolvedMemoryRule.from_config(
             self.memory_config,
-            num_maskmem=model.num_maskmem,
+            num_maskmem=sam.num_maskmem,
             max_object_pointers=self.config.max_object_pointers_in_encoder,
             max_cond_frame_num=getattr(self.config, "max_cond_frame_num", -1),
         )
-        if model.num_maskmem < 1:
+        if sam.num_maskmem < 1:
             raise ValueError("the model has no memory (num_maskmem = 0): it cannot track")
-        p = next(model.parameters())
+        p = next(sam.parameters())
         self.device, self.dtype = p.device, p.dtype
-        self.image_size: int = int(
-            model.image_size if isinstance(model.image_size, int) else model.image_size[0]
-        )
+        self.image_size: int = int(sam.image_size if isinstance(sam.image_size, int) else sam.image_size[0])
         self.autocast_dtype = autocast_dtype
         if autocast_dtype not in (None, torch.bfloat16, torch.float16):
             raise ValueError(
@@ -231,14 +231,14 @@ class Sam2Tracker:
         self._memory_attention_fn: Callable[..., torch.Tensor] = _memory_attention
         # CPU: compute-bound, batching saves nothing and B-fold tensors cost page faults; GPU: batch all
         self._objects_per_pass: int | None = 1 if self.device.type == "cpu" else None
-        self._vision: Callable[[torch.Tensor], Any] = lambda x: model.get_image_features(x, return_dict=True)
+        self._vision: Callable[[torch.Tensor], Any] = lambda x: sam.get_image_features(x, return_dict=True)
         if compile:
             if self.device.type != "cuda":
                 raise ValueError("compile=True is only supported on CUDA")
             # static shapes per frame: the image encoder is the big fixed-shape win; memory layouts vary
             self._vision = torch.compile(self._vision, dynamic=False)
         with torch.no_grad():
-            self._image_pe = model.get_image_wide_positional_embeddings()  # (1, C, h, w)
+            self._image_pe = sam.get_image_wide_positional_embeddings()  # (1, C, h, w)
         self._mem_pos: torch.Tensor | None = (
             None  # (HW, mem_dim) memory position encoding (frame-independent)
         )
@@ -417,7 +417,11 @@ class Sam2Tracker:
             groups.setdefault(len(o.pending.points), []).append(o)
         for k, group in groups.items():
             pts = np.stack(
-                [scale_points(o.pending.points, height, width, self.image_size) for o in group if o.pending]
+                [
+                    scale_points(o.pending.points, height, width, self.image_size)
+                    for o in group
+                    if o.pending and o.pending.points is not None
+                ]
             )
             lbs = np.stack([o.pending.labels for o in group if o.pending and o.pending.labels is not None])
             pix = (

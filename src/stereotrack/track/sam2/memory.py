@@ -236,16 +236,16 @@ class ObjectMemory:
             spatial.append((0, e.features))
         tracked = {e.frame_idx: e for e in self.recent}
         for offset in range(self.rule.num_recent, 0, -1):
-            e = tracked.get(frame_idx - offset, unselected.get(frame_idx - offset))
-            if e is not None and e.features is not None:
-                spatial.append((offset, e.features))
+            recent = tracked.get(frame_idx - offset, unselected.get(frame_idx - offset))
+            if recent is not None and recent.features is not None:
+                spatial.append((offset, recent.features))
         pointers = [(frame_idx - e.frame_idx, e.pointer) for e in self.prompts if e.frame_idx <= frame_idx]
         for offset in range(1, self.rule.max_pointers):
             if frame_idx - offset < 0:
                 break
-            e = tracked.get(frame_idx - offset)
-            if e is not None:
-                pointers.append((offset, e.pointer))
+            recent = tracked.get(frame_idx - offset)
+            if recent is not None:
+                pointers.append((offset, recent.pointer))
         return MemoryRead(spatial, pointers)
 
     def sizes(self) -> BankSizes:

@@ -8,6 +8,7 @@ fan-in-scaled normal and small random biases, which makes masks and object score
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import torch
 from torch import nn
@@ -40,7 +41,7 @@ def tiny_sam2_video_config(
         "backbone_feature_sizes": sizes,
         "fpn_hidden_size": hidden,
     }
-    kwargs: dict[str, object] = {
+    kwargs: dict[str, Any] = {
         "vision_config": vision,
         "prompt_encoder_config": {"hidden_size": hidden, "image_size": image_size, "patch_size": 16},
         "mask_decoder_config": {
@@ -120,7 +121,7 @@ def tiny_sam3_tracker_video_config(image_size: int = 112, hidden: int = 128):  #
             "num_attention_heads": 4,
             "iou_head_hidden_dim": hidden,
         },
-        image_size=image_size,
+        image_size=image_size,  # type: ignore[call-arg]  # a config attribute transformers 5 accepts at runtime but leaves out of the typed __init__
         memory_attention_hidden_size=hidden,
         memory_attention_num_layers=1,
         memory_attention_feed_forward_hidden_size=256,
