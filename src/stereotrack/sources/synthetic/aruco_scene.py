@@ -17,6 +17,7 @@ Each sheet is an object of the scene: its id appears in gt/masks and meta.json g
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -51,7 +52,12 @@ ARUCO_MARKERS: tuple[MarkerSpec, ...] = (
 )
 """The ``aruco`` scene's markers: the thesis' two set-ups (60 mm 6x6, 150 mm 7x7) side by side."""
 
-CHARUCO_BOARD = {"squares": (7, 5), "square_m": 0.03, "marker_m": 0.022, "dictionary": "DICT_5X5_250"}
+CHARUCO_BOARD: dict[str, Any] = {
+    "squares": (7, 5),
+    "square_m": 0.03,
+    "marker_m": 0.022,
+    "dictionary": "DICT_5X5_250",
+}
 """The ``charuco`` scene's board: ``--charuco 7x5 --square 0.03 --marker-size 0.022 --dict DICT_5X5_250``."""
 
 MARGIN_CELLS = 1.5
@@ -88,7 +94,11 @@ def aruco_sheet(
     pad = round(MARGIN_CELLS * px_per_cell)
     sheet = cv2.copyMakeBorder(marker, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=255)
     # Paper is not pure white and ink not pure black; a faint grain gives stereo something on the paper.
-    img = 18 + sheet.astype(np.float32) * (225 / 255) + rng.normal(0, 2.0, sheet.shape).astype(np.float32)
+    img: np.ndarray = (
+        18
+        + np.asarray(sheet, np.float32) * (225 / 255)
+        + rng.normal(0, 2.0, np.shape(sheet)).astype(np.float32)
+    )
     # No flip: with the quad's uvs below, texture row 0 lands at -y, which the camera sees at the top
     # of the image, so the marker reads right (a mirrored marker would not decode).
     return np.repeat(np.clip(np.rint(img), 0, 255).astype(np.uint8)[:, :, None], 3, axis=2)
@@ -108,8 +118,10 @@ def charuco_texture(rng: np.random.Generator, px_per_square: int = 96) -> np.nda
     img = board.generateImage(
         ((cols + 2) * px_per_square, (rows + 2) * px_per_square), marginSize=px_per_square
     )
-    img = 18 + img.astype(np.float32) * (225 / 255) + rng.normal(0, 2.0, img.shape).astype(np.float32)
-    return np.repeat(np.clip(np.rint(img), 0, 255).astype(np.uint8)[:, :, None], 3, axis=2)
+    paper: np.ndarray = (
+        18 + img.astype(np.float32) * (225 / 255) + rng.normal(0, 2.0, np.shape(img)).astype(np.float32)
+    )
+    return np.repeat(np.clip(np.rint(paper), 0, 255).astype(np.uint8)[:, :, None], 3, axis=2)
 
 
 # Registered by name like the built-in textures; setdefault keeps a re-import harmless.

@@ -78,7 +78,10 @@ def _orient_outward(vertices: np.ndarray, tris: np.ndarray, centre: np.ndarray) 
 def box_mesh(size: tuple[float, float, float], texels_per_m: float = 4.0) -> Mesh:
     """Axis-aligned box centred at the origin; uvs in metres * texels_per_m so textures tile at a fixed scale."""
     half = np.asarray(size, dtype=np.float64) / 2
-    verts, uvs, norms, tris = [], [], [], []
+    verts: list[np.ndarray] = []
+    uvs: list[tuple[float, float]] = []
+    norms: list[np.ndarray] = []
+    tris: list[tuple[int, int, int]] = []
     for axis in range(3):
         for sign in (-1.0, 1.0):
             u_ax, v_ax = [a for a in range(3) if a != axis]

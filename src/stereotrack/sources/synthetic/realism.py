@@ -61,7 +61,7 @@ def finish_image(
         return np.ascontiguousarray(img, dtype=np.uint8)
     out = img.astype(np.float32)
     if realism.blur_sigma > 0:
-        out = cv2.GaussianBlur(out, (0, 0), realism.blur_sigma)
+        out = np.asarray(cv2.GaussianBlur(out, (0, 0), realism.blur_sigma), np.float32)
     gain = 1.0 + (0.5 if side == "right" else -0.5) * realism.exposure_diff
     if realism.vignette > 0:
         out *= (gain * _vignette_map(h, w, realism.vignette))[..., None]
@@ -76,5 +76,8 @@ def finish_image(
         )
         if not ok:
             raise RuntimeError("in-memory JPEG encoding failed")
-        out8 = cv2.cvtColor(cv2.imdecode(buf, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+        decoded = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+        if decoded is None:
+            raise RuntimeError("in-memory JPEG decoding failed")
+        out8 = np.asarray(cv2.cvtColor(decoded, cv2.COLOR_BGR2RGB), np.uint8)
     return out8

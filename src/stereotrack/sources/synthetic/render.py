@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import cv2
 import numpy as np
@@ -32,7 +33,7 @@ RENDERER_ENV = "STEREOTRACK_SYNTH_RENDERER"
 """Environment variable forcing the renderer: ``tiny`` or ``egl`` (default: auto)."""
 NEAR_M, FAR_M = 0.02, 6.0
 """Clip planes; the depth buffer is linearised with these."""
-LIGHT = {
+LIGHT: dict[str, Any] = {
     "lightDirection": [0.35, 0.55, 1.0],
     "lightColor": [1.0, 1.0, 1.0],
     "lightAmbientCoeff": 0.55,
@@ -287,12 +288,14 @@ class SceneRenderer:
 
     # ---- construction ---------------------------------------------------------------------------------
     def _load_egl(self) -> None:
-        import pkgutil
+        import importlib.util
 
-        egl = pkgutil.get_loader("eglRenderer")
+        egl = importlib.util.find_spec("eglRenderer")  # pybullet's docs: pkgutil.get_loader (gone in 3.14)
         with quiet_stdout():
-            ok = egl is not None and self.p.loadPlugin(
-                egl.get_filename(), "_eglRendererPlugin", physicsClientId=self.client
+            ok = (
+                egl is not None
+                and egl.origin is not None
+                and self.p.loadPlugin(egl.origin, "_eglRendererPlugin", physicsClientId=self.client)
             )
         if not ok or ok < 0:
             raise RuntimeError("pybullet's EGL plugin failed to load; set STEREOTRACK_SYNTH_RENDERER=tiny")
@@ -461,8 +464,8 @@ class SceneRenderer:
         link = np.where(seg >= 0, (seg >> 24) - 1, -2)
         body = np.where(seg >= 0, seg & _OBJ_BITS, -1)
         alpha = np.ones(seg.shape, dtype=np.float32)
-        for (b, lk), a in self.translucent.items():
-            alpha[(body == b) & (link == lk)] = a
+        for (b, lk), part_alpha in self.translucent.items():
+            alpha[(body == b) & (link == lk)] = part_alpha
         clear = alpha < 1.0
         if not clear.any():
             return rgb

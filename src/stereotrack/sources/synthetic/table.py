@@ -31,7 +31,7 @@ class TableLayer:
         # Mip pyramid of the (tileable) texture; pyrDown's default border is reflect, close enough.
         self.levels = [np.ascontiguousarray(texture, dtype=np.uint8)]  # uint8 warps ~2x faster
         while min(self.levels[-1].shape[:2]) > 16 and len(self.levels) < 8:
-            self.levels.append(cv2.pyrDown(self.levels[-1]))
+            self.levels.append(np.asarray(cv2.pyrDown(self.levels[-1]), np.uint8))
         light = np.asarray(light_dir, dtype=np.float64)
         self.shade = float(ambient + diffuse * max(0.0, light[2] / np.linalg.norm(light)))
 

@@ -56,7 +56,9 @@ def _speckles(rng: np.random.Generator, shape: tuple[int, int], density: float, 
     k = max(3, int(radius * 4) | 1)
     # OpenCV filters do not wrap: pad by wrapping so the dots tile seamlessly.
     pad = k
-    canvas = cv2.GaussianBlur(np.pad(canvas, pad, mode="wrap"), (k, k), radius)[pad:-pad, pad:-pad]
+    canvas = np.asarray(cv2.GaussianBlur(np.pad(canvas, pad, mode="wrap"), (k, k), radius), np.float32)[
+        pad:-pad, pad:-pad
+    ]
     return np.clip(canvas / max(canvas.max(), 1e-6), 0, 1)
 
 
