@@ -275,6 +275,7 @@ def test_bottle_is_translucent() -> None:
 
 
 # ---- realism and determinism --------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_deterministic_for_a_seed() -> None:
     opts = {"frames": 2, "resolution": SMALL}
     a, b = frames_of("fruit-2", **opts), frames_of("fruit-2", **opts)
@@ -335,6 +336,7 @@ def test_open_source_spec() -> None:
 
 
 # ---- recording round trip -------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_render_recording_round_trip(tmp_path) -> None:
     cfg = SynthConfig("fruit-3", frames=3, resolution=SMALL)
     out = render_recording(cfg, tmp_path / "rec", progress=False)
