@@ -80,3 +80,34 @@ def test_world_fields_with_poses_and_off_switch(tmp_path: Path) -> None:
     assert "box3d" not in lines[-1]["objects"][0] and lines[-1]["plane"] is None
     with pytest.raises(RuntimeError, match="3-D tracks are off"):
         pipe.predict(1, 0.0)
+
+
+class GatedReplayTracker(ReplayTracker):
+    """Records the motion gate the pipeline hands it before each step (as ClassicalTracker uses it)."""
+
+    motion_gate = None
+
+    def __init__(self, frames: list) -> None:
+        super().__init__(frames)
+        self.gates: list = []
+
+    def step(self, rgb: np.ndarray, depth: np.ndarray | None = None):
+        gate = self.motion_gate  # a live view of the 3-D tracks: read it now, as ClassicalTracker does
+        self.gates.append(None if gate is None else (gate.t, gate.prediction(1), gate.accepts))
+        return super().step(rgb, depth)
+
+
+def test_tracker_gets_the_3d_prediction_of_this_frame_before_it_steps(tmp_path: Path) -> None:
+    frames = [textured_frame(i) for i in range(8)]
+    tracker = GatedReplayTracker(frames)
+    pipe = Pipeline(PipelineConfig(prompts=PROMPT), source=ListSource(frames), tracker=tracker,
+                    depth=GroundTruthDepth(), sinks=[])  # fmt: skip
+    with pipe:
+        results = list(pipe)
+    assert tracker.gates[0] is not None and tracker.gates[0][1] is None  # no track yet
+    t, pred, _ = tracker.gates[-1]
+    assert t == results[-1].timestamp
+    prev = results[-2].objects3d.states  # the tracks as they stood after the previous frame ...
+    dt = results[-1].timestamp - results[-2].timestamp
+    expected = prev.position_m[0] + dt * prev.velocity_mps[0]  # ... carried on to this frame
+    np.testing.assert_allclose(pred.position_m, expected, atol=1e-6)

@@ -27,7 +27,7 @@ from stereotrack.box3d import Box3D, _bbox, object_box, plane_in_camera, trim_oc
 from stereotrack.camera import StereoCamera
 from stereotrack.geometry import robust_centroid
 from stereotrack.grasp import DEFAULT_STROKE_M, Grasp, grasp_from_box
-from stereotrack.track3d import Prediction, Track3DConfig, Track3DStates, Tracker3D
+from stereotrack.track3d import MotionGate, Prediction, Track3DConfig, Track3DStates, Tracker3D
 
 __all__ = ["PLANES", "Frame3D", "Objects3DConfig", "Objects3DStage"]
 
@@ -204,6 +204,10 @@ class Objects3DStage:
         """A track's state at time ``t`` in the left camera frame of ``T_world_cam`` (default: the latest
         frame's pose; with no poses at all, the camera frame the tracks are kept in)."""
         return self.tracker.predict_camera(obj_id, t, T_world_cam)
+
+    def motion_gate(self, t: float, T_world_cam: np.ndarray | None = None) -> MotionGate:
+        """The tracks' prediction at a frame's time ``t`` for the 2-D tracker's re-identification."""
+        return MotionGate(self.tracker, float(t), T_world_cam)
 
     def predict_world(self, obj_id: int, t: float) -> Prediction:
         """A track's state at time ``t`` in the tracking frame (world when the source gives poses)."""

@@ -270,6 +270,9 @@ class Pipeline:
             waited[0] = (time.perf_counter() - t_wait) * 1e3
             return value
 
+        if self.objects3d is not None and hasattr(self.tracker, "motion_gate"):
+            # re-identification searches where the 3-D tracks (up to the last frame) put the lost objects
+            self.tracker.motion_gate = self.objects3d.motion_gate(frame.timestamp, frame.pose)
         t = time.perf_counter()
         step: Callable[..., TrackOutput] = self.tracker.step  # depth_later: takes a callable too
         out = step(frame.left, depth_now if later else depth)
