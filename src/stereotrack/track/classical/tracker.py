@@ -56,6 +56,7 @@ from stereotrack.track.classical.segment import (
     run_grabcut,
     segment_box,
 )
+from stereotrack.track3d import MotionGate
 
 _FLOW_PRESETS = {
     "ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
@@ -179,6 +180,9 @@ class ClassicalTracker:
         self._pool: ThreadPoolExecutor | None = None
         self.last_plane: Plane | None = None
         """Support plane found in the last frame (working-resolution camera frame), None if none."""
+        self.motion_gate: MotionGate | None = None
+        """The 3-D tracks' prediction for this frame, set by the pipeline before ``step``: lost objects are
+        searched for where it puts them, within its uncertainty (None: the fixed ``reid_gate_m``)."""
 
     # ---- prompts --------------------------------------------------------------------------------
     def add_object(
@@ -868,9 +872,8 @@ class ClassicalTracker:
         with np.errstate(invalid="ignore"):
             if frame.height is not None:
                 cand &= ~(frame.height < cfg.plane_min_height_m)  # on/below the table (NaN kept)
-            ref = self._predicted_position(t)
+            ref, gate = self._reid_region(t)
             if frame.points is not None and ref is not None:
-                gate = cfg.reid_gate_m + cfg.reid_gate_growth_m * t.frames_lost
                 cand &= ~(np.linalg.norm(frame.points - ref, axis=-1) > gate)
         if frame.points is None and t.centre is not None:  # no depth: gate around the 2-D prediction
             h, w = cand.shape
@@ -888,6 +891,9 @@ class ClassicalTracker:
         for k in ok[np.argsort(-areas[ok])][:8] + 1:  # a handful of components, not pixels
             comp = lab == k
             cpos, _ = _robust_position(frame.points, comp)
+            gate = self.motion_gate
+            if cpos is not None and gate is not None and not gate.accepts(t.id, cpos, mem.radius_m):
+                continue  # not where the object's 3-D track puts it
             expected = mem.expected_area(None if cpos is None else float(cpos[2]))
             if not cfg.reid_min_area_frac * expected <= areas[k - 1] <= cfg.reid_max_area_frac * expected:
                 continue
@@ -929,6 +935,16 @@ class ClassicalTracker:
             if len(p) >= _MIN_DEPTH_POINTS:
                 return np.median(p, axis=0).astype(np.float32)
         return None if t.position is None else t.position + t.velocity
+
+    def _reid_region(self, t: _Track) -> tuple[np.ndarray | None, float]:
+        """Where (camera frame) and how far (m) to search a lost object in 3-D: the 3-D track's
+        prediction and uncertainty when the pipeline set ``motion_gate`` and the track is live, else the
+        last position (moved with its neighbours) within the fixed ``reid_gate_m`` growing per frame."""
+        region = None if self.motion_gate is None else self.motion_gate.search_region(t.id, t.memory.radius_m)
+        if region is not None:
+            return region
+        cfg = self.config
+        return self._predicted_position(t), cfg.reid_gate_m + cfg.reid_gate_growth_m * t.frames_lost
 
     def _jump_gate_m(self, t: _Track) -> float:
         """How far (m) the object may land from its constant-velocity prediction before it is judged
