@@ -12,7 +12,7 @@ import math
 import cv2
 import numpy as np
 
-from stereotrack.frame import FrameResult
+from stereotrack.frame import FrameResult, ObjectState
 
 # Distinct, colour-blind-friendly colours (Okabe-Ito + extras), RGB.
 PALETTE = np.array(
@@ -160,12 +160,12 @@ def place_labels(
     return placed
 
 
-def _label_lines(obj: object) -> list[str]:
-    lines = [f"{obj.id} {obj.label}".strip()]  # type: ignore[attr-defined]
-    depth_m = obj.depth_median_m  # type: ignore[attr-defined]
+def _label_lines(obj: ObjectState) -> list[str]:
+    lines = [f"{obj.id} {obj.label}".strip()]
+    depth_m = obj.depth_median_m
     if math.isfinite(depth_m):
         lines.append(f"z {depth_m:.3f} m")
-    centroid = obj.centroid_m  # type: ignore[attr-defined]
+    centroid = obj.centroid_m
     if np.isfinite(centroid).all():
         x, y, z = centroid
         lines.append(f"({x:+.3f},{y:+.3f},{z:.3f})")
@@ -216,9 +216,10 @@ def annotate(
             dims = [text_size(line, scale) for line in lines]
             line_h = max(d[1] + d[2] for d in dims)
             texts.append((lines, line_h, colour))
-            anchors.append(tuple(int(v) for v in obj.bbox_xyxy))
+            x0, y0, x1, y1 = (int(v) for v in obj.bbox_xyxy)
+            anchors.append((x0, y0, x1, y1))
             sizes.append((max(d[0] for d in dims), line_h * len(lines)))
-        boxes = place_labels(anchors, sizes, w, h)  # type: ignore[arg-type]
+        boxes = place_labels(anchors, sizes, w, h)
         for (lines, line_h, colour), box, anchor in zip(texts, boxes, anchors, strict=True):
             if not _overlaps(box, (anchor[0] - 4, anchor[1] - 4, anchor[2] + 4, anchor[3] + 4)):
                 # Displaced label: a leader line from the label to the nearest bbox corner.

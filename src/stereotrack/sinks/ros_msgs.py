@@ -179,8 +179,10 @@ def point_cloud(
         keep = np.sort(np.random.default_rng(0).choice(len(cloud), max_points, replace=False))
         cloud = cloud[keep]
     field = msg_class("sensor_msgs/msg/PointField")
+    layout = _CLOUD_DTYPE.fields
+    assert layout is not None  # a structured dtype
     fields = [
-        field(name=n, offset=int(_CLOUD_DTYPE.fields[n][1]), datatype=dt, count=1)  # type: ignore[index]
+        field(name=n, offset=int(layout[n][1]), datatype=dt, count=1)
         for n, dt in (("x", 7), ("y", 7), ("z", 7), ("rgb", 6), ("id", 6))
     ]
     return msg_class(CLOUD)(

@@ -86,8 +86,8 @@ class VideoSink:
 
     def _open(self, w: int, h: int) -> None:
         av = require_extra("av", "video", "--video")
-        if self._inside_out_root():
-            make_dirs(self.out_root, str(self.path.parent.relative_to(self.out_root)))  # type: ignore[arg-type]
+        if self.out_root is not None and self._inside_out_root():
+            make_dirs(self.out_root, str(self.path.parent.relative_to(self.out_root)))
         else:
             require_parent(self.path, "--video")
         flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_NOFOLLOW", 0)

@@ -140,8 +140,8 @@ class _Reader:
     def open(self) -> None:
         pair = self.right is not None
         self.caps = [_open_capture(self.video, self.cfg, pair)]
-        if pair:
-            self.caps.append(_open_capture(self.right, self.cfg, pair))  # type: ignore[arg-type]
+        if self.right is not None:
+            self.caps.append(_open_capture(self.right, self.cfg, pair))
         w = int(self.caps[0].get(cv2.CAP_PROP_FRAME_WIDTH))
         h = int(self.caps[0].get(cv2.CAP_PROP_FRAME_HEIGHT))
         if w <= 0 or h <= 0:
@@ -171,7 +171,9 @@ class _Reader:
         ts_ms = self.caps[0].get(cv2.CAP_PROP_POS_MSEC)
         if len(images) == 1:
             img = images[0]
-            if img.shape[1] != 2 * self._eye[0] or img.shape[0] != self._eye[1]:  # type: ignore[index]
+            eye = self._eye
+            assert eye is not None  # open() sets it before the first read
+            if img.shape[1] != 2 * eye[0] or img.shape[0] != eye[1]:
                 raise CorruptFrame(f"frame {self.index} is {img.shape[1]}x{img.shape[0]}")
             half = img.shape[1] // 2
             left, right = img[:, :half], img[:, half:]
@@ -342,12 +344,18 @@ def open_stereo_video(arg: str, **options: object) -> StereoVideoSource:
     if isinstance(calib, str) and "," in calib and calib_right is None:
         calib, calib_right = calib.split(",", 1)
     config = options.pop("config", None)
+    if config is not None and not isinstance(config, StereoVideoConfig):
+        raise ValueError(
+            f"stereo video source: config= must be a StereoVideoConfig, got {type(config).__name__}"
+        )
+    if calib is not None and not isinstance(calib, str | Path | StereoCamera | Rectifier):
+        raise ValueError(f"stereo video source: calib= must be a calibration file path, got {calib!r}")
+    if calib_right is not None and not isinstance(calib_right, str | Path):
+        raise ValueError(
+            f"stereo video source: calib_right= must be a calibration file path, got {calib_right!r}"
+        )
     if options:  # the rest are StereoVideoConfig fields (plus calib, calib_right above)
         config = build_options(StereoVideoConfig, options, "stereo video source", config)
     return StereoVideoSource(
-        left or "0",
-        calib=calib,  # type: ignore[arg-type]
-        right=right or None,
-        calib_right=calib_right,  # type: ignore[arg-type]
-        config=config,  # type: ignore[arg-type]
+        left or "0", calib=calib, right=right or None, calib_right=calib_right, config=config
     )

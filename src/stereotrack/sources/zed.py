@@ -14,6 +14,7 @@ import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 
@@ -107,7 +108,7 @@ class _ZedCamera:
     def __init__(self, config: ZedConfig) -> None:
         self.sl = require_pyzed()
         self.config = config
-        self.zed: object | None = None
+        self.zed: Any = None  # an sl.Camera once opened; pyzed has no type stubs
         self.camera: StereoCamera
         self.index = 0
         self.with_depth = config.depth_mode.upper() != "NONE"
@@ -166,7 +167,7 @@ class _ZedCamera:
         self.camera = self._read_camera()
 
     def _read_camera(self) -> StereoCamera:
-        info = self.zed.get_camera_information()  # type: ignore[union-attr]
+        info = self.zed.get_camera_information()
         conf = getattr(info, "camera_configuration", info)  # SDK >= 4 nests it; 3.x did not
         calib = conf.calibration_parameters
         left = calib.left_cam
@@ -192,14 +193,14 @@ class _ZedCamera:
 
     @property
     def svo_frames(self) -> int:
-        return int(self.zed.get_svo_number_of_frames()) if self.zed is not None else 0  # type: ignore[attr-defined]
+        return int(self.zed.get_svo_number_of_frames()) if self.zed is not None else 0
 
     def grab(self) -> StereoFrame | None:
         """The next frame; None at the end of an SVO; CorruptFrame / OSError on failures."""
         sl, zed = self.sl, self.zed
         if zed is None:
             raise OSError("ZED camera is closed")
-        err = zed.grab(self.runtime)  # type: ignore[attr-defined]
+        err = zed.grab(self.runtime)
         if err != sl.ERROR_CODE.SUCCESS:
             name = _code_name(sl, err)
             if name == "END_OF_SVOFILE_REACHED":
@@ -210,19 +211,19 @@ class _ZedCamera:
             if name in ("CAMERA_REBOOTING", "NOT_A_NEW_FRAME") or "TIMEOUT" in name:
                 raise NoFrameYet(name)
             raise OSError(f"ZED grab failed: {name}")
-        zed.retrieve_image(self._left, sl.VIEW.LEFT)  # type: ignore[attr-defined]
-        zed.retrieve_image(self._right, sl.VIEW.RIGHT)  # type: ignore[attr-defined]
+        zed.retrieve_image(self._left, sl.VIEW.LEFT)
+        zed.retrieve_image(self._right, sl.VIEW.RIGHT)
         depth = None
         if self.with_depth:
-            zed.retrieve_measure(self._depth, sl.MEASURE.DEPTH)  # type: ignore[attr-defined]
+            zed.retrieve_measure(self._depth, sl.MEASURE.DEPTH)
             depth = np.array(self._depth.get_data(), dtype=np.float32, copy=True)
             depth[~np.isfinite(depth) | (depth <= 0)] = np.nan
-        ts = zed.get_timestamp(sl.TIME_REFERENCE.IMAGE).get_nanoseconds() * 1e-9  # type: ignore[attr-defined]
-        index = int(zed.get_svo_position()) if self.config.svo is not None else self.index  # type: ignore[attr-defined]
+        ts = zed.get_timestamp(sl.TIME_REFERENCE.IMAGE).get_nanoseconds() * 1e-9
+        index = int(zed.get_svo_position()) if self.config.svo is not None else self.index
         self.index += 1
         pose = None
         if self.tracking:
-            state = zed.get_position(self._pose, sl.REFERENCE_FRAME.WORLD)  # type: ignore[attr-defined]
+            state = zed.get_position(self._pose, sl.REFERENCE_FRAME.WORLD)
             ok = getattr(getattr(sl, "POSITIONAL_TRACKING_STATE", None), "OK", None)
             if state == ok or str(getattr(state, "name", state)) == "OK":  # SEARCHING / OFF: no pose
                 pose = np.array(self._pose.pose_data().m, dtype=np.float64).reshape(4, 4)
@@ -241,7 +242,7 @@ class _ZedCamera:
 
     def close(self) -> None:
         if self.zed is not None:
-            self.zed.close()  # type: ignore[attr-defined]
+            self.zed.close()
             self.zed = None
 
 
@@ -360,12 +361,12 @@ class ZedObject:
 class ZedCustomObjects:
     """The SDK's custom-mask object detection: ingest our masks, read back its tracked objects."""
 
-    def __init__(self, sl: ModuleType, zed: object) -> None:
+    def __init__(self, sl: ModuleType, zed: Any) -> None:
         self.sl, self.zed = sl, zed
         params = sl.ObjectDetectionParameters()
         params.detection_model = sl.OBJECT_DETECTION_MODEL.CUSTOM_BOX_OBJECTS
         params.enable_tracking = True
-        err = zed.enable_object_detection(params)  # type: ignore[attr-defined]
+        err = zed.enable_object_detection(params)
         if err != sl.ERROR_CODE.SUCCESS:
             raise OSError(f"ZED custom object detection could not start: {err}; set custom_objects=False")
         self.runtime = sl.ObjectDetectionRuntimeParameters()
@@ -399,10 +400,10 @@ class ZedCustomObjects:
             batch.append(obj)
             mats.append(mat)
         self._mats = mats
-        err = self.zed.ingest_custom_mask_objects(batch)  # type: ignore[attr-defined]
+        err = self.zed.ingest_custom_mask_objects(batch)
         if err not in (None, sl.ERROR_CODE.SUCCESS):
             raise OSError(f"ZED ingest_custom_mask_objects failed: {err}")
-        retrieve = getattr(self.zed, "retrieve_custom_objects", None) or self.zed.retrieve_objects  # type: ignore[attr-defined]
+        retrieve = getattr(self.zed, "retrieve_custom_objects", None) or self.zed.retrieve_objects
         retrieve(self.found, self.runtime)
         ours = {uid: obj_id for obj_id, uid in self._uid.items()}
         out: dict[int, ZedObject] = {}

@@ -121,7 +121,7 @@ def choose_section(available: list[str], image_size: tuple[int, int], where: str
 
 def _read_ini(path: Path) -> dict[str, dict[str, str]]:
     ini = configparser.ConfigParser(strict=False, interpolation=None)
-    ini.optionxform = str.lower  # type: ignore[assignment,method-assign]
+    ini.optionxform = str.lower  # type: ignore[assignment,method-assign]  # configparser's documented key-case hook; typeshed types it as a method
     try:
         ini.read_string(path.read_text(errors="replace").lstrip("\ufeff"))  # SimpleIni skips a UTF-8 BOM too
     except configparser.Error as err:
@@ -169,7 +169,7 @@ def read_zed_conf(
             raise ValueError(f"{path}: no [LEFT_CAM_{res}] section; this file has {_sizes(available)}")
         factor = 0
     elif image_size is not None:
-        res, factor = choose_section(available, tuple(image_size), str(path))  # type: ignore[arg-type]
+        res, factor = choose_section(available, (int(image_size[0]), int(image_size[1])), str(path))
     else:
         res, factor = ("HD" if "HD" in available else available[0]), 1
     calib = _read_section(path, sections, res)
@@ -240,7 +240,7 @@ def write_zed_conf(calibs: dict[str, StereoCalibration], path: str | Path) -> No
     if not calibs:
         raise ValueError("write_zed_conf: give at least one resolution")
     ini = configparser.ConfigParser()
-    ini.optionxform = str  # type: ignore[assignment,method-assign]
+    ini.optionxform = str  # type: ignore[assignment,method-assign]  # configparser's documented key-case hook; typeshed types it as a method
     first = next(iter(calibs.values()))
     stereo = {k: f"{-v * 1000.0:.6f}" for k, v in zip(("Baseline", "TY", "TZ"), first.T, strict=True)}
     for name, calib in calibs.items():
