@@ -18,6 +18,7 @@ a moving camera is not read as a moving object.
 
 from __future__ import annotations
 
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -117,6 +118,14 @@ class Frame3D:
 _UP = np.array([0.0, 0.0, 1.0])
 
 
+def _changed(trimmed: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, int] | None) -> bool:
+    """Whether trimming removed a pixel (compared on the mask's box: outside it both are empty)."""
+    if box is None:
+        return False
+    r0, r1, c0, c1 = box
+    return bool((trimmed[r0:r1, c0:c1] != mask[r0:r1, c0:c1]).any())
+
+
 def _json(a: np.ndarray, decimals: int = 5) -> Any:
     """Nested lists with NaN as None (strict JSON)."""
     arr = np.round(np.asarray(a, dtype=np.float64), decimals)
@@ -134,6 +143,7 @@ class Objects3DStage:
         self.tracker = Tracker3D(camera, self.config.track)
         self._plane: Any = None  # classical.plane.Plane of the last frame (RANSAC seed)
         self._rng = np.random.default_rng(0)
+        self._pool: ThreadPoolExecutor | None = None  # the plane's RANSAC beside the object clouds
 
     def step(
         self,
@@ -154,14 +164,22 @@ class Objects3DStage:
                 f"Objects3DStage.step: masks have shape {masks.shape}, expected ({n}, "
                 f"{self.camera.height}, {self.camera.width})"
             )
-        plane = self._support_plane(depth, masks, T_world_cam)
+        # The plane (numpy RANSAC, mostly outside the GIL) on a worker while the clouds are gathered.
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="objects3d")
+        plane_job: Future[tuple[np.ndarray, float] | None] = self._pool.submit(
+            self._support_plane, depth, masks, T_world_cam
+        )
         radius = round(cfg.trim_occlusion * self.camera.width)
-        clouds = [self._points(depth, m) for m in masks]
+        boxes_px = [_bbox(m) for m in masks]
+        clouds = [self._points(depth, m, b) for m, b in zip(masks, boxes_px, strict=True)]
         if n > 1 and radius > 0:  # who hides whom: median depth of each mask, then trim the hidden one
             order = np.array([np.median(p[:, 2]) if len(p) else np.inf for p, _ in clouds])
             trimmed = trim_occlusion_edges(masks, radius, order)
-            clouds = [self._points(depth, t) if (t != m).any() else c
-                      for t, m, c in zip(trimmed, masks, clouds, strict=True)]  # fmt: skip
+            # trimming only removes pixels: the mask's box still holds the trimmed mask (same points)
+            clouds = [self._points(depth, t, b) if _changed(t, m, b) else c
+                      for t, m, b, c in zip(trimmed, masks, boxes_px, clouds, strict=True)]  # fmt: skip
+        plane = plane_job.result()
         boxes: list[Box3D | None] = []
         grasps: list[Grasp | None] = []
         measured = np.full((n, 3), np.nan)
@@ -182,9 +200,11 @@ class Objects3DStage:
         pose = None if T_world_cam is None else np.asarray(T_world_cam, dtype=np.float64)
         return Frame3D(ids, boxes, grasps, states, plane, measured, pose)
 
-    def _points(self, depth: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, int]:
-        """(points of an even sample of at most ``max_points`` valid mask pixels, count of valid pixels)."""
-        box = _bbox(mask)
+    def _points(
+        self, depth: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, int] | None
+    ) -> tuple[np.ndarray, int]:
+        """(points of an even sample of at most ``max_points`` valid mask pixels, count of valid pixels);
+        ``box`` (``box3d._bbox``) holds every pixel of the mask (None: empty)."""
         if box is None:
             return np.zeros((0, 3)), 0
         r0, r1, c0, c1 = box

@@ -297,28 +297,31 @@ class Pipeline:
         timings["refine"] = (time.perf_counter() - t) * 1e3
 
         t = time.perf_counter()
-        fields3d: dict[str, Any] = {}
-        if len(out):
+        summaries = None
+        if len(out):  # batched per-object summaries (the fast path) on the idle depth worker ...
             from stereotrack.summaries import frame_summaries
 
-            fields3d = frame_summaries(depth, masks, self.camera).as_fields()  # batched: the fast path
+            summaries = self._pool.submit(frame_summaries, depth, masks, self.camera)
+        ids = np.asarray(out.ids, dtype=np.int64)
+        present = np.asarray(out.present, dtype=bool)
+        objects3d = None
+        if self.objects3d is not None:  # ... beside boxes, grasps and 3-D tracks
+            objects3d = self.objects3d.step(frame.timestamp, ids, masks, present, depth, frame.pose)
+        fields3d: dict[str, Any] = {} if summaries is None else summaries.result().as_fields()
         result = FrameResult(  # validated: every per-object field has one row per id
             index=frame.index,
             timestamp=frame.timestamp,
-            ids=np.asarray(out.ids, dtype=np.int64),
+            ids=ids,
             labels=[self.labels.get(int(i), "") for i in out.ids],
             masks=masks,
             scores=np.asarray(out.scores, dtype=np.float64),
-            present=np.asarray(out.present, dtype=bool),
+            present=present,
             depth=depth,
             frame=frame,
             timings_ms=timings,
             **fields3d,
         )
-        if self.objects3d is not None:
-            result.objects3d = self.objects3d.step(
-                frame.timestamp, result.ids, masks, result.present, depth, frame.pose
-            )
+        result.objects3d = objects3d
         if len(out) and getattr(getattr(self.source, "config", None), "custom_objects", False):
             result.zed_objects = self.source.ingest_custom_masks(result.ids, masks, result.scores)  # type: ignore[attr-defined]  # only the ZED source has it (checked via custom_objects)
         timings["3d"] = (time.perf_counter() - t) * 1e3
