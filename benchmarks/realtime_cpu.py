@@ -11,7 +11,9 @@ their GT boxes on frame 0) go through one pipeline per variant, classical tracke
 (variant A's frame k, B's frame k, ...) so that load on a shared machine hits them alike. Per variant:
 FPS = timed frames / their wall time (each frame's wall time is the time ``next(pipeline)`` took:
 capture queue, depth, tracking, 3-D, sinks); per-stage ms (``FrameResult.timings_ms``); CPU cores
-busy = process CPU time / wall time over the timed frames; IoU vs GT (mean over prompted objects and
+busy = process CPU time / wall time over the timed frames; CPU ms per frame, all threads and (in
+brackets) the calling thread's own: the work the worker threads do not take off the critical path, the
+figure to compare on a loaded machine, where wall time says little; IoU vs GT (mean over prompted objects and
 frames); depth error = median |z - z_gt| over the pixels of the prompted objects' GT masks where both
 are known, with density = fraction of those pixels that have depth.
 
@@ -34,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -63,6 +66,7 @@ class Tally:
     name: str
     walls: list[float] = field(default_factory=list)
     cpu: list[float] = field(default_factory=list)
+    main_cpu: list[float] = field(default_factory=list)
     stages: dict[str, list[float]] = field(default_factory=dict)
     ious: list[float] = field(default_factory=list)
     depth_err: list[np.ndarray] = field(default_factory=list)
@@ -70,11 +74,15 @@ class Tally:
     depth_valid: int = 0
     full_passes: int = 0
 
-    def add(self, result: FrameResult, wall_ms: float, cpu_ms: float, objects: Sequence[int]) -> None:
+    def add(
+        self, result: FrameResult, wall_ms: float, cpu_ms: tuple[float, float], objects: Sequence[int]
+    ) -> None:
+        """``cpu_ms``: (process, calling thread) CPU time of the frame."""
         from stereotrack.eval.metrics import iou
 
         self.walls.append(wall_ms)
-        self.cpu.append(cpu_ms)
+        self.cpu.append(cpu_ms[0])
+        self.main_cpu.append(cpu_ms[1])
         for k, v in result.timings_ms.items():
             self.stages.setdefault(k, []).append(v)
         frame = result.frame
@@ -102,6 +110,8 @@ class Tally:
             "fps": round(len(self.walls) / wall_s, 2) if wall_s else None,
             "frame_ms": round(float(np.mean(self.walls)), 1),
             "cores": round(sum(self.cpu) / sum(self.walls), 2) if self.walls else None,
+            "cpu_ms": round(float(np.mean(self.cpu)), 1) if self.cpu else None,
+            "main_cpu_ms": round(float(np.mean(self.main_cpu)), 1) if self.main_cpu else None,
             "stage_ms": {k: round(float(np.mean(v)), 1) for k, v in self.stages.items()},
             "iou": round(float(np.mean(self.ious)), 4) if self.ious else None,
             "depth_err_mm": round(1e3 * float(np.median(err)), 3) if len(err) else None,
@@ -139,7 +149,7 @@ def _pipeline(
 def interleave(
     pipes: dict[str, Any],
     warmup: int,
-    on_result: Callable[[str, FrameResult, float, float], None],
+    on_result: Callable[[str, FrameResult, float, tuple[float, float]], None],
     seed: int = 0,
 ) -> None:
     """Advance every pipeline one frame in turn until all end; time each ``next``.
@@ -155,13 +165,14 @@ def interleave(
         while its:
             for name in list(its):
                 cv2.setRNGSeed(seed * 100_003 + k)
-                t0, c0 = time.perf_counter(), time.process_time()
+                t0, c0, m0 = time.perf_counter(), time.process_time(), time.thread_time()
                 try:
                     result = next(its[name])
                 except StopIteration:
                     del its[name]
                     continue
-                wall, cpu = (time.perf_counter() - t0) * 1e3, (time.process_time() - c0) * 1e3
+                wall = (time.perf_counter() - t0) * 1e3
+                cpu = ((time.process_time() - c0) * 1e3, (time.thread_time() - m0) * 1e3)
                 if k >= warmup:
                     on_result(name, result, wall, cpu)
             k += 1
@@ -181,7 +192,7 @@ def speed_cell(
     pipes = {v: _pipeline(frames, depths[v], tmp / f"{v}-{objects}", prompts) for v in variants}
     tallies = {v: Tally(v) for v in variants}
 
-    def on_result(name: str, result: FrameResult, wall: float, cpu: float) -> None:
+    def on_result(name: str, result: FrameResult, wall: float, cpu: tuple[float, float]) -> None:
         tallies[name].add(result, wall, cpu, ids)
         stats = getattr(depths[name], "stats", None)
         tallies[name].full_passes += int(bool(stats and stats.full))
@@ -235,17 +246,18 @@ def _fmt(v: Any, digits: int = 1) -> str:
 
 def speed_markdown(rows: Sequence[dict[str, Any]]) -> str:
     head = (
-        "| resolution | objects | depth | FPS | frame ms | depth / track / 3d / sinks ms | cores | IoU | "
-        "depth err mm (density) | full passes |"
+        "| resolution | objects | depth | FPS | frame ms | depth / track / 3d / sinks ms | cores | "
+        "CPU ms (main thread) | IoU | depth err mm (density) | full passes |"
     )
-    lines = [head, "|" + "|".join(["---"] * 10) + "|"]
+    lines = [head, "|" + "|".join(["---"] * 11) + "|"]
     for r in rows:
         ms = r["stage_ms"]
         stages = " / ".join(_fmt(ms.get(k), 0) for k in ("depth", "track", "3d", "sinks"))
         err = f"{_fmt(r['depth_err_mm'], 2)} ({_fmt(r['density'], 3)})"
         lines.append(
             f"| {r['resolution']} | {r['objects']} | {r['variant']} | {_fmt(r['fps'])} | {_fmt(r['frame_ms'], 0)} | "
-            f"{stages} | {_fmt(r['cores'], 2)} | {_fmt(r['iou'], 3)} | {err} | {r['full_passes']}/{r['frames']} |"
+            f"{stages} | {_fmt(r['cores'], 2)} | {_fmt(r['cpu_ms'], 0)} ({_fmt(r['main_cpu_ms'], 0)}) | "
+            f"{_fmt(r['iou'], 3)} | {err} | {r['full_passes']}/{r['frames']} |"
         )
     return "\n".join(lines)
 
@@ -331,6 +343,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(json.dumps(rows, indent=1) if args.json else accuracy_markdown(rows))
             return 0
         rows = []
+        load0 = os.getloadavg()[0]
         for res in args.resolutions:
             seq = render(args.scenario, args.warmup + args.frames, res)
             for n in args.objects:
@@ -342,7 +355,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(speed_markdown(rows))
         print(
             f"\nsynth:{args.scenario}, classical tracker, run-folder sink on, {args.frames} timed frames after "
-            f"{args.warmup} warm-up, variants interleaved frame by frame; OpenCV threads {cv2.getNumThreads()}."
+            f"{args.warmup} warm-up, variants interleaved frame by frame; OpenCV threads {cv2.getNumThreads()}; "
+            f"1-min load average {load0:.2f} at the start, {os.getloadavg()[0]:.2f} at the end "
+            f"({os.cpu_count()} CPUs)."
         )
     return 0
 

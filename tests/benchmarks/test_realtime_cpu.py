@@ -32,6 +32,7 @@ def test_speed_cell_compares_the_three_depth_paths(capsys: pytest.CaptureFixture
     for r in rows.values():
         assert r["frames"] == 6 and r["fps"] > 0 and r["iou"] > 0.8
         assert {"depth", "track", "3d"} <= set(r["stage_ms"])
+        assert 0 < r["main_cpu_ms"] <= r["cpu_ms"]  # the calling thread's share of the process CPU
     assert rows["gt"]["depth_err_mm"] == 0.0
     assert abs(rows["sgbm-roi"]["iou"] - rows["sgbm"]["iou"]) <= 0.02
     assert abs(rows["sgbm-roi"]["depth_err_mm"] - rows["sgbm"]["depth_err_mm"]) <= 0.5
