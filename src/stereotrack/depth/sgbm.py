@@ -11,6 +11,7 @@ import numpy as np
 
 from stereotrack.camera import StereoCamera
 from stereotrack.config import options
+from stereotrack.depth.confidence import DepthConfidenceConfig, disparity_confidence, right_disparity
 from stereotrack.frame import StereoFrame
 from stereotrack.registry import register
 
@@ -56,6 +57,11 @@ class SGBMConfig:
     """WLS edge sensitivity to the colour image."""
     wls_min_confidence: float = 0.0
     """WLS pixels whose confidence (0-255) is below this become NaN; 0 keeps every filtered pixel."""
+    confidence: bool = True
+    """Keep only confident disparities (``depth/confidence.py``: left-right consistency from a second,
+    strict-uniqueness pass, texture, not at the search limits): where stereo has no signal (identical
+    images, beyond the range, flat walls) depth is NaN rather than bogus. Costs a second SGBM pass.
+    Not with ``post_filter='wls'``, which fills holes on purpose (its own ``wls_min_confidence`` applies)."""
 
 
 def disparity_range(camera: StereoCamera, z_min_m: float, z_max_m: float) -> tuple[int, int]:
@@ -114,6 +120,12 @@ class SGBMDepth:
             self._wls = cv2.ximgproc.createDisparityWLSFilter(self._matcher)
             self._wls.setLambda(cfg.wls_lambda)
             self._wls.setSigmaColor(cfg.wls_sigma)
+        self._conf: tuple[cv2.StereoSGBM, DepthConfidenceConfig] | None = None
+        if cfg.confidence and cfg.post_filter == "none":
+            conf_cfg = DepthConfidenceConfig()
+            strict = self.matcher(self.min_disparity, self.num_disparities)
+            strict.setUniquenessRatio(conf_cfg.uniqueness_ratio)
+            self._conf = (strict, conf_cfg)
 
     def _grey(self, img: np.ndarray, name: str) -> np.ndarray:
         h, w = self.camera.height, self.camera.width
@@ -179,7 +191,14 @@ class SGBMDepth:
         raw, invalid = raw[:, pad:], invalid[:, pad:]
         disp = raw.astype(np.float32) / 16.0
         disp[invalid] = np.nan
-        return self.finish(disp)
+        disp = self.finish(disp)
+        if self._conf is not None:
+            strict, conf_cfg = self._conf
+            g_left, g_right = np.ascontiguousarray(gl[:, pad:]), np.ascontiguousarray(gr[:, pad:])
+            d_right = right_disparity(strict, g_left, g_right, self.min_disparity, pad)
+            search = (self.min_disparity, self.num_disparities)
+            disp[~disparity_confidence(disp, d_right, g_left, search, conf_cfg)] = np.nan
+        return disp
 
     def depth(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
         """(H, W) float32 metric depth of the left camera, NaN where unknown."""

@@ -107,6 +107,9 @@ class ClassicalTrackerConfig:
     target_px: int = 160
     """Anchored: an object whose sqrt(area) exceeds this (working px) is cut at a reduced resolution
     that brings it to this size: the cost per object is bounded, the mask is upsampled smoothly."""
+    min_depth_fraction: float = 0.01
+    """A depth map with valid (confident) depth on at most this fraction of the frame is treated as no
+    depth: the tracker runs its no-depth path instead of following a few stray pixels."""
     smooth_sigma: float = 0.0
     """Gaussian blur (px) of the image before GrabCut; 0 disables (sensor noise is mostly harmless)."""
     workers: int = 2

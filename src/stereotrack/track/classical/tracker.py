@@ -493,8 +493,10 @@ class ClassicalTracker:
         self, frame: _Frame, depth: np.ndarray | None, W: int, H: int, w: int, h: int
     ) -> _Frame:
         cfg = self.config
-        if depth is not None and not np.isfinite(depth).any():
-            depth = None  # no valid pixel (``--depth none``, a blind sensor): no depth cues, not NaN ones
+        if depth is not None and np.count_nonzero(np.isfinite(depth)) <= cfg.min_depth_fraction * depth.size:
+            # (next to) no confident pixel (``--depth none``, a blind sensor, stereo without signal):
+            # no depth cues rather than a few stray ones, and the no-depth propagation
+            depth = None
         if depth is not None:
             z = np.asarray(depth, dtype=np.float32)
             if (w, h) != (W, H):
