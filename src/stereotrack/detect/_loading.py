@@ -137,29 +137,16 @@ class TransformersDetector:
         model_class, processor_class = self._classes()
         # Safetensors only, unless the user opts in: a .bin checkpoint is a pickle, which can run code.
         safetensors: dict[str, bool] = {} if cfg.allow_pickle_weights else {"use_safetensors": True}
+
+        def load(loader: Callable[..., Any], part: str, **kwargs: bool) -> Any:
+            return load_pretrained(
+                loader, cfg.model_id, what=what, local_files_only=cfg.local_files_only, part=part, **kwargs
+            )
+
         self._init_parts(
-            load_pretrained(
-                model_class.from_pretrained,
-                cfg.model_id,
-                what=what,
-                local_files_only=cfg.local_files_only,
-                part="model",
-                **safetensors,
-            ),
-            load_pretrained(
-                AutoTokenizer.from_pretrained,
-                cfg.model_id,
-                what=what,
-                local_files_only=cfg.local_files_only,
-                part="tokenizer",
-            ),
-            load_pretrained(
-                processor_class.from_pretrained,
-                cfg.model_id,
-                what=what,
-                local_files_only=cfg.local_files_only,
-                part="image processor",
-            ),
+            load(model_class.from_pretrained, "model", **safetensors),
+            load(AutoTokenizer.from_pretrained, "tokenizer"),
+            load(processor_class.from_pretrained, "image processor"),
         )
 
     @classmethod

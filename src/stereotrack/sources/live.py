@@ -16,7 +16,7 @@ import logging
 import threading
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from stereotrack.camera import StereoCamera
@@ -90,6 +90,16 @@ class LiveConfig:
     """This many corrupt frames in a row count as a disconnect (a cable going bad)."""
     first_frame_timeout_s: float = 10.0
     """``__iter__`` gives up if the first frame has not arrived after this long (device opened but silent)."""
+
+
+@dataclass(frozen=True)
+class DeviceConfig:
+    """What every SDK camera's config has (ZedConfig, RealSenseConfig add their device's fields)."""
+
+    fps: int = 30
+    """Live frame rate, frames per second."""
+    live: LiveConfig = field(default_factory=LiveConfig)
+    """Live cameras: reconnection and drop behaviour."""
 
 
 @dataclass
@@ -284,8 +294,8 @@ class LiveSource:
 class DeviceSource:
     """What SDK sources (ZED, RealSense) share: live through a LiveSource, files frame by frame.
 
-    Subclasses set ``_live`` (None for a file), ``_playback_name`` and ``_read_errors``, and
-    implement ``_grab_file`` (None at the end of the file) and ``_close_device``.
+    Subclasses call ``_start`` with their device wrapper, set ``_read_errors``, and implement
+    ``_grab_file`` (None at the end of the file) and ``_close_device``.
     """
 
     _live: LiveSource | None = None
@@ -294,6 +304,20 @@ class DeviceSource:
     frames_read: int = 0
     corrupt: int = 0
     stop_reason: str | None = None
+
+    is_live: bool = True
+    camera: StereoCamera
+
+    def _start(self, device: Any, live: LiveConfig, playback: str | None, ended: str, name: str) -> None:
+        """Live (``playback`` None): capture on a LiveSource, which opens ``device`` now; a file: open it
+        and read it frame by frame. ``ended`` is the disconnect message, ``name`` the stream's in logs."""
+        self.is_live = playback is None
+        self._playback_name = playback or ""
+        if playback is None:
+            self._live = LiveSource(DeviceGrabber(device, ended), live, name=name)
+        else:
+            device.open()
+        self.camera = device.camera
 
     def _grab_file(self) -> StereoFrame | None:
         raise NotImplementedError

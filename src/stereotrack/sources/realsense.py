@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import datetime
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -30,10 +30,8 @@ from stereotrack.frame import StereoFrame
 from stereotrack.registry import register
 from stereotrack.sources.live import (
     CorruptFrame,
-    DeviceGrabber,
+    DeviceConfig,
     DeviceSource,
-    LiveConfig,
-    LiveSource,
     NoFrameYet,
 )
 
@@ -58,8 +56,8 @@ def require_pyrealsense2() -> ModuleType:
 
 
 @dataclass(frozen=True)
-class RealSenseConfig:
-    """How to open a RealSense camera or recording."""
+class RealSenseConfig(DeviceConfig):
+    """How to open a RealSense camera or recording (``fps`` and ``live`` from DeviceConfig)."""
 
     serial: str | None = None
     """Live camera serial number; None takes the first camera found."""
@@ -71,8 +69,6 @@ class RealSenseConfig:
     """Live stream width, px."""
     height: int = 480
     """Live stream height, px."""
-    fps: int = 30
-    """Live frame rate."""
     depth: bool = True
     """Deliver the camera's depth (metres) with each frame."""
     emitter: bool | None = None
@@ -81,8 +77,6 @@ class RealSenseConfig:
     """Playback at recorded speed (dropping frames) instead of every frame."""
     timeout_ms: int = 2000
     """Wait for one frameset, ms; a recording that delivers nothing this long has ended."""
-    live: LiveConfig = field(default_factory=LiveConfig)
-    """Live cameras: reconnection and drop behaviour."""
 
 
 class _RealSense:
@@ -337,18 +331,10 @@ class RealSenseSource(DeviceSource):
 
     def __init__(self, config: RealSenseConfig | None = None) -> None:
         self.config = cfg = config or RealSenseConfig()
-        self.is_live = cfg.file is None
         self._rs = _RealSense(cfg)
-        self._live: LiveSource | None = None
-        self._playback_name = str(cfg.file) if not self.is_live else ""
         self._read_errors = (RuntimeError, OSError)
-        if self.is_live:
-            self._live = LiveSource(
-                DeviceGrabber(self._rs, "RealSense stream ended"), cfg.live, name=self._rs._name
-            )
-        else:
-            self._rs.open()
-        self.camera: StereoCamera = self._rs.camera
+        playback = None if cfg.file is None else str(cfg.file)
+        self._start(self._rs, cfg.live, playback, "RealSense stream ended", self._rs._name)
         self.has_right = self._rs.has_right
         self.depth_scale = self._rs.depth_scale
 

@@ -11,7 +11,7 @@ unknown: the SDK marks occlusions NaN and out-of-range pixels +-inf) and the SDK
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -24,10 +24,8 @@ from stereotrack.frame import StereoFrame
 from stereotrack.registry import register
 from stereotrack.sources.live import (
     CorruptFrame,
-    DeviceGrabber,
+    DeviceConfig,
     DeviceSource,
-    LiveConfig,
-    LiveSource,
     NoFrameYet,
 )
 
@@ -65,8 +63,8 @@ def require_pyzed() -> ModuleType:
 
 
 @dataclass(frozen=True)
-class ZedConfig:
-    """How to open a ZED camera or SVO file."""
+class ZedConfig(DeviceConfig):
+    """How to open a ZED camera or SVO file (``fps`` and ``live`` from DeviceConfig)."""
 
     serial: int | None = None
     """Live camera serial number; None opens the first camera found."""
@@ -74,8 +72,6 @@ class ZedConfig:
     """SVO/SVO2 file to play back instead of a live camera."""
     resolution: str = "720p"
     """Live capture mode: 2K, 1080p, 1200p (ZED X), 720p, 600p (ZED X), VGA; SVOs keep their own."""
-    fps: int = 30
-    """Live frame rate (the SDK picks the nearest supported)."""
     depth_mode: str = "NEURAL"
     """SDK depth: NEURAL (default), NEURAL_PLUS, NEURAL_LIGHT, ULTRA, QUALITY, PERFORMANCE, or NONE (no depth)."""
     depth_min_m: float = 0.15
@@ -91,8 +87,6 @@ class ZedConfig:
     """Hand our masks and ids to the SDK's custom-mask object detection and tracking
     (``ZedSource.ingest_custom_masks``) to report ZED's own position, velocity and 3-D box beside ours;
     turns positional tracking on (the SDK's object tracking needs it)."""
-    live: LiveConfig = field(default_factory=LiveConfig)
-    """Live cameras: reconnection and drop behaviour."""
 
 
 def _enum(ns: object, name: str, what: str, choices: object) -> object:
@@ -266,18 +260,10 @@ class ZedSource(DeviceSource):
 
     def __init__(self, config: ZedConfig | None = None) -> None:
         self.config = cfg = config or ZedConfig()
-        self.is_live = cfg.svo is None
         self._cam = _ZedCamera(cfg)
-        self._live: LiveSource | None = None
-        self._playback_name = str(cfg.svo) if not self.is_live else ""
         self._read_errors = (OSError, NoFrameYet)
-        if self.is_live:
-            self._live = LiveSource(
-                DeviceGrabber(self._cam, "ZED stream ended"), cfg.live, name=f"zed:{cfg.serial or ''}"
-            )
-        else:
-            self._cam.open()
-        self.camera: StereoCamera = self._cam.camera
+        playback = None if cfg.svo is None else str(cfg.svo)
+        self._start(self._cam, cfg.live, playback, "ZED stream ended", f"zed:{cfg.serial or ''}")
 
     def __len__(self) -> int:
         if self.is_live:
