@@ -53,6 +53,7 @@ def test_run_needs_a_prompt(capsys: pytest.CaptureFixture[str]) -> None:
     assert "--box" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_synth_run_eval_end_to_end(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
     rec = tmp_path / "apple"
     # 10 frames: the approach from 0.9 to 0.3 m then moves 6 cm per frame (4 frames would be 20 cm)

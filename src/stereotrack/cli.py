@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from stereotrack.cli_flags import add_flags, finite_float, given, positive_int, resolution
+from stereotrack.cli_flags import add_flags, finite_float, positive_int, resolution
 from stereotrack.cli_run import RUN_FLAGS, ZED_SECTION_HELP, _add_run_parser, build_sinks, parse_prompts
 from stereotrack.pipeline_config import PipelineConfig
 
@@ -125,19 +125,9 @@ def cmd_ros2(args: argparse.Namespace) -> int:
     """Run as a ROS 2 node; the pipeline config comes from --config / flags / --set as for `run`."""
     import dataclasses
 
-    from stereotrack.config import parse_assignment
+    from stereotrack.cli_run import configured
 
-    config = PipelineConfig()
-    if args.config:
-        import yaml
-
-        data = yaml.safe_load(Path(args.config).read_text()) or {}
-        config = PipelineConfig.from_dict(data.get("config", data), where=args.config)
-    overrides: dict[str, Any] = dict(given(args))
-    for text in args.set or []:
-        key, value = parse_assignment(text, "--set")
-        overrides[key] = value
-    config = dataclasses.replace(config.override(overrides), prompts=())
+    config = dataclasses.replace(configured(args), prompts=())
     from stereotrack.ros2_node import main as node_main  # ImportError without rclpy: one line, exit 1
 
     ros_args = list(args.ros_args)

@@ -114,26 +114,25 @@ def parse_prompts(boxes: Sequence[str], points: Sequence[str]) -> list[Any]:
 
 
 # ---- run -----------------------------------------------------------------------------------------
-def _run_config(args: argparse.Namespace) -> PipelineConfig:
-    """The run's config: --config file (or defaults), then generated flags, --set, prompts, source options."""
+def load_config(path_text: str | None) -> PipelineConfig:
+    """``--config``: a run folder's run.json or a PipelineConfig JSON/YAML; the defaults without one."""
+    if not path_text:
+        return PipelineConfig()
+    path = Path(path_text)
+    if not path.is_file():
+        raise FileNotFoundError(f"--config {path}: no such file (a run.json, or a PipelineConfig JSON/YAML)")
+    import yaml
+
+    data = yaml.safe_load(path.read_text()) or {}
+    if isinstance(data, dict) and isinstance(data.get("config"), dict):
+        data = data["config"]  # a run folder's run.json
+    return PipelineConfig.from_dict(data, where=str(path))
+
+
+def flag_overrides(args: argparse.Namespace, config: PipelineConfig) -> dict[str, Any]:
+    """The generated flags, ``--set`` and ``--allow-pickle-weights`` as dotted ``override`` keys."""
     from stereotrack.config import parse_assignment
 
-    if not args.config and "source" not in given(args):
-        raise argparse.ArgumentTypeError("run: give --source (or --config RUN/run.json)")
-    if args.config:
-        path = Path(args.config)
-        if not path.is_file():
-            raise FileNotFoundError(
-                f"--config {path}: no such file (a run.json, or a PipelineConfig JSON/YAML)"
-            )
-        import yaml
-
-        data = yaml.safe_load(path.read_text()) or {}
-        if isinstance(data, dict) and isinstance(data.get("config"), dict):
-            data = data["config"]  # a run folder's run.json
-        config = PipelineConfig.from_dict(data, where=str(path))
-    else:
-        config = PipelineConfig()
     overrides: dict[str, Any] = dict(given(args))
     for text in args.set or []:
         key, value = parse_assignment(text, "--set")
@@ -141,6 +140,23 @@ def _run_config(args: argparse.Namespace) -> PipelineConfig:
     if getattr(args, "allow_pickle_weights", False):
         detector = overrides.get("detector", config.detector)
         overrides[f"{detector}.allow_pickle_weights"] = True  # the detector's own config field
+    return overrides
+
+
+def configured(args: argparse.Namespace) -> PipelineConfig:
+    """``--config`` (or the defaults) with the flags applied: the config of ``run`` and ``ros2`` alike."""
+    config = load_config(args.config)
+    return config.override(flag_overrides(args, config))
+
+
+def _run_config(args: argparse.Namespace) -> PipelineConfig:
+    """The run's config: --config file (or defaults), then generated flags, --set, prompts, source options."""
+    from stereotrack.config import parse_assignment
+
+    if not args.config and "source" not in given(args):
+        raise argparse.ArgumentTypeError("run: give --source (or --config RUN/run.json)")
+    config = load_config(args.config)
+    overrides = flag_overrides(args, config)
     config = config.override(overrides)
     changes: dict[str, Any] = {}
     if args.box or args.point:
