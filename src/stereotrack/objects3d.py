@@ -143,7 +143,7 @@ class Objects3DStage:
         self.tracker = Tracker3D(camera, self.config.track)
         self._plane: Any = None  # classical.plane.Plane of the last frame (RANSAC seed)
         self._rng = np.random.default_rng(0)
-        self._pool: ThreadPoolExecutor | None = None  # the plane's RANSAC beside the object clouds
+        self._pool: ThreadPoolExecutor | None = None  # the plane beside the clouds, boxes beside boxes
 
     def step(
         self,
@@ -166,7 +166,7 @@ class Objects3DStage:
             )
         # The plane (numpy RANSAC, mostly outside the GIL) on a worker while the clouds are gathered.
         if self._pool is None:
-            self._pool = ThreadPoolExecutor(1, thread_name_prefix="objects3d")
+            self._pool = ThreadPoolExecutor(2, thread_name_prefix="objects3d")
         plane_job: Future[tuple[np.ndarray, float] | None] = self._pool.submit(
             self._support_plane, depth, masks, T_world_cam
         )
@@ -185,13 +185,17 @@ class Objects3DStage:
         measured = np.full((n, 3), np.nan)
         sizes = np.full(n, np.nan)
         npts = np.zeros(n)
+        # Boxes are independent: this thread fits the first while the workers fit the others.
+        fitted = [i for i, (_, count) in enumerate(clouds) if count >= cfg.min_points]
+        jobs = {i: self._pool.submit(object_box, clouds[i][0], plane) for i in fitted[1:]}
+        first = {i: object_box(clouds[i][0], plane) for i in fitted[:1]}
         for i, (pts, count) in enumerate(clouds):
             npts[i] = count
             if count < cfg.min_points:
                 boxes.append(None)
                 grasps.append(None)
                 continue
-            box = object_box(pts, plane)
+            box = first[i] if i in first else jobs[i].result()
             boxes.append(box)
             grasps.append(grasp_from_box(box, cfg.stroke_m))
             measured[i] = box.center_m if box.on_plane else robust_centroid(pts)
