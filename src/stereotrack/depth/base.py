@@ -22,6 +22,29 @@ class DepthEstimator(Protocol):
     def estimate(self, frame: StereoFrame) -> np.ndarray: ...
 
 
+class DisparityDepth:
+    """What the stereo matchers (sgbm, bm) share: ``depth`` and ``estimate`` from their ``disparity``."""
+
+    camera: StereoCamera
+
+    def disparity(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        """(H, W) float32 disparity of the left image, px, NaN where unknown."""
+        raise NotImplementedError
+
+    def depth(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        """(H, W) float32 metric depth of the left camera, NaN where unknown."""
+        return self.camera.depth_from_disparity(self.disparity(left, right))
+
+    def estimate(self, frame: StereoFrame) -> np.ndarray:
+        if frame.camera != self.camera:
+            name = type(self).__name__
+            raise ValueError(
+                f"frame {frame.index} camera {frame.camera.size} differs from this {name}'s camera "
+                f"{self.camera.size}; build one {name} per camera"
+            )
+        return self.depth(frame.left, frame.right)
+
+
 def make_depth(name: str, camera: StereoCamera, config: Any = None, **options: Any) -> DepthEstimator:
     """Build a registered depth backend; ``options`` are fields of its config (unknown ones are an error)."""
     entry = registry.get("depth", name)

@@ -14,8 +14,8 @@ import numpy as np
 
 from stereotrack.camera import StereoCamera
 from stereotrack.config import options
+from stereotrack.depth.base import DisparityDepth
 from stereotrack.depth.sgbm import disparity_range
-from stereotrack.frame import StereoFrame
 from stereotrack.registry import register
 
 
@@ -53,7 +53,7 @@ class BMConfig:
             raise ValueError(f"BM pre_filter_cap must be 1-63, got {self.pre_filter_cap}")
 
 
-class BMDepth:
+class BMDepth(DisparityDepth):
     """StereoBM disparity -> metric depth for one camera; reuse the instance (the matcher is built once)."""
 
     def __init__(self, camera: StereoCamera, config: BMConfig | None = None, **overrides: object) -> None:
@@ -91,18 +91,6 @@ class BMDepth:
         outside = np.arange(disp.shape[1], dtype=np.float32)[None, :] - disp < 0  # left of the right image
         disp[(raw < self.min_disparity * 16) | (disp < d_lo) | (disp > d_hi) | outside] = np.nan
         return disp
-
-    def depth(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
-        """(H, W) float32 metric depth of the left camera, NaN where unknown."""
-        return self.camera.depth_from_disparity(self.disparity(left, right))
-
-    def estimate(self, frame: StereoFrame) -> np.ndarray:
-        if frame.camera != self.camera:
-            raise ValueError(
-                f"frame {frame.index} camera {frame.camera.size} differs from this BMDepth's camera "
-                f"{self.camera.size}; build one BMDepth per camera"
-            )
-        return self.depth(frame.left, frame.right)
 
 
 register("depth", "bm", BMDepth, help="OpenCV block matching: fast, more holes (weak CPUs)", config=BMConfig)

@@ -11,8 +11,8 @@ import numpy as np
 
 from stereotrack.camera import StereoCamera
 from stereotrack.config import options
+from stereotrack.depth.base import DisparityDepth
 from stereotrack.depth.confidence import DepthConfidenceConfig, disparity_confidence, right_disparity
-from stereotrack.frame import StereoFrame
 from stereotrack.registry import register
 
 _MODES = {
@@ -76,7 +76,7 @@ def disparity_range(camera: StereoCamera, z_min_m: float, z_max_m: float) -> tup
 
 
 @register("depth", "sgbm", help="OpenCV semi-global matching on the rectified pair", config=SGBMConfig)
-class SGBMDepth:
+class SGBMDepth(DisparityDepth):
     """SGBM disparity -> metric depth for one camera; reuse the instance (matchers are built once).
 
     ``disparity`` is in pixels of the left image (x_right = x_left - d), NaN where SGBM found no
@@ -199,15 +199,3 @@ class SGBMDepth:
             search = (self.min_disparity, self.num_disparities)
             disp[~disparity_confidence(disp, d_right, g_left, search, conf_cfg)] = np.nan
         return disp
-
-    def depth(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
-        """(H, W) float32 metric depth of the left camera, NaN where unknown."""
-        return self.camera.depth_from_disparity(self.disparity(left, right))
-
-    def estimate(self, frame: StereoFrame) -> np.ndarray:
-        if frame.camera != self.camera:
-            raise ValueError(
-                f"frame {frame.index} camera {frame.camera.size} differs from this SGBMDepth's camera "
-                f"{self.camera.size}; build one SGBMDepth per camera"
-            )
-        return self.depth(frame.left, frame.right)
