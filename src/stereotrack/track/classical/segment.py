@@ -81,7 +81,7 @@ def run_grabcut(image: np.ndarray, labels: np.ndarray, iterations: int) -> np.nd
     lab = labels.astype(np.uint8).copy()
     bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
     try:
-        cv2.grabCut(np.ascontiguousarray(image), lab, None, bgd, fgd, iterations, cv2.GC_INIT_WITH_MASK)
+        cv2.grabCut(np.ascontiguousarray(image), lab, None, bgd, fgd, iterations, cv2.GC_INIT_WITH_MASK)  # type: ignore[call-overload]  # rect is unused with GC_INIT_WITH_MASK; the stubs do not allow None
     except cv2.error:
         # Degenerate colour models (e.g. a perfectly flat crop): fall back to the prior.
         return None
