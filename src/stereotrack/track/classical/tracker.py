@@ -170,7 +170,8 @@ class ClassicalTracker:
     def __init__(self, camera: StereoCamera | None = None, config: ClassicalTrackerConfig | None = None):
         self.camera = camera
         self.config = config or ClassicalTrackerConfig()
-        self._dis = cv2.DISOpticalFlow_create(_FLOW_PRESETS[self.config.flow_preset])
+        # Any: calc(I0, I1, None) is OpenCV's way to allocate the flow, which the cv2 stubs do not allow
+        self._dis: Any = cv2.DISOpticalFlow.create(_FLOW_PRESETS[self.config.flow_preset])
         self._rng = np.random.default_rng(0)
         self._tracks: dict[int, _Track] = {}
         self._pending: dict[int, Prompt] = {}
@@ -500,7 +501,7 @@ class ClassicalTracker:
         if depth is not None:
             z = np.asarray(depth, dtype=np.float32)
             if (w, h) != (W, H):
-                z = cv2.resize(z, (w, h), interpolation=cv2.INTER_NEAREST)
+                z = np.asarray(cv2.resize(z, (w, h), interpolation=cv2.INTER_NEAREST))
             z = np.where(np.isfinite(z) & (z > 0), z, np.nan).astype(np.float32)
             cam = self.camera.resized(w, h) if self.camera is not None else None
             fx, fy, cx, cy = (
@@ -606,7 +607,7 @@ class ClassicalTracker:
         pad: int,
     ) -> np.ndarray | None:
         """Pixels clearly above the support plane and within the object's 3-D neighbourhood."""
-        if not self.config.depth_grow or frame.height is None or position is None:
+        if not self.config.depth_grow or frame.height is None or frame.points is None or position is None:
             return None
         h, w = frame.gray.shape
         box = bbox(around)
@@ -634,7 +635,7 @@ class ClassicalTracker:
             return cv2.resize(p.mask.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0, None
         if p.box is not None:
             # Box corners to working pixels (pixel-centre convention), clipped to the image.
-            x0, y0, x1, y1 = ((p.box_array + 0.5) * s - 0.5).tolist()
+            x0, y0, x1, y1 = ((np.asarray(p.box, np.float64) + 0.5) * s - 0.5).tolist()
             b = (
                 int(np.clip(np.floor(x0), 0, w - 1)),
                 int(np.clip(np.floor(y0), 0, h - 1)),
@@ -822,7 +823,7 @@ class ClassicalTracker:
                 # A jump the image vouches for (the mask holds the flow-warped one, same colours, the
                 # size its new depth predicts) is motion the model has not seen yet (a fast approach),
                 # not a switch to another object.
-                held = np.count_nonzero(m & warped) / max(np.count_nonzero(warped), 1)
+                held = np.count_nonzero(m & warped) / max(int(np.count_nonzero(warped)), 1)
                 lost |= jump and not (held > 0.6 and sim > 0.8 and area / expected > 0.6)
         if lost:
             self._mark_lost(t, frame.gray.shape)
@@ -893,8 +894,8 @@ class ClassicalTracker:
         for k in ok[np.argsort(-areas[ok])][:8] + 1:  # a handful of components, not pixels
             comp = lab == k
             cpos, _ = _robust_position(frame.points, comp)
-            gate = self.motion_gate
-            if cpos is not None and gate is not None and not gate.accepts(t.id, cpos, mem.radius_m):
+            motion = self.motion_gate
+            if cpos is not None and motion is not None and not motion.accepts(t.id, cpos, mem.radius_m):
                 continue  # not where the object's 3-D track puts it
             expected = mem.expected_area(None if cpos is None else float(cpos[2]))
             if not cfg.reid_min_area_frac * expected <= areas[k - 1] <= cfg.reid_max_area_frac * expected:
