@@ -86,11 +86,12 @@ def support_box(
     normal: np.ndarray,
     d: float,
     percentile: float = 1.0,
-    height_percentile: float = 95.0,
+    height_percentile: float = 90.0,
     min_height_m: float = 0.004,
     sample: int = 1024,
     hidden_back: bool = True,
     top_fraction: float = 0.9,
+    gap_m: float = 0.015,
 ) -> Box3D | None:
     """Box upright on the plane ``normal . x + d = 0`` (camera frame) from an object's (N, 3) points.
 
@@ -102,6 +103,11 @@ def support_box(
     where visible heights pile up, so a lower percentile loses little and ignores what a translucent or
     mis-matched patch puts above); the bottom is the plane. None when
         fewer than 10 points are above the plane.
+
+        Points floating above a gap in the heights (wider than ``gap_m`` and a quarter of the median
+        height) are dropped first: a glossy or clear object's highlights match wrongly and put a cluster
+        of points well above its top (a lying PET bottle: 13 % of its points at 15 cm, its top at 6.6),
+        while a real object's visible surface rises without a break from its front to its top.
 
         ``hidden_back``: a round object (a lying bottle, a fruit) shows its front and top but hides the
         lower back, so its visible footprint stops short on the far side (a cylinder seen from 40 deg
@@ -125,6 +131,8 @@ def support_box(
     p, h = p[keep], h[keep]
     if len(p) < 10:
         return None
+    keep = h <= _below_gap(h, gap_m)
+    p, h = p[keep], h[keep]
     e1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(n, e1)
@@ -227,9 +235,10 @@ def trim_occlusion_edges(
     return out
 
 
-RIDGE_FRACTION = 0.85
+RIDGE_FRACTION = (0.75, 0.95)
 """A round top's highest points cover ~70 % of its visible depth (1.2 of 1.64 radii from 40 deg up), a
-flat top's all of it: only narrower top sets are taken for a ridge over the middle of a hidden back."""
+flat top's all of it: the growth is taken in full below the first share, not at all above the second,
+and blended in between (a switch would make the box, and the track's centre, jump between frames)."""
 
 
 def _hidden_back(
@@ -240,7 +249,7 @@ def _hidden_back(
     mids: np.ndarray,
     percentile: float,
     top_fraction: float,
-    ridge_fraction: float = RIDGE_FRACTION,
+    ridge_fraction: tuple[float, float] = RIDGE_FRACTION,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Extents and middles of the footprint axes grown to the far side a round object hides (see
     ``support_box``): ``local`` (N, 2) in-plane coordinates (the camera's foot at the origin)."""
@@ -258,13 +267,22 @@ def _hidden_back(
             near, sign = hi, -1.0
         else:
             continue  # the camera is over the object along this axis: both ends are in view
-        if t_hi[a] - t_lo[a] > ridge_fraction * spans[a]:
-            continue  # a flat top spans the footprint: nothing hidden behind it
+        share = (t_hi[a] - t_lo[a]) / spans[a] if spans[a] > 0 else 1.0
+        weight = float(np.clip((ridge_fraction[1] - share) / (ridge_fraction[1] - ridge_fraction[0]), 0, 1))
         full = min(2.0 * sign * (middle[a] - near), 2.0 * spans[a])
-        if full > spans[a]:
-            spans[a] = full
-            mids[a] = near + sign * full / 2
+        if weight > 0 and full > spans[a]:  # a flat top spans the footprint: nothing hidden behind it
+            spans[a] += weight * (full - spans[a])
+            mids[a] = near + sign * spans[a] / 2
     return spans, mids
+
+
+def _below_gap(h: np.ndarray, gap_m: float) -> float:
+    """Height of the last point before the first gap (> ``gap_m`` and a quarter of the median) above the
+    median of ``h``; the highest point when there is none."""
+    hs = np.sort(h)
+    upper = hs[len(hs) // 2 :]
+    gaps = np.flatnonzero(np.diff(upper) > max(gap_m, 0.25 * float(upper[0])))
+    return float(upper[gaps[0]]) if len(gaps) else float(hs[-1])
 
 
 def _spans(a: np.ndarray, percentile: float) -> np.ndarray:

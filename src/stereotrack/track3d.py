@@ -53,9 +53,13 @@ class Track3DConfig:
     min_sigma_m: float = 0.002
     """Floor of the measurement error per axis, m (the centroid of a changing visible surface moves
     a little even with perfect depth)."""
-    accel_noise: float = 0.03
+    accel_noise: float = 0.01
     """Process noise: spectral density of white acceleration, (m/s^2)^2 per Hz, as sqrt (m/s^2/sqrt(Hz)).
-    Larger follows manoeuvres faster, smaller gives smoother velocity."""
+    Larger follows manoeuvres faster, smaller gives smoother velocity. 0.01: the velocity may wander
+    ~1 cm/s per second, which is how objects pushed or slid on a table move; a box centre that drifts
+    with the view (a clear bottle, a cup whose handle turns away) then is not read as motion (0.03
+    doubled |v| at rest, to 1.6 cm/s, in benchmarks/track3d_scenes.py's orbit). A sudden move (picked
+    up) fails the gate and restarts the track after ``max_rejections`` frames."""
     initial_velocity_sigma_mps: float = 0.5
     """Velocity uncertainty of a new track, m/s (nothing is known about its motion yet)."""
     gate_chi2: float = 16.27
