@@ -46,6 +46,7 @@ def test_gt_poses_agree_with_the_rendered_depth(name: str) -> None:
         assert checked >= 4
 
 
+@pytest.mark.slow
 def test_moving_cup_slides_at_constant_speed_and_the_rest_stand_still() -> None:
     fps = 15.0
     with SyntheticSource(SynthConfig("moving", frames=8, resolution=TINY, clean=True, fps=fps)) as src:
@@ -64,6 +65,7 @@ def test_moving_cup_slides_at_constant_speed_and_the_rest_stand_still() -> None:
                 assert not v.any() and pose["position_m"] == poses["0"][obj_id]["position_m"]
 
 
+@pytest.mark.slow
 def test_orbit_camera_moves_objects_rest_all_in_view() -> None:
     with SyntheticSource(SynthConfig("orbit", frames=5, resolution=TINY, clean=True)) as src:
         frames = list(src)

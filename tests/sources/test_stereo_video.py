@@ -109,6 +109,7 @@ def _table_error(source_frames: list, rec: RecordingSource) -> tuple[float, floa
     return float(np.median(np.concatenate(errs))), float(np.mean(valid))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("calib_key", ["conf", "yaml"])
 def test_sbs_video_reproduces_recording_geometry(
     video_and_calibs: dict[str, Path], synth_recording: Path, calib_key: str

@@ -92,7 +92,7 @@ def _top_down_scene(height_m: float) -> tuple[Scene, np.ndarray, ObjectSpec]:
     return Scene("wood", (box,), pose[None]), pose, box
 
 
-@pytest.mark.parametrize("renderer", ["tiny", "egl"])
+@pytest.mark.parametrize("renderer", ["tiny", pytest.param("egl", marks=pytest.mark.slow)])
 @pytest.mark.parametrize("shift", [(0.0, 0.0), (7.3, -4.6), (0.25, 0.75)])
 def test_projection_matches_camera_model(shift: tuple[float, float], renderer: str) -> None:
     """Mask edges/area and depth of a fronto-parallel face agree with StereoCamera.project exactly."""
@@ -128,6 +128,7 @@ def test_projection_matches_camera_model(shift: tuple[float, float], renderer: s
     assert np.nanmax(np.abs(out.depth[table] - 0.5)) < 1e-4  # the table plane at z = 0
 
 
+@pytest.mark.slow
 def test_table_depth_lies_on_the_table_plane() -> None:
     frames = frames_of("fruit-1", frames=3, resolution=SMALL, clean=True)
     for f in frames:
@@ -141,6 +142,7 @@ def test_table_depth_lies_on_the_table_plane() -> None:
         assert obj[:, 2].min() > -1e-3 and obj[:, 2].max() > 0.03
 
 
+@pytest.mark.slow
 def test_analytic_table_matches_pybullet_table() -> None:
     """The numpy table layer and a pybullet-rendered table give the same depth (pose/intrinsics agree)."""
     src = SyntheticSource(SynthConfig("apple", frames=2, resolution=SMALL, clean=True))
@@ -208,6 +210,7 @@ def test_scenario_labels_and_visibility(name: str) -> None:
         assert not border.any(), f"{name}: an object is cut by the image border in the last frame"
 
 
+@pytest.mark.slow
 def test_fruit1_objects_do_not_touch() -> None:
     src = SyntheticSource(SynthConfig("fruit-1", frames=1, resolution=(160, 90)))
     try:
@@ -224,6 +227,7 @@ def test_fruit1_objects_do_not_touch() -> None:
             assert gap > 0.005, f"objects {i + 1} and {j + 1} are {gap * 1000:.1f} mm apart"
 
 
+@pytest.mark.slow
 def test_fruit3_apple_enters_after_first_third() -> None:
     n = 9
     frames = frames_of("fruit-3", frames=n, resolution=SMALL, clean=True)
@@ -235,6 +239,7 @@ def test_fruit3_apple_enters_after_first_third() -> None:
     assert all(c > 0 for c in counts[t0 + 1 :]), counts
 
 
+@pytest.mark.slow
 def test_occlusion_object_hidden_then_back() -> None:
     frames = frames_of("occlusion", frames=12, resolution=SMALL, clean=True)
     apple = next(k for k, v in frames[0].gt.labels.items() if v == "apple")
@@ -289,6 +294,7 @@ def test_deterministic_for_a_seed() -> None:
     assert not np.array_equal(a[1].gt.masks, c[1].gt.masks)
 
 
+@pytest.mark.slow
 def test_realism_on_by_default_and_clean_is_noise_free() -> None:
     src_clean = SyntheticSource(SynthConfig("apple", frames=1, resolution=SMALL, clean=True))
     try:

@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from stereotrack.sweep.aggregate import build_table, format_markdown, to_csv, write_tables
 from stereotrack.sweep.spec import parse_spec
@@ -47,6 +48,7 @@ def parse_spec_runs(study):
     return expand_study(study)
 
 
+@pytest.mark.slow
 def test_groups_average_over_seeds_with_spread(tmp_path: Path) -> None:
     spec = parse_spec(SPEC)
     study = spec.studies[0]

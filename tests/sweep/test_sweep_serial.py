@@ -63,6 +63,7 @@ def test_serial_sweep_writes_results_and_json(tmp_path: Path, capsys: pytest.Cap
     assert code == 2 and "--resume" in capsys.readouterr().err  # bad input: exit 2
 
 
+@pytest.mark.slow
 def test_recordings_are_shared_between_runs(tmp_path: Path) -> None:
     raw = small_spec(seeds=(0,))
     raw["grid"] = {"scenario": ["apple"], "refine": ["none", "plane"]}
@@ -116,6 +117,7 @@ def test_resume_after_killing_the_driver(tmp_path: Path) -> None:
     assert len(list(out.glob("runs/*/result.json"))) == 4
 
 
+@pytest.mark.slow
 def test_serial_path_never_imports_ray(tmp_path: Path) -> None:
     spec_path = _write(tmp_path, small_spec(seeds=(0,)) | {"eval": ["seg"]})
     code = (
@@ -140,6 +142,7 @@ def test_ray_backend_without_ray_names_the_extra(
     assert len(err) == 1 and "pip install 'stereotrack[ray]'" in err[0], err
 
 
+@pytest.mark.slow
 def test_serial_timeout_fails_only_that_run(tmp_path: Path) -> None:
     raw = small_spec(hook="sweep_hooks:hang_in_slow_study", seeds=(0,))
     raw["base"]["frames"] = 2
