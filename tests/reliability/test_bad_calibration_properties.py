@@ -53,6 +53,7 @@ def _write(fmt: str, folder: Path) -> tuple[Path, Path | None]:
     return left, right
 
 
+@pytest.mark.slow
 @PROFILE
 @given(
     st.sampled_from(["zed", "opencv", "kalibr", "ros"]),

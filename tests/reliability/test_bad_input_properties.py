@@ -136,6 +136,7 @@ def camera_dicts(draw: st.DrawFn) -> dict[str, Any]:
     return cam
 
 
+@pytest.mark.slow
 @PROFILE
 @given(camera_dicts())
 def test_camera_yaml(cam: dict[str, Any]) -> None:
@@ -187,6 +188,7 @@ def lines_valid(lines: list[Any]) -> bool:
     return bool(lines)
 
 
+@pytest.mark.slow
 @PROFILE
 @given(st.lists(LINE, max_size=5), st.booleans())
 def test_frames_jsonl(lines: list[Any], torn_tail: bool) -> None:
@@ -237,6 +239,7 @@ def objects_valid(data: Any) -> bool:
     return True
 
 
+@pytest.mark.slow
 @PROFILE
 @given(OBJECTS)
 def test_objects_json(data: Any) -> None:
@@ -291,6 +294,7 @@ def meta_valid(meta: Any) -> bool:
     return True
 
 
+@pytest.mark.slow
 @PROFILE
 @given(META)
 def test_meta_json(meta: Any) -> None:

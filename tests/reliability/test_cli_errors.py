@@ -83,6 +83,7 @@ def test_video_in_a_missing_folder_is_refused_before_the_run(tmp_path: Path) -> 
     assert not (tmp_path / "nonexistent").exists()
 
 
+@pytest.mark.slow
 def test_debug_shows_the_traceback_the_default_one_line(tmp_path: Path) -> None:
     rec = write_recording(tmp_path / "rec", 1)
     (rec / "camera.yaml").write_text("fx: .nan\n")
