@@ -12,7 +12,11 @@ object, with SGBM depth and GT masks (the 3-D stage alone, not the segmenter), w
   resumed: the same track took the first measurement after it reappeared (no restart);
 - size err: median relative error of the box (length, width, height) vs the GT extents (claim <= 10 %
   for box, cup, bottle), bottom: median height of the box bottom above the true table (claim <= 5 mm);
-- lat pred / raw: at each frame, |predict(t + 0.2 s) - p_gt(t + 0.2 s)| vs |measured(t) - p_gt(t + 0.2 s)|.
+- lat pred / raw: at each frame, |predict(t + 0.2 s) - p_gt(t + 0.2 s)| vs |measured(t) - p_gt(t + 0.2 s)|
+  (a 200 ms-old frame: where the track says the object is now vs its raw centre then); "vs meas": the
+  same against the measurement at t + 0.2 s, which shares the box centre's steady offset from the GT
+  centre (a cup's hidden handle) and so scores the prediction alone. The closing line checks, on the
+  moving objects, that the prediction is the closer one.
 """
 
 from __future__ import annotations
@@ -47,12 +51,13 @@ def main() -> None:
     )
     head = (
         f"{'scenario':10s} {'object':15s} {'|v|gt':>6s} {'vel err':>7s} {'|v|rest':>7s} {'hid max':>7s} "
-        f"{'hid med':>7s} {'resumed':>7s} {'size err L/W/H %':>17s} {'bottom':>6s} {'lat pred':>8s} {'lat raw':>7s}"
+        f"{'hid med':>7s} {'resumed':>7s} {'size err L/W/H %':>17s} {'bottom':>6s} {'lat pred':>8s} {'lat raw':>7s} {'vs meas':>11s}"
     )
     print(head)
     print(
-        f"{'':10s} {'':15s} {'cm/s':>6s} {'cm/s':>7s} {'cm/s':>7s} {'cm':>7s} {'cm':>7s} {'':>7s} {'':>17s} {'mm':>6s} {'cm':>8s} {'cm':>7s}"
+        f"{'':10s} {'':15s} {'cm/s':>6s} {'cm/s':>7s} {'cm/s':>7s} {'cm':>7s} {'cm':>7s} {'':>7s} {'':>17s} {'mm':>6s} {'cm':>8s} {'cm':>7s} {'pred/raw cm':>11s}"
     )
+    moving_lat = []
     for name in args.scenarios:
         t0 = time.perf_counter()
         run = run_synthetic(name, frames=args.frames, resolution=(w, h), config=cfg, seed=args.seed)
@@ -63,9 +68,21 @@ def main() -> None:
                 f"{name:10s} {r['label']:15s} {_f(r['speed_gt_mps'], 100)} {_f(r['velocity_err_mps'], 100, 2):>7s} "
                 f"{_f(r['speed_at_rest_mps'], 100, 2):>7s} {_f(r['hidden_err_max_m'], 100):>7s} "
                 f"{_f(r['hidden_err_median_m'], 100):>7s} {resumed:>7s} {size:>17s} {_f(r['bottom_m'], 1000):>6s} "
-                f"{_f(r['latency_pred_err_m'], 100, 2):>8s} {_f(r['latency_raw_err_m'], 100, 2):>7s}"
+                f"{_f(r['latency_pred_err_m'], 100, 2):>8s} {_f(r['latency_raw_err_m'], 100, 2):>7s} "
+                f"{_f(r['latency_pred_vs_meas_m'], 100, 2) + '/' + _f(r['latency_raw_vs_meas_m'], 100, 2):>11s}"
             )
+            if r["speed_gt_mps"] > 0:
+                moving_lat.append((f"{name} {r['label']}", r))
         print(f"  ({name}: {time.perf_counter() - t0:.0f} s)")
+    for what, r in moving_lat:
+        vs_gt = r["latency_pred_err_m"] < r["latency_raw_err_m"]
+        vs_meas = r["latency_pred_vs_meas_m"] < r["latency_raw_vs_meas_m"]
+        print(
+            f"latency 200 ms, {what}: predict(now) closer than the raw centre: vs GT "
+            f"{'yes' if vs_gt else 'NO'} ({_f(r['latency_pred_err_m'], 100, 2)} vs "
+            f"{_f(r['latency_raw_err_m'], 100, 2)} cm), vs the later measurement {'yes' if vs_meas else 'NO'} "
+            f"({_f(r['latency_pred_vs_meas_m'], 100, 2)} vs {_f(r['latency_raw_vs_meas_m'], 100, 2)} cm)"
+        )
 
 
 if __name__ == "__main__":

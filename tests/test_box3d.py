@@ -117,6 +117,20 @@ def test_outliers_and_table_points_do_not_inflate_the_box() -> None:
     np.testing.assert_allclose(box.size_m, size, rtol=0.04)
 
 
+def test_points_floating_above_a_gap_do_not_raise_the_top() -> None:
+    # A clear, glossy object's highlights match wrongly: a cluster of 13 % of its points 8 cm above its
+    # top, over its footprint (seen on the synthetic PET bottle). Robust inliers alone keep part of it.
+    size = (0.2, 0.07, 0.066)
+    p = _visible_box_points(size, 0.3, (0.0, 0.0), POSE)
+    rng = np.random.default_rng(2)
+    n = int(0.15 * len(p))
+    world = np.c_[rng.uniform(-0.08, 0.08, (n, 2)), rng.uniform(0.145, 0.16, n)]
+    floating = (world - POSE[:3, 3]) @ POSE[:3, :3]
+    box = object_box(np.concatenate([p, floating]), plane_in_camera(POSE))
+    np.testing.assert_allclose(box.size_m, size, rtol=0.04)
+    assert support_box(np.concatenate([p, floating]), *plane_in_camera(POSE), gap_m=1.0).size_m[2] > 0.1
+
+
 def test_without_plane_it_is_the_pca_box() -> None:
     p = _visible_box_points((0.2, 0.07, 0.15), 0.4, (0.0, 0.0), POSE)
     box = object_box(p, inlier_k=None)

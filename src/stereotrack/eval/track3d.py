@@ -12,7 +12,10 @@ frame by frame and records, per frame and object, the estimate beside the truth 
 - box ``size_rel_err``: median relative error per axis (length, width, height vs the GT extents sorted
   the same way) and ``bottom_m``: median |height of the box bottom above the table|;
 - latency: median |predict(t + latency) - p_gt(t + latency)| against |raw measurement(t) - p_gt(t +
-  latency)| (what a planner would use without prediction).
+  latency)| (what a planner would use without prediction); and the same two against the measurement
+  taken at t + latency instead of the truth (``latency_*_vs_meas_m``): the box centre of a partly seen
+  object is off its GT centre by a steady offset (a cup whose handle is out of view: ~1 cm), which
+  both sides share, so this pair scores the prediction alone.
 """
 
 from __future__ import annotations
@@ -55,6 +58,7 @@ class Run:
     fps: float
     gt_sizes: dict[int, np.ndarray]
     records: list[Record] = field(default_factory=list)
+    latency_s: float = 0.2
 
 
 @dataclass
@@ -119,7 +123,7 @@ def score_inputs(inputs: Inputs, config: Objects3DConfig | None = None, latency_
     """Run the 3-D stage over rendered ``inputs`` and record estimate beside truth per frame and object."""
     stage = Objects3DStage(inputs.camera, config)
     ids, labels, gt = inputs.ids, inputs.labels, inputs.gt_poses
-    run = Run(inputs.scenario, len(inputs.frames), inputs.fps, inputs.gt_sizes)
+    run = Run(inputs.scenario, len(inputs.frames), inputs.fps, inputs.gt_sizes, latency_s=latency_s)
     for index, timestamp, pose, depth, masks in inputs.frames:
         pixels = masks.sum(axis=(1, 2))
         out = stage.step(timestamp, ids, masks, pixels > 0, depth, pose)
@@ -189,8 +193,19 @@ def summarize(run: Run, warmup_s: float = 0.33) -> list[dict[str, Any]]:
         rel = np.array([r.box_size / gt_size - 1 for r in sized]) if sized else np.full((1, 3), np.nan)
         bottoms = [abs(r.box_bottom_m) for r in sized if np.isfinite(r.box_bottom_m)]
         lat = [r for r in late if np.isfinite(r.latency_position).all() and np.isfinite(r.measured).all()]
+        by_frame = {r.frame: r for r in recs}
+        ahead = round(run.latency_s * run.fps)
+        pairs = [
+            (r, by_frame[r.frame + ahead])
+            for r in lat
+            if r.frame + ahead in by_frame and np.isfinite(by_frame[r.frame + ahead].measured).all()
+        ]
         rows.append(
             {
+                "latency_pred_vs_meas_m": _median(
+                    [np.linalg.norm(a.latency_position - b.measured) for a, b in pairs]
+                ),
+                "latency_raw_vs_meas_m": _median([np.linalg.norm(a.measured - b.measured) for a, b in pairs]),
                 "scenario": run.scenario,
                 "id": obj_id,
                 "label": recs[0].label,
@@ -220,3 +235,7 @@ def summarize(run: Run, warmup_s: float = 0.33) -> list[dict[str, Any]]:
             }
         )
     return rows
+
+
+def _median(values: list[Any]) -> float:
+    return float(np.median(values)) if values else float("nan")
