@@ -59,6 +59,7 @@ def test_demo_says_what_the_model_path_lacks(monkeypatch: pytest.MonkeyPatch, tm
     assert f"hf download {demo.SAM2_ID}" in why and f"hf download {demo.GDINO_ID}" in why
 
 
+@pytest.mark.slow
 def test_demo_says_when_it_replaces_earlier_results(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:

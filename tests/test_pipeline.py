@@ -120,6 +120,7 @@ def test_camera_disconnect_ends_cleanly_with_frames_saved(tmp_path: Path) -> Non
     assert info["complete"] is False and "camera unplugged" in info["stop_reason"]
 
 
+@pytest.mark.slow
 def test_sigkill_leaves_a_readable_run(tmp_path: Path) -> None:
     rec = write_recording(tmp_path / "rec", 400)
     out = tmp_path / "run"

@@ -150,6 +150,7 @@ def test_bank_holds_exactly_the_valid_frames(tiny_model_dir: Path) -> None:
     assert 3 <= len(expected) <= 17, f"threshold should reject some frames and keep others: {expected}"
 
 
+@pytest.mark.slow
 def test_bank_sizes_stay_constant(tiny_model_dir: Path) -> None:
     """Cheap boundedness check: after warm-up, nothing in the banks grows with stream length."""
     tracker = Sam2Tracker.from_pretrained(tiny_model_dir, memory=MemoryConfig(min_iou=0.0))

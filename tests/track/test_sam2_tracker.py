@@ -276,6 +276,7 @@ def test_registered_as_sam2_backend(tiny_model_dir: Path) -> None:
     assert isinstance(tr, Sam2Tracker) and tr.rule.num_recent == 3
 
 
+@pytest.mark.slow
 def test_importing_track_does_not_import_torch() -> None:
     code = (
         "import sys, stereotrack.track as t; assert 'torch' not in sys.modules; print(t.Sam2Tracker.__name__)"
