@@ -258,6 +258,10 @@ def _hidden_back(
         return spans, mids
     t_lo, t_hi = _spans(top.T, percentile)
     middle = (t_lo + t_hi) / 2
+    dist = float(np.hypot(*mids))
+    # only what faces away from the camera is hidden: an axis across the view shows its full extent (and
+    # growing it would mirror whatever sticks out on the near side, e.g. a cup's handle)
+    along_view = (mids / dist) ** 2 if dist > 0 else np.zeros(2)
     spans, mids = spans.copy(), mids.copy()
     for a in range(2):
         lo, hi = mids[a] - spans[a] / 2, mids[a] + spans[a] / 2
@@ -269,6 +273,7 @@ def _hidden_back(
             continue  # the camera is over the object along this axis: both ends are in view
         share = (t_hi[a] - t_lo[a]) / spans[a] if spans[a] > 0 else 1.0
         weight = float(np.clip((ridge_fraction[1] - share) / (ridge_fraction[1] - ridge_fraction[0]), 0, 1))
+        weight *= float(along_view[a])
         full = min(2.0 * sign * (middle[a] - near), 2.0 * spans[a])
         if weight > 0 and full > spans[a]:  # a flat top spans the footprint: nothing hidden behind it
             spans[a] += weight * (full - spans[a])
