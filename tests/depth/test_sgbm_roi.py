@@ -232,6 +232,7 @@ def _run(
     return out
 
 
+@pytest.mark.slow
 def test_pipeline_feeds_sgbm_roi_and_depth_in_masks_matches_full_frame(
     fruit_frames: list[StereoFrame],
 ) -> None:

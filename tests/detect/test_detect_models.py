@@ -227,6 +227,7 @@ def test_importing_detect_does_not_import_torch() -> None:
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
+@pytest.mark.slow
 def test_from_parts_and_input_size_option() -> None:
     from stereotrack.detect.grounding_dino import GroundingDinoDetector
     from stereotrack.detect.owlv2 import Owlv2Detector
