@@ -23,7 +23,12 @@ def colour_histogram(index: np.ndarray, mask: np.ndarray, bins: int, smooth: int
     Smoothing over neighbouring bins keeps the histogram stable under sensor noise and small
     illumination changes, where a raw 16^3 histogram of a few thousand pixels is sparse.
     """
-    h = np.bincount(index[mask], minlength=bins**3).astype(np.float64)
+    return histogram_of_counts(np.bincount(index[mask], minlength=bins**3), bins, smooth)
+
+
+def histogram_of_counts(counts: np.ndarray, bins: int, smooth: int = 3) -> np.ndarray:
+    """``colour_histogram`` from raw (bins^3,) bin counts (e.g. a frame's minus an object's)."""
+    h = np.asarray(counts).astype(np.float64)
     if smooth > 1:
         h = uniform_filter(h.reshape(bins, bins, bins), size=smooth, mode="constant").ravel()
         np.maximum(h, 0.0, out=h)  # the running-sum filter leaves -1e-17 where it should be 0
