@@ -277,3 +277,43 @@ def test_worker_threads_and_late_depth_give_the_same_masks() -> None:
     assert len(ids) >= 3 and all(m.any(axis=(1, 2)).all() for m in single)  # every object tracked
     for k, (a, b) in enumerate(zip(single, threaded, strict=True)):
         assert np.array_equal(a, b), f"frame {k}: {np.count_nonzero(a != b)} pixels differ"
+
+
+def test_box_cropped_statistics_equal_the_whole_frame_formulas() -> None:
+    """The tracker's per-object statistics gathered on each mask's box (position, centre, surroundings
+    histogram from the frame's counts) equal the whole-frame formulas, bit for bit, also at the border."""
+    import cv2
+
+    from stereotrack.track.classical.appearance import bin_index, colour_histogram
+    from stereotrack.track.classical.segment import dilate
+    from stereotrack.track.classical.tracker import _centre, _robust_position, _surround_histogram
+
+    rng = np.random.default_rng(3)
+    h, w = 90, 160
+    index = bin_index(rng.integers(0, 256, (h, w, 3), dtype=np.uint8), 16)
+    points = rng.normal(0.0, 1.0, (h, w, 3)).astype(np.float32)
+    points[rng.random((h, w)) < 0.1, 2] = np.nan
+    counts: list[np.ndarray] = []
+    for cx, cy, r in ((80, 45, 20), (3, 4, 12), (155, 88, 9), (60, 20, 1)):
+        m = np.zeros((h, w), np.uint8)
+        cv2.circle(m, (cx, cy), r, 1, -1)
+        m = m > 0
+        p = points[m]
+        p = p[np.isfinite(p[:, 2])]
+        pos, rad = _robust_position(points, m)
+        if len(p) < 20:  # too few depth points for a position
+            assert pos is None and rad == 0.0
+        else:
+            c = np.median(p, axis=0)
+            radius = min(float(np.percentile(np.linalg.norm(p - c, axis=1), 80)), 0.5)
+            assert pos is not None and np.array_equal(pos, c.astype(np.float32)) and rad == radius
+        ys, xs = np.nonzero(m)
+        centre = _centre(m)
+        assert centre is not None and np.allclose(centre, [xs.mean(), ys.mean()], atol=1e-4)
+        reference = colour_histogram(index, ~dilate(m, 3), 16)
+        assert np.array_equal(_surround_histogram(index, m, 16, counts), reference)
+    assert len(counts) == 1  # the frame's counts are computed once
+    assert (
+        _centre(np.zeros((h, w), bool)) is None
+        and _robust_position(points, np.zeros((h, w), bool))[0] is None
+    )

@@ -34,6 +34,7 @@ from stereotrack.track.classical.appearance import (
     back_project,
     bin_index,
     colour_histogram,
+    histogram_of_counts,
     ratio_table,
     similarity,
 )
@@ -128,13 +129,19 @@ class _Frame:
     height: np.ndarray | None = None
     plane: Plane | None = None
     claimed: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), bool))
+    bin_counts: list[np.ndarray] = field(default_factory=list)
+    """The whole frame's colour-bin counts once computed (``_surround_histogram``)."""
 
 
 def _robust_position(points: np.ndarray | None, mask: np.ndarray) -> tuple[np.ndarray | None, float]:
     """Median 3-D point of a mask and its radius (80th percentile distance), or (None, 0)."""
     if points is None:
         return None, 0.0
-    p = points[mask]
+    box = bbox(mask)  # gathered on the mask's box: the same points in the same order
+    if box is None:
+        return None, 0.0
+    x0, y0, x1, y1 = box
+    p = points[y0:y1, x0:x1][mask[y0:y1, x0:x1]]
     p = p[np.isfinite(p[:, 2])]
     if len(p) < _MIN_DEPTH_POINTS:
         return None, 0.0
@@ -144,8 +151,27 @@ def _robust_position(points: np.ndarray | None, mask: np.ndarray) -> tuple[np.nd
 
 
 def _centre(m: np.ndarray) -> np.ndarray | None:
-    ys, xs = np.nonzero(m)
-    return np.array([xs.mean(), ys.mean()], np.float32) if len(xs) else None
+    box = bbox(m)
+    if box is None:
+        return None
+    x0, y0, x1, y1 = box
+    ys, xs = np.nonzero(m[y0:y1, x0:x1])
+    return np.array([xs.mean() + x0, ys.mean() + y0], np.float32)
+
+
+def _surround_histogram(index: np.ndarray, m: np.ndarray, bins: int, counts: list[np.ndarray]) -> np.ndarray:
+    """``colour_histogram(index, ~dilate(m, 3), bins)``: the frame's bin counts (computed once, kept in
+    ``counts``) minus the dilated mask's, which are counted on its box only."""
+    if not counts:
+        counts.append(np.bincount(index.ravel(), minlength=bins**3))
+    h, w = m.shape
+    box = bbox(m)
+    if box is None:
+        return histogram_of_counts(counts[0], bins)
+    x0, y0, x1, y1 = expand_box(box, 4, w, h)  # dilate(m, 3) changes nothing beyond radius + 1
+    inside = dilate(m[y0:y1, x0:x1], 3)
+    own = np.bincount(index[y0:y1, x0:x1][inside], minlength=bins**3)
+    return histogram_of_counts(counts[0] - own, bins)
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -393,11 +419,15 @@ class ClassicalTracker:
 
     def _expects_grabcut(self, depth: DepthArg) -> bool:
         """Whether this frame will propagate with GrabCut (which needs the dense flow), known before
-        the depth: a callable is assumed to bring valid depth (its flow is only wasted if not)."""
+        the depth: a callable is assumed to bring usable depth, an array is judged on a 1/16 grid (a
+        wrong guess only wastes the flow or computes it later; ``_prepare_depth`` decides)."""
         mode = self.config.propagation
         if mode != "auto":
             return mode == "grabcut"
-        return callable(depth) or (depth is not None and bool(np.isfinite(depth).any()))
+        if depth is None or callable(depth):
+            return depth is not None
+        grid = np.asarray(depth)[::4, ::4]
+        return bool(np.count_nonzero(np.isfinite(grid)) > self.config.min_depth_fraction * grid.size)
 
     def _flow(self, cur: np.ndarray, prev: np.ndarray) -> np.ndarray:
         """Dense flow cur -> prev at ``flow_scale`` of the working size, returned at working size."""
@@ -786,7 +816,7 @@ class ClassicalTracker:
         samples = sample_pixels(frame.image, m, cfg.colour_samples, self._rng)
         return _Memory(
             hist=hist,
-            bg_hist=colour_histogram(frame.index, ~dilate(m, 3), cfg.hist_bins),
+            bg_hist=_surround_histogram(frame.index, m, cfg.hist_bins, frame.bin_counts),
             area=float(np.count_nonzero(m)),
             position=pos,
             radius_m=radius,
@@ -851,8 +881,8 @@ class ClassicalTracker:
             t.velocity_px = 0.5 * t.velocity_px + 0.5 * np.asarray(t.shift, np.float32)
             t.age += 1
             mem.hist = (1 - a) * mem.hist + a * hist
-            mem.bg_hist = (1 - a) * mem.bg_hist + a * colour_histogram(
-                frame.index, ~dilate(m, 3), cfg.hist_bins
+            mem.bg_hist = (1 - a) * mem.bg_hist + a * _surround_histogram(
+                frame.index, m, cfg.hist_bins, frame.bin_counts
             )
             if mem.colour is not None and self._use_anchored(frame):
                 mem.colour.recent = sample_pixels(frame.image, m, cfg.colour_samples, self._rng)
