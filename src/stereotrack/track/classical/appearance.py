@@ -12,9 +12,16 @@ from scipy.ndimage import uniform_filter
 
 def bin_index(rgb: np.ndarray, bins: int) -> np.ndarray:
     """(H, W) int32 joint bin index r*bins^2 + g*bins + b of an (H, W, 3) uint8 image."""
-    lut = ((np.arange(256, dtype=np.int32) * bins) >> 8).astype(np.int32)
-    q = lut[rgb]
-    return (q[..., 0] * bins + q[..., 1]) * bins + q[..., 2]
+    import cv2  # the per-channel lookup as OpenCV's LUT: ~4x faster than numpy's fancy indexing
+
+    lut = ((np.arange(256, dtype=np.int32) * bins) >> 8).astype(np.uint8)  # bins <= 256
+    q: np.ndarray = np.asarray(cv2.LUT(np.ascontiguousarray(rgb, dtype=np.uint8), lut), dtype=np.uint8)
+    out = q[..., 0].astype(np.int32)
+    out *= bins
+    out += q[..., 1]
+    out *= bins
+    out += q[..., 2]
+    return out
 
 
 def colour_histogram(index: np.ndarray, mask: np.ndarray, bins: int, smooth: int = 3) -> np.ndarray:
