@@ -317,3 +317,16 @@ def test_box_cropped_statistics_equal_the_whole_frame_formulas() -> None:
         _centre(np.zeros((h, w), bool)) is None
         and _robust_position(points, np.zeros((h, w), bool))[0] is None
     )
+
+
+def test_bin_index_is_the_joint_colour_bin() -> None:
+    from stereotrack.track.classical.appearance import bin_index
+
+    img = np.random.default_rng(5).integers(0, 256, (37, 53, 3), dtype=np.uint8)
+    img[0, 0], img[0, 1] = (0, 0, 0), (255, 255, 255)
+    for bins in (2, 16, 64):
+        q = (img.astype(np.int64) * bins) // 256
+        expected = (q[..., 0] * bins + q[..., 1]) * bins + q[..., 2]
+        got = bin_index(img, bins)
+        assert got.dtype == np.int32 and np.array_equal(got, expected)
+        assert got[0, 0] == 0 and got[0, 1] == bins**3 - 1
