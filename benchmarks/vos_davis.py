@@ -67,6 +67,8 @@ def parse_sets(items: list[str]) -> dict[str, object]:
             out[key] = int(val)
         elif isinstance(cur, float):
             out[key] = float(val)
+        elif isinstance(cur, tuple):
+            out[key] = tuple(float(v) for v in val.split(","))
         else:
             out[key] = val
     return out

@@ -31,8 +31,10 @@ class ClassicalTrackerConfig:
     """Smallest uncertain band half-width, px (at working resolution)."""
     core_frac: float = 0.12
     """Erosion depth of the sure-foreground core, as a fraction of sqrt(mask area)."""
-    box_margin_frac: float = 0.15
-    """Context added around a box prompt (fraction of its size) so GrabCut sees background on every side."""
+    box_context_fracs: tuple[float, ...] = (0.15, 1.0)
+    """A box prompt is cut by GrabCut once per context margin (fraction of the box's long side) and
+    the cut whose own tight box best matches the prompt box is kept (``box_init.py``). With depth only
+    the first is used (the depth-aware second pass cleans the cut; fruit-3 lost 0.04 IoU with both)."""
     box_depth_refine: bool = True
     """After the box GrabCut, run a second pass with depth as a soft cue (needs depth in ``step``)."""
     box_plane_demote: bool = True
@@ -66,6 +68,8 @@ class ClassicalTrackerConfig:
     """... and at most this multiple of it."""
     reid_min_similarity: float = 0.6
     """Histogram similarity to memory a candidate needs to be accepted as the lost object."""
+    reid_min_similarity_no_depth: float = 0.85
+    """The same without depth, where no 3-D gate rules out look-alike background."""
     reid_gate_m: float = 0.25
     """Re-identification searches within this 3-D distance (m) of the last known position ..."""
     reid_gate_growth_m: float = 0.02
@@ -129,5 +133,7 @@ class ClassicalTrackerConfig:
             raise ValueError(f"hist_bins must be in 2..64, got {self.hist_bins}")
         if not 1 <= self.workers <= 16:
             raise ValueError(f"workers must be in 1..16, got {self.workers}")
+        if not self.box_context_fracs or min(self.box_context_fracs) < 0:
+            raise ValueError(f"box_context_fracs must be non-empty and >= 0, got {self.box_context_fracs}")
         if self.init_iterations < 1 or self.track_iterations < 1:
             raise ValueError("init_iterations and track_iterations must be >= 1")

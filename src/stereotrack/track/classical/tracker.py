@@ -38,6 +38,7 @@ from stereotrack.track.classical.appearance import (
     ratio_table,
     similarity,
 )
+from stereotrack.track.classical.box_init import segment_box_contexts
 from stereotrack.track.classical.config import ClassicalTrackerConfig
 from stereotrack.track.classical.plane import Plane, fit_plane, point_map
 from stereotrack.track.classical.propagate import ColourSamples, anchored_cut, sample_pixels, surroundings
@@ -55,7 +56,6 @@ from stereotrack.track.classical.segment import (
     prior_labels,
     refine_mask,
     run_grabcut,
-    segment_box,
 )
 from stereotrack.track3d import MotionGate
 
@@ -672,8 +672,9 @@ class ClassicalTracker:
                 int(np.clip(np.ceil(x1) + 1, 1, w)),
                 int(np.clip(np.ceil(y1) + 1, 1, h)),
             )
-            margin = max(4, int(cfg.box_margin_frac * max(b[2] - b[0], b[3] - b[1])))
-            m = segment_box(frame.image, b, margin, cfg.init_iterations)
+            # With depth the depth-aware second pass cleans the cut: keep the one context it was tuned on.
+            fracs = cfg.box_context_fracs if frame.points is None else cfg.box_context_fracs[:1]
+            m = segment_box_contexts(frame.image, b, fracs, cfg.init_iterations)
             if not m.any():  # GrabCut found nothing: the box itself is the honest fallback
                 m = np.zeros((h, w), bool)
                 m[b[1] : b[3], b[0] : b[2]] = True
@@ -920,7 +921,9 @@ class ClassicalTracker:
         # Loose size pre-filter (the object's depth may have changed 2x); exact check per component.
         lo, hi = cfg.reid_min_area_frac * mem.area / 4, cfg.reid_max_area_frac * mem.area * 4
         ok = np.flatnonzero((areas >= lo) & (areas <= hi))
-        best, best_sim, best_expected = None, cfg.reid_min_similarity, mem.area
+        # Without depth no 3-D gate vouches for a candidate: look-alike background must match closer.
+        min_sim = cfg.reid_min_similarity if frame.points is not None else cfg.reid_min_similarity_no_depth
+        best, best_sim, best_expected = None, min_sim, mem.area
         for k in ok[np.argsort(-areas[ok])][:8] + 1:  # a handful of components, not pixels
             comp = lab == k
             cpos, _ = _robust_position(frame.points, comp)
@@ -947,7 +950,7 @@ class ClassicalTracker:
         if area < cfg.reid_min_area_frac * best_expected:
             return
         sim = similarity(colour_histogram(frame.index, m, cfg.hist_bins), mem.hist)
-        if sim < cfg.reid_min_similarity:
+        if sim < min_sim:
             return
         ratio = min(area / best_expected, best_expected / area)
         t.mask, t.lost, t.frames_lost, t.anchors = m, False, 0, {}
