@@ -24,8 +24,9 @@ RealSense would give it; here the synthetic GT depth, so depth costs nothing).
 Accuracy table (``--accuracy``): every demo scenario (``stereotrack demo``'s prompting: each object
 gets its GT box when it comes into view) at 640x360, 20 frames, full-frame SGBM vs sgbm-roi: mean IoU
 (stereotrack.demo.ScenarioScore) and the median depth error inside the GT masks, averaged over
-``--seeds`` OpenCV RNG seeds (GrabCut's k-means draws): on dark scenes the classical tracker's IoU
-moves by 0.1 between seeds, which a single run would read as a depth effect.
+``--seeds`` OpenCV RNG seeds (GrabCut's k-means draws) set before each frame. The classical tracker
+now seeds OpenCV's RNG itself on every frame (and per object on its workers), so its runs repeat
+exactly and extra seeds give the same rows: the default is 1.
 
 The pipeline itself tells sgbm-roi where the objects are (``observe`` after each frame) and asks the
 prompter before depth, so a frame that brings a new object gets a full pass; the run-folder recorder
@@ -317,7 +318,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--scenario", default="fruit-1")
     p.add_argument("--accuracy", action="store_true", help="accuracy table over every demo scenario instead")
     p.add_argument("--accuracy-frames", type=int, default=20)
-    p.add_argument("--seeds", type=int, default=3, help="accuracy: OpenCV RNG seeds per scenario")
+    p.add_argument("--seeds", type=int, default=1, help="accuracy: OpenCV RNG seeds per scenario")
     p.add_argument("--scenarios", default=None, help="accuracy: comma-separated scenarios (default: all)")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)

@@ -18,7 +18,6 @@ a moving camera is not read as a moving object.
 
 from __future__ import annotations
 
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -143,7 +142,6 @@ class Objects3DStage:
         self.tracker = Tracker3D(camera, self.config.track)
         self._plane: Any = None  # classical.plane.Plane of the last frame (RANSAC seed)
         self._rng = np.random.default_rng(0)
-        self._pool: ThreadPoolExecutor | None = None  # the plane beside the clouds, boxes beside boxes
 
     def step(
         self,
@@ -164,12 +162,9 @@ class Objects3DStage:
                 f"Objects3DStage.step: masks have shape {masks.shape}, expected ({n}, "
                 f"{self.camera.height}, {self.camera.width})"
             )
-        # The plane (numpy RANSAC, mostly outside the GIL) on a worker while the clouds are gathered.
-        if self._pool is None:
-            self._pool = ThreadPoolExecutor(2, thread_name_prefix="objects3d")
-        plane_job: Future[tuple[np.ndarray, float] | None] = self._pool.submit(
-            self._support_plane, depth, masks, T_world_cam
-        )
+        # Sequential on purpose: on worker threads these many small numpy calls queue for the GIL (each
+        # waits up to the 5 ms switch interval) and the stage took 27 ms instead of 15 (720p, 3 objects).
+        plane = self._support_plane(depth, masks, T_world_cam)
         radius = round(cfg.trim_occlusion * self.camera.width)
         boxes_px = [_bbox(m) for m in masks]
         clouds = [self._points(depth, m, b) for m, b in zip(masks, boxes_px, strict=True)]
@@ -179,23 +174,18 @@ class Objects3DStage:
             # trimming only removes pixels: the mask's box still holds the trimmed mask (same points)
             clouds = [self._points(depth, t, b) if _changed(t, m, b) else c
                       for t, m, b, c in zip(trimmed, masks, boxes_px, clouds, strict=True)]  # fmt: skip
-        plane = plane_job.result()
         boxes: list[Box3D | None] = []
         grasps: list[Grasp | None] = []
         measured = np.full((n, 3), np.nan)
         sizes = np.full(n, np.nan)
         npts = np.zeros(n)
-        # Boxes are independent: this thread fits the first while the workers fit the others.
-        fitted = [i for i, (_, count) in enumerate(clouds) if count >= cfg.min_points]
-        jobs = {i: self._pool.submit(object_box, clouds[i][0], plane) for i in fitted[1:]}
-        first = {i: object_box(clouds[i][0], plane) for i in fitted[:1]}
         for i, (pts, count) in enumerate(clouds):
             npts[i] = count
             if count < cfg.min_points:
                 boxes.append(None)
                 grasps.append(None)
                 continue
-            box = first[i] if i in first else jobs[i].result()
+            box = object_box(pts, plane)
             boxes.append(box)
             grasps.append(grasp_from_box(box, cfg.stroke_m))
             measured[i] = box.center_m if box.on_plane else robust_centroid(pts)

@@ -297,17 +297,17 @@ class Pipeline:
         timings["refine"] = (time.perf_counter() - t) * 1e3
 
         t = time.perf_counter()
-        summaries = None
-        if len(out):  # batched per-object summaries (the fast path) on the idle depth worker ...
+        fields3d: dict[str, Any] = {}
+        if len(out):  # batched per-object summaries: the fast path (on a worker beside the 3-D stage
+            # it was slower: both are many small numpy calls that queue for the GIL)
             from stereotrack.summaries import frame_summaries
 
-            summaries = self._pool.submit(frame_summaries, depth, masks, self.camera)
+            fields3d = frame_summaries(depth, masks, self.camera).as_fields()
         ids = np.asarray(out.ids, dtype=np.int64)
         present = np.asarray(out.present, dtype=bool)
         objects3d = None
-        if self.objects3d is not None:  # ... beside boxes, grasps and 3-D tracks
+        if self.objects3d is not None:
             objects3d = self.objects3d.step(frame.timestamp, ids, masks, present, depth, frame.pose)
-        fields3d: dict[str, Any] = {} if summaries is None else summaries.result().as_fields()
         result = FrameResult(  # validated: every per-object field has one row per id
             index=frame.index,
             timestamp=frame.timestamp,
