@@ -7,7 +7,8 @@ follow the DAVIS evaluation (davis2017-evaluation): per object, J (IoU) and F (b
 last; J&F = (J + F) / 2; an object's scores are averaged into its sequence, sequences into the mean.
 ``--depth none`` tracks on colour and flow alone (mono video); ``--depth sgbm`` feeds SGBM on the pair
 the mono source delivers (right = left: the "untrustworthy depth" case). ``ms/frame`` is the
-tracker's ``step`` alone, wall clock; ``CPU ms`` its process CPU time (steadier under load).
+tracker's ``step`` alone, wall clock; ``CPU ms`` its process CPU time (steadier under load);
+``trk CPU`` the same over the frames after the prompt frame (propagation without the one-off prompt cut).
 
     python benchmarks/vos_davis.py --davis ../shared/davis-dev --prompt mask
     python benchmarks/vos_davis.py --davis ../shared/davis-dev --prompt box camel cows --frames 20
@@ -42,6 +43,8 @@ class SeqResult:
     jf: float
     ms: float
     cpu_ms: float
+    cpu_track_ms: float
+    """CPU ms per frame after the prompt frame (propagation alone, without the one-off prompt cut)."""
     per_frame_j: list[float]
 
 
@@ -97,7 +100,7 @@ def run_sequence(
     tracker = ClassicalTracker(cam, config)
     ids = [int(i) for i in np.unique(gts[first]) if i != 0]
     scores: dict[int, list[tuple[float, float]]] = {i: [] for i in ids}
-    t_step = c_step = 0.0
+    t_step = c_step = c_first = 0.0
     last_scored = max(gts)
     for k in range(first, n):
         if k == first:
@@ -112,6 +115,8 @@ def run_sequence(
         out = tracker.step(images[k], z)
         t_step += time.perf_counter() - t0
         c_step += time.process_time() - c0
+        if k == first:
+            c_first = c_step
         if k in (first, last_scored) or k not in gts:
             continue
         rows = {int(j): r for r, j in enumerate(out.ids)}
@@ -124,25 +129,36 @@ def run_sequence(
     j, f = np.mean(per_obj, axis=0).tolist() if per_obj else [float("nan")] * 2
     per_frame = [float(np.mean([scores[i][t][0] for i in ids])) for t in range(len(scores[ids[0]]))]
     steps = n - first
+    c_track = 1000 * (c_step - c_first) / max(steps - 1, 1)
     return SeqResult(
-        seq.name, n, len(ids), j, f, (j + f) / 2, 1000 * t_step / steps, 1000 * c_step / steps, per_frame
+        seq.name,
+        n,
+        len(ids),
+        j,
+        f,
+        (j + f) / 2,
+        1000 * t_step / steps,
+        1000 * c_step / steps,
+        c_track,
+        per_frame,
     )
 
 
 def format_table(results: list[SeqResult], title: str) -> str:
-    head = f"{'sequence':<16} {'frames':>6} {'obj':>3} {'J':>6} {'F':>6} {'J&F':>6} {'ms/frame':>8} {'CPU ms':>6} {'FPS':>6}"
+    head = f"{'sequence':<16} {'frames':>6} {'obj':>3} {'J':>6} {'F':>6} {'J&F':>6} {'ms/frame':>8} {'CPU ms':>6} {'trk CPU':>7} {'FPS':>6}"
     lines = [title, head, "-" * len(head)]
     for r in results:
         lines.append(
             f"{r.name:<16} {r.frames:>6} {r.objects:>3} {r.j:>6.3f} {r.f:>6.3f} {r.jf:>6.3f} "
-            f"{r.ms:>8.1f} {r.cpu_ms:>6.1f} {1000 / r.ms:>6.1f}"
+            f"{r.ms:>8.1f} {r.cpu_ms:>6.1f} {r.cpu_track_ms:>7.1f} {1000 / r.ms:>6.1f}"
         )
     lines.append("-" * len(head))
     mj, mf = np.mean([r.j for r in results]), np.mean([r.f for r in results])
     ms = np.mean([r.ms for r in results])
     lines.append(
         f"{'mean':<16} {'':>6} {'':>3} {mj:>6.3f} {mf:>6.3f} {(mj + mf) / 2:>6.3f} {ms:>8.1f} "
-        f"{np.mean([r.cpu_ms for r in results]):>6.1f} {1000 / ms:>6.1f}"
+        f"{np.mean([r.cpu_ms for r in results]):>6.1f} {np.mean([r.cpu_track_ms for r in results]):>7.1f} "
+        f"{1000 / ms:>6.1f}"
     )
     return "\n".join(lines)
 
