@@ -65,9 +65,15 @@ def refuse_symlinks(path: Path, root: Path) -> None:
 
 
 def make_dirs(root: Path, *subdirs: str) -> None:
-    """Create the output folder ``root`` (and its missing parents: the user named it) and ``subdirs``
-    inside it; a symlink in their place is refused."""
-    root.mkdir(parents=True, exist_ok=True)
+    """Create the output folder ``root`` (only it: its parent must exist, so a typo in ``--out`` does not
+    build a tree of folders somewhere) and ``subdirs`` inside it; a symlink in their place is refused."""
+    parent = root.parent if str(root.parent) else Path(".")
+    if not root.is_dir() and not parent.is_dir():
+        raise FileNotFoundError(
+            f"output folder {root}: its parent folder {parent} does not exist; create it first or choose "
+            "another output folder"
+        )
+    root.mkdir(exist_ok=True)
     for sub in subdirs:
         refuse_symlinks(root / sub, root)
         (root / sub).mkdir(parents=True, exist_ok=True)

@@ -93,3 +93,24 @@ def test_debug_shows_the_traceback_the_default_one_line(tmp_path: Path) -> None:
     debug = cli("--debug", "record", "--source", str(rec), "--out", str(tmp_path / "o2"))
     _, err = debug.communicate(timeout=120)
     assert debug.returncode != 0 and b"Traceback" in err and b"camera.yaml" in err
+
+
+@pytest.mark.parametrize("command", ["run", "record"])
+def test_out_folder_whose_parent_is_missing_is_refused(tmp_path: Path, command: str) -> None:
+    rec = write_recording(tmp_path / "rec", 2)
+    out = tmp_path / "missing/deeper/out"
+    extra = ["--box", BOX, "--depth", "gt", "--quiet"] if command == "run" else []
+    rc, err = _run(command, "--source", str(rec), "--out", str(out), *extra)
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert str(tmp_path / "missing/deeper") in err and "does not exist" in err, err
+    assert not (tmp_path / "missing").exists()  # nothing created outside the named folder
+
+
+@pytest.mark.parametrize("command", ["run", "record"])
+def test_out_folder_is_created_when_its_parent_exists(tmp_path: Path, command: str) -> None:
+    rec = write_recording(tmp_path / "rec", 2)
+    out = tmp_path / "new"
+    extra = ["--box", BOX, "--depth", "gt", "--quiet"] if command == "run" else []
+    rc, err = _run(command, "--source", str(rec), "--out", str(out), *extra)
+    assert rc == 0, err
+    assert (out / ("results.jsonl" if command == "run" else "frames.jsonl")).is_file()

@@ -72,14 +72,14 @@ def record(
             total = n if total is None else min(total, n)
         except TypeError:
             pass
+    writer = RecordingWriter(  # before the bar: a refused --out is one line, no bar drawn above it
+        out_dir, source.camera, depth_scale=depth_scale, image_format=image_format, overwrite=overwrite
+    )
     bar = None
     if progress and not live:
         from tqdm import tqdm
 
         bar = tqdm(total=total, desc=f"record {Path(out_dir).name}", unit="frame")
-    writer = RecordingWriter(
-        out_dir, source.camera, depth_scale=depth_scale, image_format=image_format, overwrite=overwrite
-    )
     written, last_index = 0, -1
     reason = "end of source"
     write_error: BaseException | None = None
