@@ -343,15 +343,17 @@ class Pipeline:
         # Sinks that record results see every stage's time except their own; 'sinks' is the time the
         # non-recording sinks (video, viewer, callbacks) took, measured before the recorder writes.
         # Recorders write on the sink thread, one frame behind: PNG/JSON encoding beside the next frame.
+        # The previous frame's write is awaited before this frame goes out anywhere (video, viewer, the
+        # caller): a kill then loses at most the frame in flight, never an earlier one.
         from stereotrack.sinks.recorder import RunRecorder
 
+        self._wait_sinks()
         t = time.perf_counter()
         recorders = [s for s in self.sinks if isinstance(s, RunRecorder)]
         for sink in self.sinks:
             if not isinstance(sink, RunRecorder):
                 sink.write(result)
         result.timings_ms["sinks"] = (time.perf_counter() - t) * 1e3
-        self._wait_sinks()
         if recorders:
             self._sink_job = self._sink_pool.submit(self._write_all, recorders, result)
 

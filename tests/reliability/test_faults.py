@@ -95,8 +95,9 @@ def test_sigkill_run_keeps_every_finished_frame(recording: Path, tmp_path: Path)
             "--quiet",
         )
         killed += _kill_when_started(proc, run / "results.jsonl", delay)
-        n = check_run_folder(run)
-        assert decoded_frames(video) >= n - 1  # each frame's video fragment is out when the next is muxed
+        n, shown = check_run_folder(run), decoded_frames(video)
+        assert shown >= n - 1  # each frame's video fragment is out when the next is muxed
+        assert n >= shown - 1, (n, shown)  # a frame reaches the video once the one before is on disk
         info = json.loads((run / "run.json").read_text())
         if proc.returncode == -signal.SIGKILL and not info["complete"]:
             assert "running" in info["stop_reason"]
@@ -121,7 +122,10 @@ def test_sigkill_run_mpegts_video_loses_nothing(recording: Path, tmp_path: Path)
             "--quiet",
         )
         _kill_when_started(proc, run / "results.jsonl", delay)
-        assert decoded_frames(video) >= check_run_folder(run)
+        n, shown = check_run_folder(run), decoded_frames(video)
+        assert shown >= n
+        # The kill loses at most the frame in flight: every frame the video shows but one is on disk.
+        assert n >= shown - 1, f"{shown} frames went out, only {n} are in results.jsonl"
 
 
 @pytest.fixture

@@ -66,3 +66,45 @@ def test_recorder_failure_stops_the_run_one_frame_later(tmp_path: Path) -> None:
         for result in pipe:
             seen.append(result.index)
     assert seen == [0, 1, 2]  # frame 2's write fails on the sink thread; it surfaces before frame 3 is out
+
+
+class SlowRecorder(RunRecorder):
+    """A recorder slower than the tracker (a busy disk): the case where frames pile up unwritten."""
+
+    def write(self, result: FrameResult) -> None:
+        import time
+
+        time.sleep(0.05)
+        super().write(result)
+
+
+class OnDiskCounter:
+    """A non-recording sink (as the video is) that notes how many results lines are on disk when
+    each frame reaches it: a kill at that moment keeps exactly those."""
+
+    def __init__(self, run: Path) -> None:
+        self.run, self.on_disk = run, []  # type: ignore[var-annotated]
+
+    def write(self, result: FrameResult) -> None:
+        path = self.run / "results.jsonl"
+        self.on_disk.append((result.index, len(path.read_text().splitlines()) if path.exists() else 0))
+
+    def close(self) -> None:
+        pass
+
+
+def test_at_most_the_frame_in_flight_is_unwritten_when_a_frame_is_out(tmp_path: Path) -> None:
+    """The standard "a fault loses at most the frame in flight": when frame k is out (shown, in the
+    video, yielded), every frame before it is on disk, however slow the recorder."""
+    rec = SlowRecorder(tmp_path / "run", {})
+    spy = OnDiskCounter(tmp_path / "run")
+    frames = [textured_frame(i) for i in range(6)]
+    cfg = PipelineConfig(source="memory", depth="gt", prompts=(Prompt.make(1, box=(60, 40, 110, 90)),))
+    yielded = []
+    with Pipeline(cfg, source=Frames(frames), tracker=ReplayTracker(frames), sinks=[rec, spy]) as pipe:  # type: ignore[arg-type]
+        for result in pipe:
+            lines = (tmp_path / "run" / "results.jsonl").read_text().splitlines()
+            yielded.append((result.index, len(lines)))
+    assert spy.on_disk == [(k, k) for k in range(6)], spy.on_disk
+    assert all(on_disk >= k for k, on_disk in yielded), yielded
+    assert len((tmp_path / "run" / "results.jsonl").read_text().splitlines()) == 6
