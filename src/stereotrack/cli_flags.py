@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from stereotrack import registry
-from stereotrack.config import field_docs, field_type
+from stereotrack.config import Range, field_docs, field_ranges, field_type
 
 _PREFIX = "cfg:"
 
@@ -82,11 +82,13 @@ def add_flags(
         elif tp is bool:
             kwargs["action"] = "store_true" if not default else argparse.BooleanOptionalAction
         elif tp in (int, float):
-            kwargs["type"] = finite_float if tp is float else tp
+            kwargs["type"] = number(tp, field_ranges(owner).get(name))
         shown = ",".join(map(str, default)) if isinstance(default, tuple) and f.parse else default
         if isinstance(default, tuple) and default and isinstance(default[0], tuple):
             shown = ",".join("x".join(map(str, d)) for d in default)
-        kwargs["help"] = f"{doc.replace('``', '')} (default: {shown})".replace("%", "%%")
+        rng = field_ranges(owner).get(name)
+        valid = f" [valid: {rng}]" if rng is not None else ""
+        kwargs["help"] = f"{doc.replace('``', '')} (default: {shown}){valid}".replace("%", "%%")
         if f.metavar or ("choices" not in kwargs and "action" not in kwargs):
             kwargs["metavar"] = f.metavar or f.flag.lstrip("-").upper().replace("-", "_")
         parser.add_argument(f.flag, **kwargs)
@@ -131,6 +133,26 @@ def finite_float(text: str) -> float:
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"{text!r}: give a finite number")
     return value
+
+
+def number(tp: type, rng: Range | None) -> Callable[[str], Any]:
+    """The parser of a generated int/float flag: the type, finite, and the field's declared range."""
+    valid = f"; valid: {rng}" if rng is not None else ""
+
+    def parse(text: str) -> Any:
+        try:
+            value = int(text) if tp is int else float(text)
+        except ValueError as err:
+            kind = "an integer" if tp is int else "a number"
+            raise argparse.ArgumentTypeError(f"{text!r} is not {kind}{valid}") from err
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{text!r} is not a finite number{valid}")
+        if rng is not None and value not in rng:
+            raise argparse.ArgumentTypeError(f"{text!r} is out of range; valid: {rng}")
+        return value
+
+    parse.__name__ = tp.__name__  # argparse names the type in its messages
+    return parse
 
 
 def positive_int(text: str) -> int:

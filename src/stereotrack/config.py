@@ -12,6 +12,7 @@ import dataclasses
 import functools
 import inspect
 import itertools
+import math
 import textwrap
 import types
 import typing
@@ -27,6 +28,62 @@ T = TypeVar("T")
 class ConfigError(ValueError, TypeError):
     """A config value of the wrong type, or an unknown field; the message names where (a ValueError,
     and a TypeError like the one a wrong keyword argument raises)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Range:
+    """The valid values of a numeric config field, declared with the field and its default:
+    ``block_size: Annotated[int, Range(ge=1, le=255)] = 3``. ``from_dict`` (so ``--set``, the generated
+    flags, ``--config run.json`` and sweep keys) refuses a value outside it, naming the field and the
+    range; for a tuple field every element must be in range. A float field is always finite."""
+
+    ge: float | None = None
+    """Smallest valid value (inclusive)."""
+    gt: float | None = None
+    """Valid values are above this (exclusive)."""
+    le: float | None = None
+    """Largest valid value (inclusive)."""
+    lt: float | None = None
+    """Valid values are below this (exclusive)."""
+    odd: bool = False
+    """Only odd integers (matching block sizes)."""
+    multiple_of: int | None = None
+    """Only multiples of this (model input sizes)."""
+
+    def __contains__(self, value: float) -> bool:
+        return (
+            math.isfinite(value)
+            and (not self.odd or value % 2 == 1)
+            and (self.multiple_of is None or value % self.multiple_of == 0)
+            and (self.ge is None or value >= self.ge)
+            and (self.gt is None or value > self.gt)
+            and (self.le is None or value <= self.le)
+            and (self.lt is None or value < self.lt)
+        )
+
+    def __str__(self) -> str:
+        kind = ("odd, " if self.odd else "") + (
+            f"a multiple of {self.multiple_of}, " if self.multiple_of else ""
+        )
+        return kind + self._interval()
+
+    def _interval(self) -> str:
+        def num(v: float | None) -> str | None:
+            return None if v is None else str(int(v)) if float(v).is_integer() else f"{v:g}"
+
+        lo, hi = (
+            num(self.ge if self.ge is not None else self.gt),
+            num(self.le if self.le is not None else self.lt),
+        )
+        if lo is not None and hi is not None:
+            if self.ge is not None and self.le is not None:
+                return f"{lo}..{hi}"
+            return f"{'[' if self.ge is not None else '('}{lo}, {hi}{']' if self.le is not None else ')'}"
+        if lo is not None:
+            return f"{'>=' if self.ge is not None else '>'} {lo}"
+        if hi is not None:
+            return f"{'<=' if self.le is not None else '<'} {hi}"
+        return "any finite number"
 
 
 def to_dict(config: Any) -> Any:
@@ -104,6 +161,8 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
+        if not math.isfinite(value):  # NaN passes every `<` check unnoticed, inf overflows later
+            raise ConfigError(f"{where}: {value!r} is not a finite number; give a finite number")
         return float(value)
     if tp is str:
         if not isinstance(value, str):
@@ -117,6 +176,31 @@ def _hints(cls: Any) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
 
+@functools.cache
+def field_ranges(cls: Any) -> dict[str, Range]:
+    """The :class:`Range` of each numeric field of dataclass ``cls`` that declares one, by name."""
+    out: dict[str, Range] = {}
+    for name, tp in typing.get_type_hints(cls, include_extras=True).items():
+        for arg in (tp, *typing.get_args(tp)):  # Annotated[...] itself or inside ``| None``
+            if typing.get_origin(arg) is typing.Annotated:
+                found = [m for m in arg.__metadata__ if isinstance(m, Range)]
+                if found:
+                    out[name] = found[0]
+    return out
+
+
+def check_range(rng: Range, value: Any, where: str) -> None:
+    """Raise ConfigError naming ``where`` and the range when ``value`` (or an element of it) is outside."""
+    for v in value if isinstance(value, (tuple, list)) else (value,):
+        if isinstance(v, str) and v.strip().lower().lstrip("+-") in ("nan", "inf", "infinity"):
+            v = float(v)  # ``--set x=nan``: YAML reads it as text; it is a number the user meant
+        if v is None or isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.number)):
+            continue
+        if v not in rng:
+            what = "is not a finite number" if not math.isfinite(v) else "is out of range"
+            raise ConfigError(f"{where}: {v!r} {what}; valid: {rng}")
+
+
 def from_dict(cls: type[T], data: Any, where: str = "config") -> T:
     """Build a dataclass from plain data; unknown keys and wrongly typed values are errors that name them."""
     if not isinstance(data, dict):
@@ -126,7 +210,14 @@ def from_dict(cls: type[T], data: Any, where: str = "config") -> T:
     unknown = sorted(set(data) - set(known))
     if unknown:
         raise ConfigError(f"{where}: unknown option(s) {unknown}; valid options: {', '.join(known)}")
+    ranges = field_ranges(cls)
+    for k, rng in ranges.items():  # the raw value first: NaN for an int field names the range too
+        if k in data:
+            check_range(rng, data[k], f"{where}.{k}")
     kwargs = {k: _convert(hints[k], v, f"{where}.{k}") for k, v in data.items()}
+    for k, rng in ranges.items():
+        if k in kwargs:
+            check_range(rng, kwargs[k], f"{where}.{k}")
     return cls(**kwargs)
 
 
