@@ -19,12 +19,13 @@ a moving camera is not read as a moving object.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 
 from stereotrack.box3d import Box3D, _bbox, object_box, plane_in_camera, trim_occlusion_edges
 from stereotrack.camera import StereoCamera
+from stereotrack.config import Range
 from stereotrack.geometry import robust_centroid
 from stereotrack.grasp import DEFAULT_STROKE_M, Grasp, grasp_from_box
 from stereotrack.track3d import MotionGate, Prediction, Track3DConfig, Track3DStates, Tracker3D
@@ -45,14 +46,14 @@ class Objects3DConfig:
     """Support plane: ``ransac`` (the dominant plane of the depth outside the masks, each frame),
     ``world`` (the world's z = 0 plane, for sources whose poses put the table there, e.g. synthetic
     scenes) or ``none`` (PCA boxes, approach along the camera ray)."""
-    trim_occlusion: float = 0.0125
+    trim_occlusion: Annotated[float, Range(ge=0, lt=0.1)] = 0.0125
     """Mask pixels within this fraction of the image width (8 px at 640) of a nearer object's mask are
     left out of the 3-D: stereo spreads an occluder's depth over the boundary (``trim_occlusion_edges``)."""
-    stroke_m: float = DEFAULT_STROKE_M
+    stroke_m: Annotated[float, Range(gt=0, le=10)] = DEFAULT_STROKE_M
     """Gripper stroke (largest opening), m: grasps wider than this are flagged."""
-    min_points: int = 30
+    min_points: Annotated[int, Range(ge=3, le=10_000_000)] = 30
     """Objects with fewer valid 3-D points get no box, grasp or measurement this frame."""
-    max_points: int = 4096
+    max_points: Annotated[int, Range(ge=3, le=10_000_000)] = 4096
     """Boxes use an even sample of at most this many of an object's valid pixels (the count of all of
     them still drives the partial-visibility noise)."""
     track: Track3DConfig = field(default_factory=Track3DConfig)

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Annotated, Any
 
 from stereotrack import registry
-from stereotrack.config import ConfigError, field_type, from_dict, set_path, to_dict
+from stereotrack.config import ConfigError, Range, field_type, from_dict, set_path, to_dict
 from stereotrack.depth.sgbm import SGBMConfig
 from stereotrack.detect.prompter import PrompterConfig
 from stereotrack.objects3d import Objects3DConfig
@@ -50,9 +50,9 @@ class PipelineConfig:
     """Detector for text prompts (registry kind ``detector``): grounding-dino, owlv2, oracle."""
     detector_model: str | None = None
     """Detector checkpoint (hub id or folder); None = the backend's default."""
-    max_frames: int | None = None
+    max_frames: Annotated[int, Range(ge=1)] | None = None
     """Stop after this many frames (None = until the source ends)."""
-    queue_size: int = 2
+    queue_size: Annotated[int, Range(ge=1, le=1000)] = 2
     """Capture queue length for recordings (live sources always keep only the newest frame)."""
     sgbm: SGBMConfig = field(default_factory=SGBMConfig)
     """SGBM matcher settings and working depth range (depth=sgbm)."""

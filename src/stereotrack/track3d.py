@@ -25,10 +25,12 @@ Hand-written rather than filterpy: the filter is four matrix lines and each step
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Annotated
 
 import numpy as np
 
 from stereotrack.camera import StereoCamera
+from stereotrack.config import Range
 
 __all__ = [
     "MotionGate",
@@ -45,38 +47,38 @@ __all__ = [
 class Track3DConfig:
     """Noise model, gate and absence handling of the 3-D tracks."""
 
-    disparity_noise_px: float = 0.25
+    disparity_noise_px: Annotated[float, Range(ge=0, le=100)] = 0.25
     """1-sigma disparity error of the stereo matcher, px (sub-pixel SGBM: 0.2-0.3 px); sets the error
     along the viewing ray, Z^2 / (f B) times this."""
-    pixel_noise_px: float = 1.0
+    pixel_noise_px: Annotated[float, Range(ge=0, le=1000)] = 1.0
     """1-sigma error of the centroid across the viewing ray, px (mask boundary jitter)."""
-    min_sigma_m: float = 0.002
+    min_sigma_m: Annotated[float, Range(ge=0, le=10)] = 0.002
     """Floor of the measurement error per axis, m (the centroid of a changing visible surface moves
     a little even with perfect depth)."""
-    accel_noise: float = 0.01
+    accel_noise: Annotated[float, Range(ge=0, le=1000)] = 0.01
     """Process noise: spectral density of white acceleration, (m/s^2)^2 per Hz, as sqrt (m/s^2/sqrt(Hz)).
     Larger follows manoeuvres faster, smaller gives smoother velocity. 0.01: the velocity may wander
     ~1 cm/s per second, which is how objects pushed or slid on a table move; a box centre that drifts
     with the view (a clear bottle, a cup whose handle turns away) then is not read as motion (0.03
     doubled |v| at rest, to 1.6 cm/s, in benchmarks/track3d_scenes.py's orbit). A sudden move (picked
     up) fails the gate and restarts the track after ``max_rejections`` frames."""
-    initial_velocity_sigma_mps: float = 0.5
+    initial_velocity_sigma_mps: Annotated[float, Range(ge=0, le=1000)] = 0.5
     """Velocity uncertainty of a new track, m/s (nothing is known about its motion yet)."""
-    gate_chi2: float = 16.27
+    gate_chi2: Annotated[float, Range(gt=0, le=1e6)] = 16.27
     """Mahalanobis gate (squared distance): 3-dof chi-square at p = 0.001."""
-    max_rejections: int = 3
+    max_rejections: Annotated[int, Range(ge=1, le=10_000)] = 3
     """Consecutive gated-out measurements after which the track restarts at the measurement."""
-    truncation_memory: float = 0.98
+    truncation_memory: Annotated[float, Range(ge=0, le=1)] = 0.98
     """Per-frame decay of each track's reference visible size (valid points x depth^2, the largest seen
     recently). A measurement with fewer points than that is of a partly hidden object, whose centroid
     is pulled towards the visible part and whose mask edge takes the occluder's depth: its noise grows
     by ``truncation_gain`` x (1 - visible fraction) x the object's size, so a hand or an edge sliding over an object does not
     drag the track (and its velocity)."""
-    truncation_gain: float = 2.0
+    truncation_gain: Annotated[float, Range(ge=0, le=1000)] = 2.0
     """Truncation noise (1-sigma) per unit of hidden fraction, in object sizes."""
-    min_visible_fraction: float = 0.75
+    min_visible_fraction: Annotated[float, Range(ge=0, le=1)] = 0.75
     """Measurements of an object less visible than this (see ``truncation_memory``) are not used."""
-    max_predict_s: float = 2.0
+    max_predict_s: Annotated[float, Range(ge=0, le=3600)] = 2.0
     """How long an absent object is still predicted (``predicted`` true); after that it is lost (NaN)
     until its id is seen again, when the track restarts at the measurement."""
 

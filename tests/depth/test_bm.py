@@ -49,7 +49,7 @@ def test_middlebury_motorcycle_accuracy() -> None:
 
 def test_bad_settings_are_named() -> None:
     cam = StereoCamera.from_fov(200, 120, 100.0, 0.1)
-    with pytest.raises(ValueError, match="block_size must be odd"):
+    with pytest.raises(ValueError, match=r"block_size: 4 is out of range; valid: odd, 5\.\.255"):
         BMDepth(cam, block_size=4)
     with pytest.raises(ValueError, match=r"unknown option\(s\) \['blocksize'\]"):
         BMDepth(cam, blocksize=5)

@@ -8,12 +8,13 @@ matched too. This module is the whole backend: it registers itself as ``--depth 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Annotated
 
 import cv2
 import numpy as np
 
 from stereotrack.camera import StereoCamera
-from stereotrack.config import options
+from stereotrack.config import Range, options
 from stereotrack.depth.base import DisparityDepth
 from stereotrack.depth.sgbm import disparity_range
 from stereotrack.registry import register
@@ -23,23 +24,23 @@ from stereotrack.registry import register
 class BMConfig:
     """StereoBM settings; the disparity range comes from the camera and the working depth range."""
 
-    z_min_m: float = 0.15
+    z_min_m: Annotated[float, Range(gt=0, le=1000)] = 0.15
     """Nearest depth to measure, m (sets the largest disparity searched)."""
-    z_max_m: float = 2.0
+    z_max_m: Annotated[float, Range(gt=0, le=1000)] = 2.0
     """Farthest depth to measure, m (sets the smallest disparity searched)."""
-    block_size: int = 11
+    block_size: Annotated[int, Range(ge=5, le=255, odd=True)] = 11
     """Matching window, odd, 5-255 px: larger is smoother and fills more of weak texture, blurs edges."""
-    pre_filter_cap: int = 31
+    pre_filter_cap: Annotated[int, Range(ge=1, le=63)] = 31
     """Clamp of the normalised-response prefilter (1-63)."""
-    texture_threshold: int = 10
+    texture_threshold: Annotated[int, Range(ge=0, le=100_000)] = 10
     """Windows with less texture than this (sum of prefiltered |dx|) get no disparity."""
-    uniqueness_ratio: int = 15
+    uniqueness_ratio: Annotated[int, Range(ge=0, le=100)] = 15
     """Percent margin the best match must beat the second best by."""
-    speckle_window: int = 100
+    speckle_window: Annotated[int, Range(ge=0, le=100_000)] = 100
     """Largest connected disparity blob (px) treated as noise and removed; 0 disables."""
-    speckle_range: int = 2
+    speckle_range: Annotated[int, Range(ge=0, le=1000)] = 2
     """Disparity variation (px) allowed inside one speckle blob."""
-    disp12_max_diff: int = 1
+    disp12_max_diff: Annotated[int, Range(ge=-1, le=1000)] = 1
     """Left-right consistency tolerance, px; negative disables the check."""
     pad_left: bool = True
     """Pad both images on the left (mirrored) by the search range so the left strip is matched too."""

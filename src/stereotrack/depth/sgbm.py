@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Annotated, Literal
 
 import cv2
 import numpy as np
 
 from stereotrack.camera import StereoCamera
-from stereotrack.config import options
+from stereotrack.config import Range, options
 from stereotrack.depth.base import DisparityDepth
 from stereotrack.depth.confidence import DepthConfidenceConfig, disparity_confidence, right_disparity
 from stereotrack.registry import register
@@ -27,23 +27,23 @@ _MODES = {
 class SGBMConfig:
     """Matcher settings; the disparity range comes from the camera and the working depth range."""
 
-    z_min_m: float = 0.15
+    z_min_m: Annotated[float, Range(gt=0, le=1000)] = 0.15
     """Nearest depth to measure, m (sets the largest disparity searched: fx*B/z_min)."""
-    z_max_m: float = 2.0
+    z_max_m: Annotated[float, Range(gt=0, le=1000)] = 2.0
     """Farthest depth to measure, m (sets the smallest disparity searched)."""
-    block_size: int = 3
+    block_size: Annotated[int, Range(ge=1, le=255, odd=True)] = 3
     """Matching block size, odd, px. 3 keeps object edges sharp; 5-7 is smoother on weak texture."""
     mode: Literal["sgbm", "hh", "3way", "hh4"] = "3way"
     """OpenCV SGBM mode: 3way (fast, 8 directions approximated), sgbm (5 directions), hh, hh4."""
-    uniqueness_ratio: int = 10
+    uniqueness_ratio: Annotated[int, Range(ge=0, le=100)] = 10
     """Percent margin the best cost must beat the second best by; higher rejects more ambiguous pixels."""
-    speckle_window: int = 100
+    speckle_window: Annotated[int, Range(ge=0, le=100_000)] = 100
     """Largest connected disparity blob (px) treated as noise and removed; 0 disables."""
-    speckle_range: int = 2
+    speckle_range: Annotated[int, Range(ge=0, le=1000)] = 2
     """Disparity variation (px) allowed inside one speckle blob."""
-    disp12_max_diff: int = 1
+    disp12_max_diff: Annotated[int, Range(ge=-1, le=1000)] = 1
     """Left-right consistency tolerance, px; negative disables the check."""
-    pre_filter_cap: int = 63
+    pre_filter_cap: Annotated[int, Range(ge=1, le=63)] = 63
     """Clamp of the x-derivative prefilter."""
     pad_left: bool = True
     """Pad both images on the left (mirrored) by the search range so the left strip, which the matcher
@@ -51,11 +51,11 @@ class SGBMConfig:
     dropped. Middlebury: density 82 -> 91 %; fruit-1: strip error rate 2 % vs 1 % elsewhere; ~+20% time."""
     post_filter: Literal["none", "wls"] = "none"
     """'none' or 'wls' (cv2.ximgproc weighted-least-squares filter with a right matcher; fills holes)."""
-    wls_lambda: float = 8000.0
+    wls_lambda: Annotated[float, Range(ge=0, le=1e7)] = 8000.0
     """WLS smoothness weight."""
-    wls_sigma: float = 1.5
+    wls_sigma: Annotated[float, Range(gt=0, le=100)] = 1.5
     """WLS edge sensitivity to the colour image."""
-    wls_min_confidence: float = 0.0
+    wls_min_confidence: Annotated[float, Range(ge=0, le=255)] = 0.0
     """WLS pixels whose confidence (0-255) is below this become NaN; 0 keeps every filtered pixel."""
     confidence: bool = True
     """Keep only confident disparities (``depth/confidence.py``: left-right consistency from a second,

@@ -32,11 +32,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import Annotated
 
 import cv2
 import numpy as np
 
 from stereotrack.camera import StereoCamera
+from stereotrack.config import Range
 from stereotrack.depth.roi_regions import ObjectTrack, Region, merge_regions, predict, region_of, widen
 from stereotrack.depth.sgbm import SGBMConfig, SGBMDepth
 from stereotrack.frame import FrameResult, StereoFrame
@@ -50,34 +52,34 @@ class SGBMRoiConfig:
     sgbm: SGBMConfig = field(default_factory=SGBMConfig)
     """Matcher settings and working depth range, shared with the full-frame passes."""
 
-    margin_frac: float = 0.3
+    margin_frac: Annotated[float, Range(ge=0, le=10)] = 0.3
     """Margin added around each predicted box, as a fraction of the box's size (prediction error)."""
-    margin_px: int = 12
+    margin_px: Annotated[int, Range(ge=0, le=1000)] = 12
     """Margin added around each predicted box, px (small objects, sub-pixel flow error)."""
-    context_px: int = 24
+    context_px: Annotated[int, Range(ge=0, le=1000)] = 24
     """Image matched around each box and then discarded: SGBM's paths, block and speckle filter read
     beyond a pixel (apple, 720p: 24 px 89 % bit-equal mask pixels, 99.5 % within 1 px; 128 px 93 %)."""
-    band_margin_px: float = 4.0
+    band_margin_px: Annotated[float, Range(ge=0, le=1000)] = 4.0
     """Disparity margin (px) added on both sides of the band the box held last frame."""
-    band_percentile: float = 1.0
+    band_percentile: Annotated[float, Range(ge=0, lt=50)] = 1.0
     """The band spans these percentiles (p, 100 - p) of the box's last valid disparities (outliers)."""
-    clip_fraction: float = 0.03
+    clip_fraction: Annotated[float, Range(ge=0, le=1)] = 0.03
     """Widen and retry when more than this fraction of an object's predicted mask matched on the
     band's edge (the object moved in depth faster than predicted) ..."""
-    valid_drop: float = 0.25
+    valid_drop: Annotated[float, Range(ge=0, le=1)] = 0.25
     """... or when its valid fraction fell this much below last frame's (no match inside the band)."""
-    retries: int = 2
+    retries: Annotated[int, Range(ge=0, le=20)] = 2
     """Band widenings (each doubles the clipped side) before falling back to the full range."""
-    full_every: int = 30
+    full_every: Annotated[int, Range(ge=0, le=1_000_000)] = 30
     """Full-frame pass every N frames (scene statistics: the tracker's support plane); 0 = never."""
     full_while_lost: bool = True
     """Full-frame pass while any object is lost (re-identification searches the whole frame)."""
-    coarse_scale: float = 0.5
+    coarse_scale: Annotated[float, Range(gt=0, le=1)] = 0.5
     """Periodic and while-lost full passes match the frame at this scale (scene statistics and
     re-identification gates need no full resolution) and the object boxes at full resolution, so
     depth inside the masks stays full-frame SGBM's; 1.0 = full resolution everywhere. The first
     frame and frames whose set of objects changed always get a full-resolution pass."""
-    max_area_fraction: float = 0.5
+    max_area_fraction: Annotated[float, Range(gt=0, le=1)] = 0.5
     """When the boxes cover more than this fraction of the frame, one full-frame pass is cheaper."""
 
 

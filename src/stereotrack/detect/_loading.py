@@ -5,8 +5,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
+from stereotrack.config import Range
 from stereotrack.hub import WeightsNotFoundError, check_hub_weights, how_to_get, looks_like_path
 
 T = TypeVar("T")
@@ -79,9 +80,9 @@ class TransformersDetectorConfig:
 
     model_id: str = ""
     """Hub id or local folder (saved with save_pretrained) holding model, tokenizer and preprocessor config."""
-    nms_iou: float | None = 0.5
+    nms_iou: Annotated[float, Range(ge=0, le=1)] | None = 0.5
     """Suppress boxes of the same phrase overlapping a better one by more than this IoU (None: off)."""
-    max_detections: int = 50
+    max_detections: Annotated[int, Range(ge=1, le=10_000)] = 50
     """Return at most this many boxes (best first)."""
     device: str = "cpu"
     """torch device the model runs on."""

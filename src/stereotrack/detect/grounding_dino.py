@@ -7,10 +7,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 
+from stereotrack.config import Range
 from stereotrack.detect._loading import TransformersDetector, TransformersDetectorConfig
 from stereotrack.detect.base import (
     Detections,
@@ -34,17 +35,18 @@ class GroundingDinoDetectorConfig(TransformersDetectorConfig):
     """Options of the ``grounding-dino`` detector."""
 
     model_id: str = "IDEA-Research/grounding-dino-tiny"
-    box_threshold: float = 0.35
-    """Keep a query box when its best token probability exceeds this (GroundingDINO's box threshold)."""
-    text_threshold: float = 0.25
+    box_threshold: Annotated[float, Range(ge=-1, le=1)] = 0.35
+    """Keep a query box when its best token probability exceeds this (GroundingDINO's box threshold;
+    a negative value keeps every box)."""
+    text_threshold: Annotated[float, Range(ge=-1, le=1)] = 0.25
     """Keep a box only if its best phrase's token probability exceeds this (GroundingDINO's text threshold)."""
-    shortest_edge: int | None = None
+    shortest_edge: Annotated[int, Range(ge=32, le=8192)] | None = None
     """Resize the image so its short side is this many pixels. With both this and ``longest_edge`` None the
     checkpoint's preprocessor setting applies (800 / 1333 for the hub models); setting one of them makes the
     other default to 800 / max(1333, shortest_edge)."""
-    longest_edge: int | None = None
+    longest_edge: Annotated[int, Range(ge=32, le=8192)] | None = None
     """Cap on the long side after resizing (see ``shortest_edge``)."""
-    nms_iou: float | None = 0.7
+    nms_iou: Annotated[float, Range(ge=0, le=1)] | None = 0.7
 
 
 @register(

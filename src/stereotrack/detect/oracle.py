@@ -9,10 +9,11 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 
+from stereotrack.config import Range
 from stereotrack.detect.base import Detections, apply_options, mask_box, parse_text_prompt
 from stereotrack.registry import register
 
@@ -38,10 +39,10 @@ def phrase_matches_label(phrase: str, label: str) -> bool:
 class OracleConfig:
     """Options of the ``oracle`` detector."""
 
-    min_visible_px: int = 100
+    min_visible_px: Annotated[int, Range(ge=0, le=100_000_000)] = 100
     """Ignore objects with fewer visible pixels: a real detector does not fire on a sliver at the border,
     and a sliver makes a poor tracker prompt."""
-    score: float = 1.0
+    score: Annotated[float, Range(ge=0, le=1)] = 1.0
     """Score given to every detection."""
 
 

@@ -8,10 +8,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 
+from stereotrack.config import Range
 from stereotrack.detect._loading import TransformersDetector, TransformersDetectorConfig
 from stereotrack.detect.base import (
     Detections,
@@ -30,11 +31,12 @@ class Owlv2DetectorConfig(TransformersDetectorConfig):
     """Options of the ``owlv2`` detector."""
 
     model_id: str = "google/owlv2-base-patch16-ensemble"
-    score_threshold: float = 0.1
-    """Keep a box when the sigmoid of its best query logit exceeds this (transformers' default 0.1)."""
+    score_threshold: Annotated[float, Range(ge=-1, le=1)] = 0.1
+    """Keep a box when the sigmoid of its best query logit exceeds this (transformers' default 0.1; a
+    negative value keeps every box)."""
     query_template: str = "{}"
     """Text sent per phrase; ``"a photo of a {}"`` is the CLIP-style alternative."""
-    nms_iou: float | None = 0.3
+    nms_iou: Annotated[float, Range(ge=0, le=1)] | None = 0.3
     """OWLv2 emits one box per patch, so overlapping boxes of a phrase are suppressed above this IoU."""
 
 

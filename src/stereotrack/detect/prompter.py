@@ -24,10 +24,11 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 
+from stereotrack.config import Range
 from stereotrack.detect.base import Detections, Detector, box_iou, mask_box, parse_text_prompt
 from stereotrack.frame import FrameResult, StereoFrame
 from stereotrack.prompt import Prompt
@@ -39,23 +40,23 @@ DetectReason = Literal["startup", "periodic", "lost"]
 class PrompterConfig:
     """How the Prompter turns detections into tracker prompts."""
 
-    redetect_every: int = 30
+    redetect_every: Annotated[int, Range(ge=0, le=1_000_000)] = 30
     """After start-up, run the detector every this many frames (prompts() calls); 0 turns periodic
     re-detection off (start-up and lost-object triggers still run)."""
-    lost_after: int = 5
+    lost_after: Annotated[int, Range(ge=0, le=1_000_000)] = 5
     """Run the detector at once when one of our objects has been absent (not present / empty mask) for this
     many consecutive frames; once per loss. 0 turns the trigger off."""
-    new_object_iou: float = 0.3
+    new_object_iou: Annotated[float, Range(gt=0, le=1)] = 0.3
     """A detection whose box has IoU below this with every tracked object's mask box is not yet tracked."""
-    new_object_score: float = 0.35
+    new_object_score: Annotated[float, Range(ge=0, le=1)] = 0.35
     """Minimum detector score for a detection to become a new object (re-anchoring takes any detection
     the detector returned, since it only corrects an object we already have)."""
-    max_objects: int | None = 10
+    max_objects: Annotated[int, Range(ge=1, le=65535)] | None = 10
     """At most this many objects per phrase (lost ones count: they still live in the tracker); None = no cap."""
-    reanchor_max_dist: float = 0.25
+    reanchor_max_dist: Annotated[float, Range(ge=0, le=2)] = 0.25
     """A detection re-anchors a lost object of its phrase only if its box centre is within this fraction
     of the image diagonal of the object's last seen box centre; farther away it counts as a new object."""
-    first_id: int = 1
+    first_id: Annotated[int, Range(ge=1, le=65535)] = 1
     """First object id to hand out; ids seen in ``previous`` (e.g. user prompts) are skipped as well."""
 
     def __post_init__(self) -> None:

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 
 from stereotrack import registry
 from stereotrack.camera import StereoCamera
+from stereotrack.config import Range
 from stereotrack.geometry import mask_indices
 
 
@@ -17,47 +18,47 @@ from stereotrack.geometry import mask_indices
 class RefineConfig:
     """Options of :func:`stereotrack.refine.refine_depth` (pass as keyword options or as ``config=``)."""
 
-    min_points: int = 50
+    min_points: Annotated[int, Range(ge=3, le=10_000_000)] = 50
     """Objects with fewer valid depth pixels in their mask are skipped (reported, depth unchanged)."""
-    min_points_quadric: int = 300
+    min_points_quadric: Annotated[int, Range(ge=6, le=10_000_000)] = 300
     """``auto`` considers the 6-parameter quadric only with at least this many valid pixels."""
-    quadric_gain: float = 0.8
+    quadric_gain: Annotated[float, Range(gt=0, le=10)] = 0.8
     """``auto`` picks the quadric when its robust residual is below this fraction of the plane's."""
-    min_coverage: float = 0.5
+    min_coverage: Annotated[float, Range(ge=0, le=1)] = 0.5
     """``auto`` picks the quadric only when the valid pixels span at least this fraction of the mask's
     spread (std of the pixel coordinates) on both image axes: a quadric extrapolates badly into a
     one-sided hole."""
-    max_residual_m: float | None = 0.01
+    max_residual_m: Annotated[float, Range(gt=0, le=10)] | None = 0.01
     """``auto`` skips an object when its chosen fit's robust residual exceeds this (metres): the surface
     model does not describe it and a fill would invent depth. None disables. 1 cm is a grasp tolerance;
     on SGBM depth at 640x360 the dark cup left 9-23 mm (its fills 45-54 mm off), apples and the bottle
     <= 7 mm. Far objects whose stereo noise alone exceeds 1 cm are skipped too."""
-    min_inlier_fraction: float = 0.8
+    min_inlier_fraction: Annotated[float, Range(ge=0, le=1)] = 0.8
     """``auto`` skips an object when fewer of its valid pixels than this lie within ``tukey_c`` robust
     sigmas of the fit: the robust fit then describes only part of the object (e.g. one side of a depth
     step) and the holes may lie on the other part."""
     replace_outliers: bool = False
     """Also replace valid pixels whose residual exceeds ``outlier_sigma`` robust sigmas (plane, quadric,
     auto). Off by default: refinement then never changes a measured pixel."""
-    outlier_sigma: float = 4.0
+    outlier_sigma: Annotated[float, Range(gt=0, le=100)] = 4.0
     """Residual threshold (robust sigmas) for ``replace_outliers``."""
-    irls_iters: int = 5
+    irls_iters: Annotated[int, Range(ge=1, le=100)] = 5
     """Iteratively reweighted least-squares iterations (2 Huber, then Tukey biweight)."""
-    tukey_c: float = 4.685
+    tukey_c: Annotated[float, Range(gt=0, le=100)] = 4.685
     """Tukey biweight cut-off in robust sigmas (95% efficiency under Gaussian noise)."""
-    max_fit_points: int = 1500
+    max_fit_points: Annotated[int, Range(ge=6, le=10_000_000)] = 1500
     """Valid pixels used for a plane/quadric fit are subsampled (evenly, deterministically) to at most
     this many: 1500 points pin 3-6 parameters to ~sigma * sqrt(6 / 1500) = 0.06 sigma of the stereo
     noise, and keep the fits ~1 ms. (``thesis`` uses every valid pixel, as the thesis did.)"""
-    depth_range_factor: float = 2.0
+    depth_range_factor: Annotated[float, Range(ge=1, le=100)] = 2.0
     """Filled depths must lie within [min/f, max*f] of the object's valid depths; others stay holes."""
-    thesis_ransac_threshold_m: float = 0.002
+    thesis_ransac_threshold_m: Annotated[float, Range(gt=0, le=1)] = 0.002
     """``thesis``: RANSAC inlier threshold on |Z - plane| (2 mm in the thesis)."""
-    thesis_ransac_trials: int = 100
+    thesis_ransac_trials: Annotated[int, Range(ge=1, le=100_000)] = 100
     """``thesis``: RANSAC hypotheses (the thesis does not say; 100 is scikit-learn's default)."""
-    thesis_ransac_range: tuple[float, float] = (0.7, 0.9)
+    thesis_ransac_range: Annotated[tuple[float, float], Range(ge=0, le=1)] = (0.7, 0.9)
     """``thesis``: RANSAC for lo <= r <= hi; WLS for r < lo; nothing for r > hi (the rule defines none)."""
-    thesis_invalid_weight: float = 0.1
+    thesis_invalid_weight: Annotated[float, Range(ge=0, le=1)] = 0.1
     """``thesis``: WLS weight of invalid pixels (valid pixels weigh 1)."""
     thesis_hole_value: Literal["exclude", "zero"] = "exclude"
     """``thesis``: what an invalid pixel contributes to WLS. The thesis does not say; holes carry no
@@ -66,7 +67,7 @@ class RefineConfig:
     thesis_replace_all: bool = True
     """``thesis``: write the plane over the whole mask, not only the holes. The thesis' controller had no
     missing depth yet lost its joysticks' relief after refinement, so its module replaced all pixels."""
-    seed: int = 0
+    seed: Annotated[int, Range(ge=0, le=2**32 - 1)] = 0
     """Seed of the RANSAC sampling (results are deterministic)."""
 
     def __post_init__(self) -> None:

@@ -16,12 +16,13 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 
 from stereotrack import ros_codec
 from stereotrack.camera import StereoCamera
+from stereotrack.config import Range
 from stereotrack.frame import FrameResult
 from stereotrack.registry import register, require_extra
 from stereotrack.sinks import ros_msgs
@@ -38,11 +39,11 @@ class FoxgloveConfig:
 
     host: str = "127.0.0.1"
     """Interface the WebSocket server binds (``--viewer-host``); 0.0.0.0 exposes it to the network."""
-    port: int = 8765
+    port: Annotated[int, Range(ge=0, le=65535)] = 8765
     """WebSocket port (``--viewer-port``); 0 picks a free one."""
     prefix: str = "/stereotrack"
     """Namespace of the topics (``/tf`` stays global)."""
-    max_points: int = 20000
+    max_points: Annotated[int, Range(ge=1, le=10_000_000)] = 20000
     """Most points in the per-frame object cloud."""
 
 

@@ -12,8 +12,10 @@ import queue
 import threading
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated
 
 from stereotrack import ros_codec
+from stereotrack.config import Range
 from stereotrack.frame import FrameResult
 from stereotrack.registry import register, require_extra
 from stereotrack.sinks import ros_msgs
@@ -27,7 +29,7 @@ class McapConfig:
     """Output file (``--mcap out.mcap``)."""
     prefix: str = "/stereotrack"
     """Namespace of the topics (``/tf`` stays global)."""
-    max_points: int = 20000
+    max_points: Annotated[int, Range(ge=1, le=10_000_000)] = 20000
     """Most points in the per-frame object cloud (random subsample beyond)."""
     overwrite: bool = False
     """Replace an existing file."""
@@ -35,7 +37,7 @@ class McapConfig:
     """Chunk compression: zstd (smallest), lz4 (faster), none."""
     background: bool = True
     """Convert and write on a thread of its own, off the pipeline's (every frame is still written, in order)."""
-    queue_size: int = 4
+    queue_size: Annotated[int, Range(ge=1, le=1000)] = 4
     """Frames waiting for the writer thread before ``write`` blocks (backpressure, never a drop)."""
 
 

@@ -19,9 +19,10 @@ import re
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 from stereotrack import ros_codec
+from stereotrack.config import Range
 from stereotrack.frame import StereoFrame
 from stereotrack.registry import register, require_extra
 from stereotrack.sources.stereo_sync import FrameBuilder, StereoSync
@@ -84,7 +85,7 @@ class BagConfig:
     """rosbag2 folder (metadata.yaml + .db3/.mcap), bare .mcap/.db3 file, or ROS 1 .bag file."""
     topics: str | None = None
     """``left=/a,right=/b,left_info=..,right_info=..,depth=..``; None finds ZED / RealSense topics."""
-    tolerance_s: float = 0.005
+    tolerance_s: Annotated[float, Range(ge=0, le=10)] = 0.005
     """Largest left/right (and depth) header-stamp difference still paired, seconds."""
     rectify: bool | None = None
     """Rectify with K/D/R/P: None = when the camera infos have distortion or a rectification rotation."""

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Literal, get_args
+from typing import Annotated, Any, Literal, get_args
+
+from stereotrack.config import Range
 
 Precision = Literal["fp32", "bf16", "fp16"]
 PRECISIONS: tuple[str, ...] = get_args(Precision)
@@ -18,7 +20,7 @@ class Sam2Settings:
     model: str = DEFAULT_MODEL
     """SAM2 checkpoint: hub id or local folder in transformers format (safetensors)."""
 
-    image_size: int | None = None
+    image_size: Annotated[int, Range(ge=64, le=4096, multiple_of=32)] | None = None
     """Model input size in pixels, a multiple of 32; None = the checkpoint's own (1024). 512 costs ~4-8x
     less, with coarser masks."""
 
@@ -28,10 +30,10 @@ class Sam2Settings:
     compile: bool = False
     """``torch.compile`` the image encoder (CUDA only; the first frames are slow while it compiles)."""
 
-    num_recent: int = 6
+    num_recent: Annotated[int, Range(ge=0, le=6)] = 6
     """Recent valid frames each object's memory attends to (at most 6); 2-3 are cheaper."""
 
-    min_iou: float = 0.5
+    min_iou: Annotated[float, Range(ge=0, le=1)] = 0.5
     """Memory gate: a tracked frame whose predicted mask IoU is below this is not written to memory."""
 
     def __post_init__(self) -> None:

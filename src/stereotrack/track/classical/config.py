@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Annotated
+
+from stereotrack.config import Range
 
 _FLOW_PRESETS = ("ultrafast", "fast", "medium")
 _PROPAGATION = ("auto", "grabcut", "anchored")
@@ -12,26 +15,26 @@ _PROPAGATION = ("auto", "grabcut", "anchored")
 class ClassicalTrackerConfig:
     """Tuning of ``ClassicalTracker``; the defaults are what the synthetic benchmark was tuned on."""
 
-    work_long_side: int = 640
+    work_long_side: Annotated[int, Range(ge=64, le=8192)] = 640
     """Long side (px) of the internal working resolution; larger frames are downscaled, masks upsampled."""
     flow_preset: str = "medium"
     """DIS optical-flow preset: 'ultrafast', 'fast' or 'medium' (accuracy vs. speed)."""
-    flow_scale: float = 0.5
+    flow_scale: Annotated[float, Range(ge=0.1, le=1)] = 0.5
     """Optical flow is computed at this fraction of the working size and upsampled (GrabCut fixes the
     last pixel of error; medium preset at 0.5 costs ~11 ms CPU vs ~42 ms at full size for 640x360)."""
-    hist_bins: int = 16
+    hist_bins: Annotated[int, Range(ge=2, le=64)] = 16
     """Colour histogram bins per RGB channel (bins^3 joint bins) for appearance memory and re-ID."""
-    init_iterations: int = 5
+    init_iterations: Annotated[int, Range(ge=1, le=100)] = 5
     """GrabCut iterations when an object is prompted."""
-    track_iterations: int = 2
+    track_iterations: Annotated[int, Range(ge=1, le=100)] = 2
     """GrabCut iterations per frame while tracking (the flow-warped mask is already a good start)."""
-    band_frac: float = 0.12
+    band_frac: Annotated[float, Range(ge=0, le=1)] = 0.12
     """Half-width of the uncertain band around the warped mask, as a fraction of sqrt(mask area)."""
-    band_min_px: int = 5
+    band_min_px: Annotated[int, Range(ge=0, le=1000)] = 5
     """Smallest uncertain band half-width, px (at working resolution)."""
-    core_frac: float = 0.12
+    core_frac: Annotated[float, Range(ge=0, le=1)] = 0.12
     """Erosion depth of the sure-foreground core, as a fraction of sqrt(mask area)."""
-    box_context_fracs: tuple[float, ...] = (0.15, 1.0)
+    box_context_fracs: Annotated[tuple[float, ...], Range(ge=0, le=10)] = (0.15, 1.0)
     """A box prompt is cut by GrabCut once per context margin (fraction of the box's long side) and
     the cut whose own tight box best matches the prompt box is kept (``box_init.py``). With depth only
     the first is used (the depth-aware second pass cleans the cut; fruit-3 lost 0.04 IoU with both)."""
@@ -43,43 +46,43 @@ class ClassicalTrackerConfig:
     depth_grow: bool = True
     """While tracking, pixels of the band clearly above the table and near the object in 3-D start as
     probable foreground (recovers parts the colour model lost, e.g. a banana's highlight)."""
-    depth_gate_m: float = 0.06
+    depth_gate_m: Annotated[float, Range(ge=0, le=10)] = 0.06
     """Slack (m) beyond the object's own 3-D radius within which pixels may belong to it (soft cue)."""
-    plane_inlier_m: float = 0.008
+    plane_inlier_m: Annotated[float, Range(gt=0, le=1)] = 0.008
     """RANSAC inlier distance of the support plane at 1 m depth (grows with depth squared)."""
-    plane_min_height_m: float = 0.01
+    plane_min_height_m: Annotated[float, Range(ge=0, le=1)] = 0.01
     """Pixels this far above the support plane count as 'above the table' for re-identification."""
-    lost_area_ratio: float = 0.2
+    lost_area_ratio: Annotated[float, Range(ge=0, le=1)] = 0.2
     """Object judged lost when its mask shrinks below this fraction of the remembered area."""
-    lost_min_similarity: float = 0.45
+    lost_min_similarity: Annotated[float, Range(ge=0, le=1)] = 0.45
     """Object judged lost when its colour histogram's similarity to memory falls below this."""
-    max_jump_m: float = 0.2
+    max_jump_m: Annotated[float, Range(gt=0, le=100)] = 0.2
     """Object judged lost when its 3-D centroid lands farther than this from the motion model's
     prediction (m), plus the model's speed and 3x its recent deviation (see ``_jump_gate_m``)."""
-    max_shift_frac: float = 0.25
+    max_shift_frac: Annotated[float, Range(ge=0, le=10)] = 0.25
     """Anchored: when the flow in an object's region departs from its constant-velocity image motion by
     more than this fraction of sqrt(area) + 8 px, the flow is an occluder's: the last mask coasts on
     the motion model instead (0 disables)."""
-    reid_threshold: float = 0.55
+    reid_threshold: Annotated[float, Range(ge=0, le=1)] = 0.55
     """Back-projected P(object | colour) above which a pixel is a re-identification candidate."""
-    reid_min_area_frac: float = 0.3
+    reid_min_area_frac: Annotated[float, Range(ge=0, le=1)] = 0.3
     """A re-identification candidate must cover at least this fraction of the remembered area."""
-    reid_max_area_frac: float = 3.0
+    reid_max_area_frac: Annotated[float, Range(ge=1, le=100)] = 3.0
     """... and at most this multiple of it."""
-    reid_min_similarity: float = 0.6
+    reid_min_similarity: Annotated[float, Range(ge=0, le=1)] = 0.6
     """Histogram similarity to memory a candidate needs to be accepted as the lost object."""
     reid_min_similarity_no_depth: float = 0.85
     """The same without depth, where no 3-D gate rules out look-alike background."""
-    reid_gate_m: float = 0.25
+    reid_gate_m: Annotated[float, Range(ge=0, le=100)] = 0.25
     """Re-identification searches within this 3-D distance (m) of the last known position ..."""
-    reid_gate_growth_m: float = 0.02
+    reid_gate_growth_m: Annotated[float, Range(ge=0, le=10)] = 0.02
     """... plus this much per frame lost (the object may have moved while hidden)."""
-    reid_gate_frac: float = 1.0
+    reid_gate_frac: Annotated[float, Range(ge=0, le=100)] = 1.0
     """Without depth, re-identification searches within this many sqrt(area) of the object's 2-D
     constant-velocity prediction ..."""
-    reid_gate_growth_frac: float = 0.25
+    reid_gate_growth_frac: Annotated[float, Range(ge=0, le=10)] = 0.25
     """... plus this much per frame lost."""
-    memory_rate: float = 0.2
+    memory_rate: Annotated[float, Range(ge=0, le=1)] = 0.2
     """Rate at which the appearance memory (histogram, area) follows confident frames (EMA weight)."""
     propagation: str = "auto"
     """How a tracked mask is carried into the next frame: 'grabcut' (GrabCut in a band around the
@@ -87,36 +90,36 @@ class ClassicalTrackerConfig:
     graph cut with colour models frozen to the prompt frame + the last confident frame and the
     object's current surroundings: no drift onto the background; see ``propagate.py``) or 'auto'
     (anchored on frames without depth, grabcut with depth: what the synthetic figures were tuned on)."""
-    anchored_band_frac: float = 0.2
+    anchored_band_frac: Annotated[float, Range(ge=0, le=1)] = 0.2
     """Anchored: half-width of the uncertain band around the warped mask, fraction of sqrt(area)
     (wider than GrabCut's: frozen models do not follow a leak, and fast motion needs the room)."""
-    anchor_weight: float = 0.8
+    anchor_weight: Annotated[float, Range(ge=0, le=1)] = 0.8
     """Anchored: share of prompt-frame samples in the object colour model (the rest from the last
     confident frame): adapts to lighting and turning, cannot drift away from the prompt entirely."""
-    ring_frac: float = 0.5
+    ring_frac: Annotated[float, Range(gt=0, le=10)] = 0.5
     """Anchored: the background model is sampled in a ring of this fraction of sqrt(area) around the
     warped mask (the object's own surroundings, not the whole frame)."""
-    colour_samples: int = 2000
+    colour_samples: Annotated[int, Range(ge=10, le=1_000_000)] = 2000
     """Anchored: pixel samples per colour model (k-means GMM fit cost is linear in it)."""
-    flow_target_px: int = 160
+    flow_target_px: Annotated[int, Range(ge=8, le=8192)] = 160
     """Anchored: flow runs on each object's region at the scale that brings its sqrt(area) to this
     (never finer than the working resolution, never coarser than ``flow_scale``): small and fast
     objects get full-resolution flow, large ones the cheaper coarse flow."""
-    roi_margin_frac: float = 0.5
+    roi_margin_frac: Annotated[float, Range(ge=0, le=10)] = 0.5
     """Anchored: the flow region is the mask's box grown by this fraction of sqrt(area) + 8 px + the
     object's last image motion."""
     leak_guard: bool = True
     """Anchored: sure-foreground core pixels whose colour the prompt-frame histogram hardly shows
     (P(object | colour) < 0.25 against the surroundings) may be cut away (a leak that reached the core)."""
-    target_px: int = 160
+    target_px: Annotated[int, Range(ge=8, le=8192)] = 160
     """Anchored: an object whose sqrt(area) exceeds this (working px) is cut at a reduced resolution
     that brings it to this size: the cost per object is bounded, the mask is upsampled smoothly."""
-    min_depth_fraction: float = 0.01
+    min_depth_fraction: Annotated[float, Range(ge=0, le=1)] = 0.01
     """A depth map with valid (confident) depth on at most this fraction of the frame is treated as no
     depth: the tracker runs its no-depth path instead of following a few stray pixels."""
-    smooth_sigma: float = 0.0
+    smooth_sigma: Annotated[float, Range(ge=0, le=50)] = 0.0
     """Gaussian blur (px) of the image before GrabCut; 0 disables (sensor noise is mostly harmless)."""
-    workers: int = 2
+    workers: Annotated[int, Range(ge=1, le=64)] = 2
     """Threads for the per-object GrabCut and the flow (OpenCV releases the GIL): 1 runs everything on
     the calling thread. Results do not depend on it (each object's GrabCut draws from its own seed)."""
 
