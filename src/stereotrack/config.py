@@ -196,7 +196,7 @@ def check_range(rng: Range, value: Any, where: str) -> None:
             v = float(v)  # ``--set x=nan``: YAML reads it as text; it is a number the user meant
         if v is None or isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.number)):
             continue
-        if v not in rng:
+        if float(v) not in rng:
             what = "is not a finite number" if not math.isfinite(v) else "is out of range"
             raise ConfigError(f"{where}: {v!r} {what}; valid: {rng}")
 
@@ -210,7 +210,7 @@ def from_dict(cls: type[T], data: Any, where: str = "config") -> T:
     unknown = sorted(set(data) - set(known))
     if unknown:
         raise ConfigError(f"{where}: unknown option(s) {unknown}; valid options: {', '.join(known)}")
-    ranges = field_ranges(cls)
+    ranges = field_ranges(cls)  # type: ignore[arg-type]  # as _hints above
     for k, rng in ranges.items():  # the raw value first: NaN for an int field names the range too
         if k in data:
             check_range(rng, data[k], f"{where}.{k}")
