@@ -9,18 +9,27 @@ What every writer here guarantees, whatever moment the process dies or the disk 
 - nothing is written through a symlink inside the output folder (a ``results.jsonl`` or ``masks``
   link planted there could redirect writes outside it): such links are refused, logs open with
   O_NOFOLLOW.
+
+Durability (a power cut or OS crash, not only a killed process): a single-file write (run.json,
+camera.yaml, meta.json) is fsynced before its rename and its folder after. Per-frame files are not
+fsynced one by one (~3.5 ms each on ext4, several per frame); :class:`DurableBatch` makes everything
+written since the last sync durable every ``SYNC_EVERY`` frames and at close: the frame files and
+folders first (one syncfs(2) of the filesystem on Linux: a single journal commit, ~3-30 ms; fsync per
+file elsewhere), then the log (fsync). A power cut loses at most the frames since the last sync.
 """
 
 from __future__ import annotations
 
 import contextlib
 import errno
+import functools
 import json
 import math
 import os
 import shutil
+import sys
 import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +37,8 @@ import cv2
 import numpy as np
 
 TMP_SUFFIX = ".tmp"
+SYNC_EVERY = 30
+"""Frames between two syncs of a run folder / recording (and one at close): ~1 s of a 30 FPS stream."""
 
 
 class OutputError(OSError):
@@ -103,20 +114,80 @@ def clear_outputs(root: Path, names: Iterable[str]) -> None:
             shutil.rmtree(p)
 
 
-def atomic_write_bytes(path: Path, data: bytes | memoryview, root: Path | None = None) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
+def fsync_dir(folder: Path) -> None:
+    """Make renames / new entries in ``folder`` durable (a no-op where folders cannot be fsynced)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError as err:
+        if err.errno not in (errno.EINVAL, errno.EBADF, errno.ENOTSUP):  # not supported there
+            raise
+    finally:
+        os.close(fd)
+
+
+@functools.cache
+def _syncfs() -> Callable[[int], int] | None:
+    """Linux syncfs(2) (flush one filesystem), or None."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn: Callable[[int], int] = libc.syncfs
+    except (OSError, AttributeError):
+        return None
+    return fn
+
+
+def sync_paths(files: Iterable[Path], folders: Iterable[Path]) -> None:
+    """Make ``files`` (already renamed into place) and the entries of ``folders`` durable."""
+    files, folders = list(files), list(folders)
+    syncfs = _syncfs()
+    if syncfs is not None and folders:
+        fd = os.open(next(iter(folders)), os.O_RDONLY)
+        try:
+            if syncfs(fd) == 0:
+                return
+        finally:
+            os.close(fd)
+    for path in files:  # no syncfs (or it failed): one fsync per file, then the folders
+        with contextlib.suppress(FileNotFoundError):
+            fd = os.open(path, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+    for folder in folders:
+        fsync_dir(folder)
+
+
+def atomic_write_bytes(
+    path: Path, data: bytes | memoryview, root: Path | None = None, durable: bool = True
+) -> None:
+    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename; ``durable``:
+    fsync the file before the rename and the folder after (per-frame files leave that to DurableBatch)."""
     if root is not None:
         refuse_symlinks(path, root)
     fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=TMP_SUFFIX, dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
+            if durable:
+                f.flush()
+                os.fsync(f.fileno())
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+    if durable:
+        fsync_dir(path.parent)
 
 
 def encode_image(path: Path, img: np.ndarray, params: list[int] | None = None) -> bytes:
@@ -130,7 +201,8 @@ def encode_image(path: Path, img: np.ndarray, params: list[int] | None = None) -
 def atomic_imwrite(
     path: Path, img: np.ndarray, root: Path | None = None, params: list[int] | None = None
 ) -> None:
-    atomic_write_bytes(path, encode_image(path, img, params), root)
+    """A per-frame image: atomic, made durable by the writer's DurableBatch (not fsynced here)."""
+    atomic_write_bytes(path, encode_image(path, img, params), root, durable=False)
 
 
 def finite_or_none(obj: Any) -> Any:
@@ -200,10 +272,54 @@ class AppendLog:
             raise
         self._size += len(data)
 
+    def sync(self) -> None:
+        """fsync the lines written so far."""
+        if self._fd is not None:
+            os.fsync(self._fd)
+
     def close(self) -> None:
         if self._fd is not None:
             fd, self._fd = self._fd, None
-            os.close(fd)
+            try:
+                with contextlib.suppress(OSError):  # a failed flush (full disk) was raised by append
+                    os.fsync(fd)
+            finally:
+                os.close(fd)
+
+
+class DurableBatch:
+    """Group commit for a writer of per-frame files plus a log that lists them (see the module doc).
+
+    ``added(*paths)`` after a frame's files are renamed into place and its line appended; every
+    ``every`` frames (and on ``sync()``) the files and their folders are made durable first, then the
+    log, so a durable line never lists a file that is not. ``every=1``: durable per frame.
+    """
+
+    def __init__(self, log: AppendLog, every: int = SYNC_EVERY) -> None:
+        if every < 1:
+            raise ValueError(f"sync every must be >= 1 frame, got {every}")
+        self.log, self.every = log, every
+        self._files: list[Path] = []
+        self._folders: set[Path] = {log.path.parent}
+        self._frames = 0
+        self.syncs = 0
+
+    def added(self, *paths: Path) -> None:
+        root = self.log.path.parent
+        self._files += paths
+        for path in paths:  # its folder and those between it and the output folder (new subfolders)
+            self._folders.update(f for f in path.parents if f == root or root in f.parents)
+        self._frames += 1
+        if self._frames >= self.every:
+            self.sync()
+
+    def sync(self) -> None:
+        if self._files or self._frames:
+            sync_paths(self._files, sorted(self._folders))
+            self.log.sync()
+            self.syncs += 1
+        self._files, self._frames = [], 0
+        self._folders = {self.log.path.parent}
 
 
 @contextlib.contextmanager
@@ -217,7 +333,7 @@ def atomic_path(path: Path, root: Path | None = None) -> Iterator[Path]:
     try:
         yield Path(tmp)
         os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
+        os.replace(tmp, path)  # per-frame files (PLY): durable through the writer's DurableBatch
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)

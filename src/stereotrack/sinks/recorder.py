@@ -8,7 +8,9 @@ depth/           optional: depth used for 3-D (refined when enabled), uint16 mm
 objects/         optional: PLY point cloud per object and frame (000000_<id>.ply)
 ```
 Order per frame: mask PNG, optional depth/PLY (each written to a temporary name and renamed), then
-the results line; so every line has its mask on disk, whatever moment the process dies. A failed
+the results line; so every line has its mask on disk, whatever moment the process dies. Every
+``SYNC_EVERY`` frames and at close the files, then the lines, are fsynced (safe_io.DurableBatch):
+a power cut loses at most the frames since the last sync; run.json is fsynced on every write. A failed
 write (full disk) leaves no torn line and no temporary file, and run.json says how the run ended:
 ``complete`` is false until ``close`` after a full run, with ``stop_reason``. Per-stage timings are
 running statistics (bounded memory however long the run).
@@ -16,6 +18,7 @@ running statistics (bounded memory however long the run).
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import json
 import math
@@ -32,6 +35,7 @@ from stereotrack.frame import FrameResult
 from stereotrack.registry import register
 from stereotrack.safe_io import (
     AppendLog,
+    DurableBatch,
     OutputError,
     atomic_imwrite,
     atomic_path,
@@ -157,6 +161,7 @@ class RunRecorder:
         self._last_json = 0.0
         self._write_run_json(final=False)
         self._lines = AppendLog(results, self.root)
+        self._durable = DurableBatch(self._lines)
 
     def finish(self, stop_reason: str | None, complete: bool, **extra: Any) -> None:
         """Why the run ended (``complete``: every frame the user asked for was processed)."""
@@ -178,9 +183,11 @@ class RunRecorder:
         for obj_id in np.asarray(result.ids).tolist():
             check_object_id(obj_id, f"frame {result.index}")
         name = f"{result.index:06d}"
-        atomic_imwrite(self.root / "masks" / f"{name}.png", result.instance_map(), self.root)
+        written = [self.root / "masks" / f"{name}.png"]
+        atomic_imwrite(written[0], result.instance_map(), self.root)
         if self.save_depth and result.depth is not None:
-            atomic_imwrite(self.root / "depth" / f"{name}.png", encode_depth(result.depth), self.root)
+            written.append(self.root / "depth" / f"{name}.png")
+            atomic_imwrite(written[-1], encode_depth(result.depth), self.root)
         if (
             self.save_ply
             and result.depth is not None
@@ -196,7 +203,9 @@ class RunRecorder:
                     path = self.root / "objects" / f"{name}_{int(obj_id)}.ply"
                     with atomic_path(path, self.root) as tmp:
                         write_ply(tmp, points, colours)
+                    written.append(path)
         self._lines.append(result_to_record(result))
+        self._durable.added(*written)  # every SYNC_EVERY frames: the files, then the lines, durable
         self.frames += 1
         now = time.perf_counter()
         self._first_stamp = now if self._first_stamp is None else self._first_stamp
@@ -240,6 +249,8 @@ class RunRecorder:
 
     def close(self) -> None:
         if not self._lines.closed:
+            with contextlib.suppress(OSError):  # a full disk: the write that failed was reported
+                self._durable.sync()
             self._lines.close()
             try:
                 self._write_run_json(final=True)

@@ -14,6 +14,7 @@ frames.jsonl         one line per frame: {"index": 0, "timestamp": 0.0, ...}
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
@@ -41,6 +42,7 @@ from stereotrack.frame import GroundTruth, StereoFrame
 from stereotrack.registry import register
 from stereotrack.safe_io import (
     AppendLog,
+    DurableBatch,
     atomic_write_bytes,
     atomic_write_json,
     clear_outputs,
@@ -70,7 +72,9 @@ class RecordingWriter:
 
     Per frame, every image is written to a temporary name and renamed into place, then the frame's
     frames.jsonl line (with its pose) is appended last: a frame exists once its line does, so a
-    crash at any moment leaves a recording whose every listed frame is complete. meta.json and
+    crash at any moment leaves a recording whose every listed frame is complete. Every
+    ``SYNC_EVERY`` frames and at close the images, then the lines, are fsynced (a power cut loses at
+    most the frames since the last sync). meta.json and
     gt/objects.json are rewritten atomically. ``overwrite`` first removes what a previous recording
     in ``root`` left (its left/, right/, depth/, gt/ and files), so no stale frame survives.
     """
@@ -108,6 +112,7 @@ class RecordingWriter:
         )
         self._write_meta()
         self._frames = AppendLog(self.root / "frames.jsonl", self.root)
+        self._durable = DurableBatch(self._frames)
         self.count = 0
         self._indices: set[int] = set()
 
@@ -130,16 +135,18 @@ class RecordingWriter:
         if not math.isfinite(float(frame.timestamp)):
             raise ValueError(f"frame {index}: timestamp {frame.timestamp} is not finite")
         name = f"{index:06d}"
-        write_rgb(self.root / "left" / (name + self.suffix), frame.left, self.jpeg_quality, self.root)
-        write_rgb(self.root / "right" / (name + self.suffix), frame.right, self.jpeg_quality, self.root)
+        written = [self.root / "left" / (name + self.suffix), self.root / "right" / (name + self.suffix)]
+        write_rgb(written[0], frame.left, self.jpeg_quality, self.root)
+        write_rgb(written[1], frame.right, self.jpeg_quality, self.root)
         if frame.depth is not None:
-            self._write_depth("depth", name, frame.depth)
+            written.append(self._write_depth("depth", name, frame.depth))
         if frame.gt is not None:
             if frame.gt.depth is not None:
-                self._write_depth("gt/depth", name, frame.gt.depth)
+                written.append(self._write_depth("gt/depth", name, frame.gt.depth))
             if frame.gt.masks is not None:
                 make_dirs(self.root, "gt/masks")
-                write_uint16(self.root / "gt/masks" / (name + ".png"), frame.gt.masks, self.root)
+                written.append(self.root / "gt/masks" / (name + ".png"))
+                write_uint16(written[-1], frame.gt.masks, self.root)
             if any(self.labels.get(k) != v for k, v in frame.gt.labels.items()):
                 for k in frame.gt.labels:
                     check_object_id(k, f"frame {index} ground-truth labels")
@@ -151,12 +158,15 @@ class RecordingWriter:
             self.poses[str(index)] = pose
             line["T_world_cam"] = pose  # with the frame's line: a killed recording keeps every pose
         self._frames.append(line)
+        self._durable.added(*written)  # every SYNC_EVERY frames: the images, then the lines, durable
         self._indices.add(index)
         self.count += 1
 
-    def _write_depth(self, sub: str, name: str, depth: np.ndarray) -> None:
+    def _write_depth(self, sub: str, name: str, depth: np.ndarray) -> Path:
         make_dirs(self.root, sub)
-        write_uint16(self.root / sub / (name + ".png"), encode_depth(depth, self.depth_scale), self.root)
+        path = self.root / sub / (name + ".png")
+        write_uint16(path, encode_depth(depth, self.depth_scale), self.root)
+        return path
 
     def _write_labels(self) -> None:
         make_dirs(self.root, "gt")
@@ -170,6 +180,8 @@ class RecordingWriter:
 
     def close(self) -> None:
         if not self._frames.closed:
+            with contextlib.suppress(OSError):  # a full disk: the write that failed was reported
+                self._durable.sync()
             self._frames.close()
             self._write_meta()
 
