@@ -182,3 +182,48 @@ def test_two_node_cluster_on_this_machine(tmp_path: Path) -> None:
     assert data["timing"]["nodes"] == 2
     nodes = {x["node"] for x in data["runs"]}
     assert len(nodes) == 2, f"runs ran on {nodes}"
+
+
+def _pid() -> int:
+    time.sleep(0.5)  # both tasks at once: two workers
+    return os.getpid()
+
+
+def _listeners(pids: list[int]) -> list[tuple[int, str, str, int]]:
+    import psutil
+
+    out = []
+    for pid in pids:
+        with contextlib.suppress(psutil.Error):
+            proc = psutil.Process(pid)
+            out += [
+                (pid, proc.name(), c.laddr.ip, c.laddr.port)
+                for c in proc.net_connections(kind="inet")
+                if c.status == psutil.CONN_LISTEN
+            ]
+    return out
+
+
+def test_local_ray_listens_on_loopback_only(ray_env: None) -> None:
+    """--ray local: the GCS, the raylet (node and object manager), the runtime-env agent, the driver's
+    and every worker's gRPC server listen on 127.0.0.1, none on 0.0.0.0 / :: / the machine's address."""
+    import ipaddress
+
+    import psutil
+
+    from stereotrack.sweep.backends import RaySession
+
+    session = RaySession("local", num_cpus=2)
+    try:
+        pids = ray.get([ray.remote(num_cpus=1)(_pid).remote() for _ in range(2)])  # two live workers
+        me = psutil.Process()
+        found = _listeners([me.pid, *(p.pid for p in me.children(recursive=True))])
+    finally:
+        session.close()
+    names = {name for _, name, _, _ in found}
+    assert {"gcs_server", "raylet"} <= names and len(found) >= 5, found
+    assert set(pids) <= {pid for pid, *_ in found}, (pids, found)  # the workers' own servers were seen
+    for _, name, ip, port in found:
+        addr = ipaddress.ip_address(ip)
+        mapped = getattr(addr, "ipv4_mapped", None)
+        assert (mapped or addr).is_loopback, f"{name} listens on {ip}:{port}, not on loopback"

@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -123,16 +124,52 @@ def _ray_render(synth: dict[str, Any], root: str, threads: int) -> str | None:
     return None
 
 
+_LOCAL_ONLY_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+"""Ray's switch for single-machine mode: "0" makes its node address 127.0.0.1 (ray_constants)."""
+
+
+def _loopback_only() -> Callable[[], None]:
+    """Make the local Ray this process starts bind 127.0.0.1 only; returns the undo.
+
+    ray.init turns ``_node_ip_address="127.0.0.1"`` into the machine's address (so that other nodes
+    could join), and every daemon then listens on all interfaces. Ray's single-machine mode (its
+    default on macOS / Windows) keeps the node on loopback: its switch is read from the environment
+    when Ray is imported (here, or in the daemons and workers it starts), and from Ray's constants
+    when this process imported Ray before (tests do).
+    """
+    env = os.environ.get(_LOCAL_ONLY_ENV)
+    os.environ[_LOCAL_ONLY_ENV] = "0"
+    constants = sys.modules.get("ray._private.ray_constants")
+    old = getattr(constants, "ENABLE_RAY_CLUSTER", None)
+    if constants is not None and old is not None:
+        constants.ENABLE_RAY_CLUSTER = False
+
+    def restore() -> None:
+        if env is None:
+            os.environ.pop(_LOCAL_ONLY_ENV, None)
+        else:
+            os.environ[_LOCAL_ONLY_ENV] = env
+        if constants is not None and old is not None:
+            constants.ENABLE_RAY_CLUSTER = old
+
+    return restore
+
+
 class RaySession:
-    """A connection to Ray: a local one started on demand (127.0.0.1, no dashboard) or a cluster."""
+    """A connection to Ray: a local one started on demand (every daemon on 127.0.0.1, no dashboard) or a
+    cluster."""
 
     def __init__(self, address: str = "local", num_cpus: int | None = None) -> None:
         from stereotrack.registry import require_extra
 
-        self.ray = require_extra("ray", "ray", "stereotrack sweep --ray local|ADDRESS")
         os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no usage report over the network
-        self.owned = not self.ray.is_initialized()
         t0 = time.perf_counter()
+        self._restore: Callable[[], None] | None = None
+        running = sys.modules.get("ray")
+        if address == "local" and not (running is not None and running.is_initialized()):
+            self._restore = _loopback_only()  # before Ray is imported and started
+        self.ray = require_extra("ray", "ray", "stereotrack sweep --ray local|ADDRESS")
+        self.owned = not self.ray.is_initialized()
         if self.owned:
             if address == "local":
                 self.ray.init(
@@ -140,6 +177,7 @@ class RaySession:
                     num_cpus=num_cpus,
                     object_store_memory=256 * 2**20,  # runs return small records, never images
                     include_dashboard=False,
+                    dashboard_host="127.0.0.1",
                     _node_ip_address="127.0.0.1",
                     log_to_driver=False,
                     configure_logging=False,
@@ -164,6 +202,9 @@ class RaySession:
     def close(self) -> None:
         if self.owned and self.ray.is_initialized():
             self.ray.shutdown()
+        if self._restore is not None:
+            self._restore()
+            self._restore = None
 
     def render(self, synths: Sequence[dict[str, Any]], root: Path) -> dict[str, str]:
         from stereotrack.sweep.recordings import recording_name
