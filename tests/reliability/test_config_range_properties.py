@@ -60,7 +60,8 @@ def numeric_fields() -> list[tuple[str, Any, Range | None]]:
     fields = _walk(PipelineConfig, "")
     for kind in registry.KINDS:
         for entry in registry.entries(kind):
-            if entry.config is not None and entry.name not in _SECTIONS:
+            ours = entry.config is not None and entry.config.__module__.startswith("stereotrack.")
+            if ours and entry.name not in _SECTIONS:  # not a test's own backend (test-const)
                 fields += _walk(entry.config, f"{entry.name}.")
     return fields
 
