@@ -1,14 +1,19 @@
 """Sweep overhead: one 16-run sweep serially (--ray none) and on a local Ray (--ray local), and what
-Ray adds per run: task start (submit -> the run starts in its worker, incl. a new worker's start-up and
-imports), data transfer (the run's end -> its record at the driver), writing the record, aggregation
-(the tables, shared out over the runs); plus Ray's one-time start.
+Ray adds: its one-time start (reported on its own), and per run: task start (submit -> the run starts
+in its worker, incl. a new worker's start-up and imports), data transfer (the run's end -> its record
+at the driver), writing the record, aggregation (the tables, shared out over the runs).
 
-The recordings are rendered once before either sweep (both sweeps read the same pixels), so the two
-timings compare running the runs. Serial runs use every core (threads = cores, as `stereotrack eval`
-today); Ray runs one run per core with one thread each (cv2.setNumThreads, torch.set_num_threads,
-OMP_NUM_THREADS set in the worker). Quality metrics must be identical between the two.
+Runs are the size of a real evaluation run (default 30 frames at 640x360 through the classical tracker
+with seg/depth/timing evaluation: a few seconds each), not a toy. The recordings are rendered once
+before either sweep (both sweeps read the same pixels), so the two timings compare running the runs.
+Serial runs use every core (threads = cores, as `stereotrack eval` does); Ray runs one run per core
+with one thread each (cv2.setNumThreads, torch.set_num_threads, OMP_NUM_THREADS set in the worker;
+the threads each run really used are read back from its record). Parallelism is measured from the
+runs' own start/end times (busy run-seconds / wall seconds of the runs phase, and how many ran at
+once). Quality metrics must be identical between the two. On a shared machine wall times follow the
+others' load: the 1-minute load average is printed before and after.
 
-    python benchmarks/sweep_overhead.py [--frames 6] [--resolution 640x360] [--num-cpus N]
+    python benchmarks/sweep_overhead.py [--frames 30] [--resolution 640x360] [--num-cpus N]
 """
 
 from __future__ import annotations
@@ -53,13 +58,14 @@ def _ms(values: list[float]) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--frames", type=int, default=6)
+    ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--resolution", default="640x360")
     ap.add_argument("--num-cpus", type=int, help="CPUs the local Ray offers (default: all cores)")
     args = ap.parse_args()
     sweep = parse_spec(spec(args.frames, args.resolution))
     runs = sweep.expand()
     root = Path(tempfile.mkdtemp(prefix="sweep-overhead-"))
+    load0 = os.getloadavg()[0]
     try:
         t = time.perf_counter()
         render_serial(list(_synths(runs).values()), root / "serial" / "recordings")
@@ -86,18 +92,34 @@ def main() -> None:
     per_run = [s + x + w + agg for s, x, w in zip(start, transfer, write, strict=True)]
     share = [o / d for o, d in zip(per_run, run_s, strict=True)]
     cores = os.cpu_count()
+    ray_start = lt.get("ray_start_s", 0.0)
+    busy = sum(run_s) / lt["runs_s"]  # mean number of runs in progress during the runs phase
+    events = sorted([(r["started"], 1) for r in records] + [(r["finished"], -1) for r in records])
+    at_once = peak = 0
+    for _, step in events:
+        at_once += step
+        peak = max(peak, at_once)
+    pids = len({(r["node"], r["pid"]) for r in records})
+    used = sorted({json.dumps(r.get("threads_used", {}), sort_keys=True) for r in records})
+    used_serial = sorted({json.dumps(r.get("threads_used", {}), sort_keys=True) for r in serial_records})
+    ray_total = lt["total_s"]
     print(
-        f"16-run sweep, {args.resolution}, {args.frames} frames per run, {cores} cores; recordings rendered once: {render_s:.1f} s\n"
+        f"16-run sweep, {args.resolution}, {args.frames} frames per run, {cores} cores, load average "
+        f"{load0:.1f} before / {os.getloadavg()[0]:.1f} after; recordings rendered once: {render_s:.1f} s\n"
     )
     print("| | serial (--ray none) | Ray (--ray local) |")
     print("|---|---:|---:|")
     print(f"| runs phase (16 runs) | {st['runs_s']:.1f} s | {lt['runs_s']:.1f} s |")
-    print(f"| sweep total (incl. Ray start, aggregation) | {st['total_s']:.1f} s | {lt['total_s']:.1f} s |")
-    print(f"| Ray start (once) | - | {lt.get('ray_start_s', 0):.1f} s |")
+    print(f"| Ray start (once; not in the runs phase) | - | {ray_start:.1f} s |")
+    print(f"| sweep total (incl. Ray start, aggregation) | {st['total_s']:.1f} s | {ray_total:.1f} s |")
     serial_run = statistics.mean(r["duration_s"] for r in serial_records)
     print(f"| mean run time | {serial_run:.2f} s | {statistics.mean(run_s):.2f} s |")
-    print(f"| threads per run | {cores} | 1 |")
+    print(
+        f"| threads per run (set; used, read back) | {cores}; {', '.join(used_serial)} | 1; {', '.join(used)} |"
+    )
+    print(f"| runs in parallel (mean busy; peak; worker processes) | 1 | {busy:.2f}; {peak}; {pids} |")
     print(f"| speed-up of the runs phase | 1.00x | {st['runs_s'] / lt['runs_s']:.2f}x |")
+    print(f"| speed-up of the whole sweep | 1.00x | {st['total_s'] / ray_total:.2f}x |")
     print()
     print("| Ray overhead per run | mean (max) |")
     print("|---|---:|")
@@ -110,10 +132,14 @@ def main() -> None:
         f"| share of the run's time | {100 * statistics.mean(share):.2f} % (max {100 * max(share):.2f} %) |"
     )
     print(
-        f"| Ray start shared over the 16 runs | {1e3 * lt.get('ray_start_s', 0) / len(records):.0f} ms per run |"
+        f"| Ray's one-time start shared over the 16 runs | {1e3 * ray_start / len(records):.0f} ms per run |"
     )
     print()
-    print(f"identical quality metrics serial vs Ray: {same}; failed runs: {failed}")
+    print(
+        f"per-run overhead <= 5 % of a run: {statistics.mean(share) <= 0.05}; Ray sweep (incl. its start) "
+        f"no slower than serial: {ray_total <= st['total_s']}; identical quality metrics serial vs Ray: "
+        f"{same}; failed runs: {failed}"
+    )
 
 
 def _records(folder: Path) -> list[dict[str, Any]]:

@@ -33,6 +33,16 @@ def set_threads(threads: int) -> None:
         sys.modules["torch"].set_num_threads(threads)
 
 
+def threads_in_use() -> dict[str, int]:
+    """The compute threads OpenCV (and torch, when a run imported it) use in this process now."""
+    import cv2
+
+    out = {"opencv": int(cv2.getNumThreads())}
+    if "torch" in sys.modules:
+        out["torch"] = int(sys.modules["torch"].get_num_threads())
+    return out
+
+
 def _node() -> str:
     ray = sys.modules.get("ray")
     if ray is not None and ray.is_initialized():
@@ -185,6 +195,7 @@ def execute_run(
         _call_hook(hook, run, sweep_dir)
         record["metrics"], record["details"], record["recording"] = _evaluate(run, sweep_dir, run_dir)
         record["status"] = "ok"
+        record["threads_used"] = threads_in_use()  # what the libraries ran with, checked after the run
     except Exception as err:
         record["error"] = f"{type(err).__name__}: {err}"
         record["traceback"] = traceback.format_exc()
