@@ -126,10 +126,17 @@ def _ray_render(synth: dict[str, Any], root: str, threads: int) -> str | None:
 
 _LOCAL_ONLY_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
 """Ray's switch for single-machine mode: "0" makes its node address 127.0.0.1 (ray_constants)."""
+LEAN_LOCAL_ENV = {
+    "RAY_enable_metrics_collection": "0",  # no metrics agent export: nobody scrapes a local sweep
+    "RAY_task_events_report_interval_ms": "0",  # no task-event stream to the GCS (state API / timeline)
+}
+"""Ray settings (read by its daemons when they start) that shorten a local Ray's start; a user's own
+value of any of them wins. Measured: benchmarks/sweep_overhead.py, README 'Measured figures'."""
 
 
 def _loopback_only() -> Callable[[], None]:
-    """Make the local Ray this process starts bind 127.0.0.1 only; returns the undo.
+    """Make the local Ray this process starts bind 127.0.0.1 only, with the lean settings; returns
+    the undo.
 
     ray.init turns ``_node_ip_address="127.0.0.1"`` into the machine's address (so that other nodes
     could join), and every daemon then listens on all interfaces. Ray's single-machine mode (its
@@ -137,18 +144,22 @@ def _loopback_only() -> Callable[[], None]:
     when Ray is imported (here, or in the daemons and workers it starts), and from Ray's constants
     when this process imported Ray before (tests do).
     """
-    env = os.environ.get(_LOCAL_ONLY_ENV)
+    names = (_LOCAL_ONLY_ENV, *LEAN_LOCAL_ENV)
+    saved = {k: os.environ.get(k) for k in names}
     os.environ[_LOCAL_ONLY_ENV] = "0"
+    for key, value in LEAN_LOCAL_ENV.items():
+        os.environ.setdefault(key, value)
     constants = sys.modules.get("ray._private.ray_constants")
     old = getattr(constants, "ENABLE_RAY_CLUSTER", None)
     if constants is not None and old is not None:
         constants.ENABLE_RAY_CLUSTER = False
 
     def restore() -> None:
-        if env is None:
-            os.environ.pop(_LOCAL_ONLY_ENV, None)
-        else:
-            os.environ[_LOCAL_ONLY_ENV] = env
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
         if constants is not None and old is not None:
             constants.ENABLE_RAY_CLUSTER = old
 
