@@ -149,7 +149,7 @@ def _loopback_only() -> Callable[[], None]:
     os.environ[_LOCAL_ONLY_ENV] = "0"
     for key, value in LEAN_LOCAL_ENV.items():
         os.environ.setdefault(key, value)
-    constants = sys.modules.get("ray._private.ray_constants")
+    constants: Any = sys.modules.get("ray._private.ray_constants")
     old = getattr(constants, "ENABLE_RAY_CLUSTER", None)
     if constants is not None and old is not None:
         constants.ENABLE_RAY_CLUSTER = False
