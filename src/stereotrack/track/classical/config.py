@@ -71,7 +71,7 @@ class ClassicalTrackerConfig:
     """... and at most this multiple of it."""
     reid_min_similarity: Annotated[float, Range(ge=0, le=1)] = 0.6
     """Histogram similarity to memory a candidate needs to be accepted as the lost object."""
-    reid_min_similarity_no_depth: float = 0.85
+    reid_min_similarity_no_depth: Annotated[float, Range(ge=0, le=1)] = 0.85
     """The same without depth, where no 3-D gate rules out look-alike background."""
     reid_gate_m: Annotated[float, Range(ge=0, le=100)] = 0.25
     """Re-identification searches within this 3-D distance (m) of the last known position ..."""
