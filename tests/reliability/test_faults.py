@@ -30,7 +30,7 @@ def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def _kill_when_started(proc: subprocess.Popen[bytes], marker: Path, delay: float) -> bool:
     """SIGKILL ``proc`` ``delay`` s after ``marker`` appears; False if it finished first."""
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 300  # a loaded machine may take a minute to start the CLI
     while not marker.exists() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.005)
     time.sleep(delay)
@@ -51,7 +51,7 @@ def _window(args: list[str], marker: Path) -> float:
     """Seconds from ``marker`` appearing to the end of an unkilled run: the kills are drawn inside it
     (scaled to the machine's speed, so every kill lands mid-stream whatever the load)."""
     proc = cli(*args)
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 300  # a loaded machine may take a minute to start the CLI
     while not marker.exists() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.005)
     t0 = time.monotonic()
@@ -98,6 +98,8 @@ def test_sigkill_run_keeps_every_finished_frame(recording: Path, tmp_path: Path)
         n, shown = check_run_folder(run), decoded_frames(video)
         assert shown >= n - 1  # each frame's video fragment is out when the next is muxed
         assert n >= shown - 1, (n, shown)  # a frame reaches the video once the one before is on disk
+        assert proc.stderr is not None
+        assert (run / "run.json").exists(), (k, delay, proc.returncode, proc.stderr.read()[-800:])
         info = json.loads((run / "run.json").read_text())
         if proc.returncode == -signal.SIGKILL and not info["complete"]:
             assert "running" in info["stop_reason"]
