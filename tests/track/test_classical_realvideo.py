@@ -185,3 +185,39 @@ def test_a_run_repeats_exactly_in_the_same_process() -> None:
         cv2.kmeans(rng.random((50, 3)).astype(np.float32), 3, None, (3, 10, 1.0), 1, cv2.KMEANS_PP_CENTERS)
     for a, b in zip(*outs, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def _reid_scene(k: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Frame k: a red disc (hidden on frames 3-7) and, from frame 3, an orange look-alike beside it."""
+    h, w = 240, 320
+    img = _texture(rng, h, w, (60, 120, 70), 14)
+    red = _disc(h, w, 100 + 4 * k, 120, 30) if not 3 <= k <= 7 else np.zeros((h, w), bool)
+    orange = _disc(h, w, 190, 150, 30) if k >= 3 else np.zeros((h, w), bool)
+    img[orange] = _texture(rng, h, w, (200, 70, 40), 14)[orange]
+    img[red] = _texture(rng, h, w, (200, 40, 40), 14)[red]
+    return img, red, orange
+
+
+def test_without_depth_a_look_alike_is_not_taken_for_the_lost_object() -> None:
+    from stereotrack.track.classical.appearance import similarity
+
+    cam = StereoCamera.from_fov(320, 240, 320.0, 0.1)
+    rng = np.random.default_rng(0)
+    frames = [_reid_scene(k, rng) for k in range(12)]
+    # The look-alike: colour similarity between the old acceptance (0.6) and the no-depth one (0.85).
+    idx = [bin_index(f[0], 16) for f in frames]
+    sim = similarity(colour_histogram(idx[0], frames[0][1], 16), colour_histogram(idx[5], frames[5][2], 16))
+    assert 0.6 < sim < 0.85
+    for min_sim, takes_look_alike in ((0.6, True), (0.85, False)):
+        tr = ClassicalTracker(cam, ClassicalTrackerConfig(reid_min_similarity_no_depth=min_sim))
+        tr.add_object(1, mask=frames[0][1])
+        on_orange, back = [], []
+        for k, (img, red, orange) in enumerate(frames):
+            m = tr.step(img).masks[0]
+            if 3 <= k <= 7:
+                on_orange.append(iou(m, orange) > 0.5)
+            if k >= 9:
+                back.append(iou(m, red))
+        assert any(on_orange) == takes_look_alike, min_sim
+        if not takes_look_alike:  # and the object itself is found again when it comes back
+            assert min(back) > 0.8, back
