@@ -4,6 +4,7 @@
     python benchmarks/realtime_cpu.py --resolutions 640x360 --objects 1 --frames 10
     python benchmarks/realtime_cpu.py --accuracy                       # every demo scenario, both paths
     python benchmarks/realtime_cpu.py --json
+    python benchmarks/realtime_cpu.py --resolutions 1280x720 --objects 3 --variants gt:1,gt:2  # tracker threads
 
 Speed table: the same in-memory frames (synth:fruit-1, 4 objects; the ``n`` largest prompted with
 their GT boxes on frame 0) go through one pipeline per variant, classical tracker, run-folder sink on
@@ -19,7 +20,8 @@ are known, with density = fraction of those pixels that have depth.
 
 Variants: ``sgbm`` (today: full-frame SGBM), ``sgbm-roi`` (object-focused; full pass on frame 0,
 when objects change or one is lost, every 30 frames), ``gt`` (the camera's own depth as a ZED or
-RealSense would give it; here the synthetic GT depth, so depth costs nothing).
+RealSense would give it; here the synthetic GT depth, so depth costs nothing). ``VARIANT:N`` runs it
+with ``classical.workers=N`` (1: flow and GrabCuts on the calling thread), to A/B the tracker's threads.
 
 Accuracy table (``--accuracy``): every demo scenario (``stereotrack demo``'s prompting: each object
 gets its GT box when it comes into view) at 640x360, 20 frames, full-frame SGBM vs sgbm-roi: mean IoU
@@ -134,14 +136,17 @@ def _pipeline(
     out: Path,
     prompts: Sequence[tuple[int, tuple[float, float, float, float]]] = (),
     prompter: Any = None,
+    workers: int | None = None,
 ) -> Any:
     from stereotrack.pipeline import Pipeline, PipelineConfig, PromptSpec
     from stereotrack.sinks.recorder import RunRecorder
+    from stereotrack.track.classical import ClassicalTrackerConfig
 
     cfg = PipelineConfig(
         source="bench:memory",
         tracker="classical",
         prompts=tuple(PromptSpec(obj_id=i, box=b) for i, b in prompts),
+        classical=ClassicalTrackerConfig() if workers is None else ClassicalTrackerConfig(workers=workers),
     )
     sinks: list[Any] = [RunRecorder(out, {"benchmark": "realtime_cpu"}, overwrite=True)]
     return Pipeline(cfg, source=MemorySource(frames), depth=depth, sinks=sinks, prompter=prompter)
@@ -189,8 +194,13 @@ def speed_cell(
 
     prompts = prompt_boxes(frames[0], objects)
     ids = [i for i, _ in prompts]
-    depths = {v: make_depth(v, frames[0].camera) for v in variants}
-    pipes = {v: _pipeline(frames, depths[v], tmp / f"{v}-{objects}", prompts) for v in variants}
+    depths = {v: make_depth(v.partition(":")[0], frames[0].camera) for v in variants}
+    pipes = {
+        v: _pipeline(
+            frames, depths[v], tmp / f"{v.replace(':', '-w')}-{objects}", prompts, workers=_workers(v)
+        )
+        for v in variants
+    }
     tallies = {v: Tally(v) for v in variants}
 
     def on_result(name: str, result: FrameResult, wall: float, cpu: tuple[float, float]) -> None:
@@ -237,6 +247,12 @@ def accuracy_rows(
                 )
         print(f"done {name}", file=sys.stderr)
     return rows
+
+
+def _workers(variant: str) -> int | None:
+    """N of a ``VARIANT:N`` name (the classical tracker's workers), None without one."""
+    _, _, n = variant.partition(":")
+    return int(n) if n else None
 
 
 def _fmt(v: Any, digits: int = 1) -> str:
@@ -323,9 +339,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
     variants = [v.strip() for v in args.variants.split(",")]
-    bad = [v for v in variants if v not in ("sgbm", "sgbm-roi", "gt")]
+    bad = [
+        v
+        for v in variants
+        if v.partition(":")[0] not in ("sgbm", "sgbm-roi", "gt")
+        or (":" in v and not (v.partition(":")[2].isdigit() and 1 <= int(v.partition(":")[2]) <= 16))
+    ]
     if bad or args.frames < 1 or args.warmup < 0:
-        print(f"realtime_cpu: variants must be sgbm, sgbm-roi, gt (got {bad}); frames >= 1, warmup >= 0")
+        print(
+            f"realtime_cpu: variants must be sgbm, sgbm-roi, gt, each optionally :N with N tracker workers "
+            f"1-16 (got {bad}); frames >= 1, warmup >= 0"
+        )
         return 2
     import cv2
 

@@ -43,3 +43,6 @@ def test_unknown_variant_is_one_line(capsys: pytest.CaptureFixture[str]) -> None
     assert _load().main(["--variants", "sgbm,fast"]) == 2
     out = capsys.readouterr().out.strip()
     assert "\n" not in out and "fast" in out and "sgbm-roi" in out
+    assert _load().main(["--variants", "gt:0"]) == 2  # tracker workers are 1-16
+    out = capsys.readouterr().out.strip()
+    assert "\n" not in out and "gt:0" in out and "workers" in out
