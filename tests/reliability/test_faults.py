@@ -47,6 +47,26 @@ def _delays(n: int, hi: float) -> Iterator[float]:
         yield rng.uniform(0.0, hi)
 
 
+class Kills:
+    """Seeded kill moments in [0, hi]. A run that finished before its kill (the machine got faster than
+    when the window was measured: others' load comes and goes) shrinks the window and earns another
+    try, so ``n`` runs are killed mid-stream (at most 3n tries)."""
+
+    def __init__(self, n: int, hi: float) -> None:
+        self.n, self.hi, self.killed, self.tries = n, hi, 0, 0
+        self._rng = random.Random(SEED)
+
+    def __iter__(self) -> Iterator[tuple[int, float]]:
+        while self.killed < self.n and self.tries < 3 * self.n:
+            self.tries += 1
+            yield self.tries - 1, self._rng.uniform(0.0, self.hi)
+
+    def ran(self, killed: bool) -> None:
+        self.killed += killed
+        if not killed:
+            self.hi = max(0.05, 0.6 * self.hi)
+
+
 def _window(args: list[str], marker: Path) -> float:
     """Seconds from ``marker`` appearing to the end of an unkilled run: the kills are drawn inside it
     (scaled to the machine's speed, so every kill lands mid-stream whatever the load)."""
@@ -60,26 +80,27 @@ def _window(args: list[str], marker: Path) -> float:
 
 
 def test_sigkill_record_always_leaves_a_replayable_recording(recording: Path, tmp_path: Path) -> None:
-    killed, counts = 0, []
+    counts = []
     hi = _window(
         ["record", "--source", str(recording), "--out", str(tmp_path / "w")], tmp_path / "w/frames.jsonl"
     )
-    for k, delay in enumerate(_delays(KILLS, hi)):
+    kills = Kills(KILLS, hi)
+    for k, delay in kills:
         out = tmp_path / f"rec{k}"
         proc = cli("record", "--source", str(recording), "--out", str(out))
-        killed += _kill_when_started(proc, out / "frames.jsonl", delay)
+        kills.ran(_kill_when_started(proc, out / "frames.jsonl", delay))
         counts.append(check_recording_copy(out, recording))
-    assert killed >= KILLS - 2, f"only {killed} of {KILLS} runs were killed mid-stream"
+    assert kills.killed >= KILLS, f"only {kills.killed} of {kills.tries} runs were killed mid-stream"
     assert len(set(counts)) > 3, counts  # the kills landed at different moments
 
 
 def test_sigkill_run_keeps_every_finished_frame(recording: Path, tmp_path: Path) -> None:
-    killed = 0
     w = tmp_path / "w"
     hi = _window(
         ["run", "--source", str(recording), "--box", BOX, "--out", str(w), "--quiet"], w / "results.jsonl"
     )
-    for k, delay in enumerate(_delays(KILLS, hi)):
+    kills = Kills(KILLS, hi)
+    for k, delay in kills:
         run = tmp_path / f"run{k}"
         video = run.parent / f"run{k}.mp4"
         proc = cli(
@@ -94,7 +115,7 @@ def test_sigkill_run_keeps_every_finished_frame(recording: Path, tmp_path: Path)
             str(video),
             "--quiet",
         )
-        killed += _kill_when_started(proc, run / "results.jsonl", delay)
+        kills.ran(_kill_when_started(proc, run / "results.jsonl", delay))
         n, shown = check_run_folder(run), decoded_frames(video)
         assert shown >= n - 1  # each frame's video fragment is out when the next is muxed
         assert n >= shown - 1, (n, shown)  # a frame reaches the video once the one before is on disk
@@ -105,7 +126,7 @@ def test_sigkill_run_keeps_every_finished_frame(recording: Path, tmp_path: Path)
             assert "running" in info["stop_reason"]
         elif proc.returncode == -signal.SIGKILL:  # killed while exiting, after the run had finished
             assert n == 120
-    assert killed >= KILLS - 2
+    assert kills.killed >= KILLS, f"only {kills.killed} of {kills.tries} runs were killed mid-stream"
 
 
 def test_sigkill_run_mpegts_video_loses_nothing(recording: Path, tmp_path: Path) -> None:
