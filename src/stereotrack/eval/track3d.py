@@ -13,9 +13,9 @@ frame by frame and records, per frame and object, the estimate beside the truth 
   the same way) and ``bottom_m``: median |height of the box bottom above the table|;
 - latency: median |predict(t + latency) - p_gt(t + latency)| against |raw measurement(t) - p_gt(t +
   latency)| (what a planner would use without prediction); and the same two against the measurement
-  taken at t + latency instead of the truth (``latency_*_vs_meas_m``): the box centre of a partly seen
-  object is off its GT centre by a steady offset (a cup whose handle is out of view: ~1 cm), which
-  both sides share, so this pair scores the prediction alone.
+  taken at t + latency instead of the truth (``latency_*_vs_meas_m``, frames whose measurements the
+  track took): the box centre of a partly seen object is off its GT centre by a steady offset (a cup
+  whose handle is out of view: ~1 cm), which both sides share, so this pair scores the prediction alone.
 """
 
 from __future__ import annotations
@@ -195,10 +195,13 @@ def summarize(run: Run, warmup_s: float = 0.33) -> list[dict[str, Any]]:
         lat = [r for r in late if np.isfinite(r.latency_position).all() and np.isfinite(r.measured).all()]
         by_frame = {r.frame: r for r in recs}
         ahead = round(run.latency_s * run.fps)
-        pairs = [
+        pairs = [  # both measurements taken by the track (a partly hidden object's is off by centimetres)
             (r, by_frame[r.frame + ahead])
             for r in lat
-            if r.frame + ahead in by_frame and np.isfinite(by_frame[r.frame + ahead].measured).all()
+            if r.frame + ahead in by_frame
+            and not r.predicted
+            and not by_frame[r.frame + ahead].predicted
+            and np.isfinite(by_frame[r.frame + ahead].measured).all()
         ]
         rows.append(
             {
