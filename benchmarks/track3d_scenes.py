@@ -36,6 +36,12 @@ def _f(x: float, scale: float = 1.0, digits: int = 1) -> str:
     return "-" if x is None or not np.isfinite(x) else f"{x * scale:.{digits}f}"
 
 
+def _closer(pred: float, raw: float) -> str:
+    if not (np.isfinite(pred) and np.isfinite(raw)):
+        return "- (no measured pairs)"
+    return "yes" if pred < raw else "NO"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=60)
@@ -75,13 +81,13 @@ def main() -> None:
                 moving_lat.append((f"{name} {r['label']}", r))
         print(f"  ({name}: {time.perf_counter() - t0:.0f} s)")
     for what, r in moving_lat:
-        vs_gt = r["latency_pred_err_m"] < r["latency_raw_err_m"]
-        vs_meas = r["latency_pred_vs_meas_m"] < r["latency_raw_vs_meas_m"]
+        vs_gt = _closer(r["latency_pred_err_m"], r["latency_raw_err_m"])
+        vs_meas = _closer(r["latency_pred_vs_meas_m"], r["latency_raw_vs_meas_m"])
         print(
-            f"latency 200 ms, {what}: predict(now) closer than the raw centre: vs GT "
-            f"{'yes' if vs_gt else 'NO'} ({_f(r['latency_pred_err_m'], 100, 2)} vs "
-            f"{_f(r['latency_raw_err_m'], 100, 2)} cm), vs the later measurement {'yes' if vs_meas else 'NO'} "
-            f"({_f(r['latency_pred_vs_meas_m'], 100, 2)} vs {_f(r['latency_raw_vs_meas_m'], 100, 2)} cm)"
+            f"latency 200 ms, {what}: predict(now) closer than the raw centre: vs GT {vs_gt} "
+            f"({_f(r['latency_pred_err_m'], 100, 2)} vs {_f(r['latency_raw_err_m'], 100, 2)} cm), "
+            f"vs the later measurement {vs_meas} ({_f(r['latency_pred_vs_meas_m'], 100, 2)} vs "
+            f"{_f(r['latency_raw_vs_meas_m'], 100, 2)} cm)"
         )
 
 
