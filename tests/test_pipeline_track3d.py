@@ -29,6 +29,7 @@ class ListSource:
 
 
 def _run(tmp_path: Path, frames: list, config: PipelineConfig) -> tuple[list, list[dict], Pipeline]:
+    tmp_path.mkdir(parents=True, exist_ok=True)  # the recorder creates its folder only, not parents
     out = tmp_path / "run"
     pipe = Pipeline(
         config,
