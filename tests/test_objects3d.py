@@ -101,7 +101,7 @@ def test_moving_cup_velocity_objects_at_rest_and_latency_compensation() -> None:
 @pytest.mark.slow
 @pytest.mark.usefixtures("_tiny")
 def test_occlusion_apple_predicted_while_hidden_and_resumed() -> None:
-    # Seed 0 at 640x360. Not robust: seed 1 gives 7.4 cm, smaller frames 7-11 cm (README figures).
+    # Seed 0 at 640x360. Not robust: seeds 1-4 give 4-10 cm (5-7 clean frames fix the velocity; README).
     rows = _rows("occlusion", 60, (640, 360))
     apple = rows["apple"]
     assert apple["hidden_frames"] >= 20, apple
