@@ -203,3 +203,25 @@ def test_poses_arriving_late_switch_the_tracks_to_the_world_frame() -> None:
     assert tr.world and st.velocity_world_mps is not None
     assert np.linalg.norm(st.velocity_world_mps[0]) < 0.02  # at rest in the world
     np.testing.assert_allclose(st.position_world_m[0], obj_w, atol=0.005)
+
+
+def test_motion_gate_waits_for_a_known_motion_and_steps_aside_while_rejecting() -> None:
+    """A track gates re-identification only once its motion is measured: a new object rolling in fast
+    (fruit-3's apple: 12 cm per frame) is not searched for where a zero-velocity guess puts it."""
+    from stereotrack.track3d import MotionGate
+
+    tr = Tracker3D(CAM)
+    p0 = np.array([[0.10, 0.0, 0.6]])
+    far = np.array([-0.02, 0.0, 0.6])  # 12 cm on: far outside a fresh track's 0.5 m/s * 33 ms
+    tr.update(0.0, [1], p0)
+    gate = MotionGate(tr, 1 / 30)
+    assert gate.prediction(1) is None and gate.accepts(1, far)  # one measurement: no motion known
+    for k in range(1, Track3DConfig().gate_min_updates):
+        tr.update(k / 30, [1], p0)
+    t = Track3DConfig().gate_min_updates / 30
+    gate = MotionGate(tr, t)
+    assert gate.prediction(1) is not None
+    assert gate.accepts(1, p0[0]) and not gate.accepts(1, far)  # at rest, measured: the far spot is out
+    tr.update(t, [1], far[None])  # the masks say it moved; the track rejects it once
+    assert tr.tracks[1].rejections == 1
+    assert MotionGate(tr, t + 1 / 30).prediction(1) is None  # a disagreeing track does not gate

@@ -78,6 +78,11 @@ class Track3DConfig:
     """Truncation noise (1-sigma) per unit of hidden fraction, in object sizes."""
     min_visible_fraction: Annotated[float, Range(ge=0, le=1)] = 0.75
     """Measurements of an object less visible than this (see ``truncation_memory``) are not used."""
+    gate_min_updates: Annotated[int, Range(ge=1, le=10_000)] = 3
+    """Accepted measurements a track needs (and no gated-out measurement since the last one) before its
+    prediction gates the 2-D tracker's re-identification (``MotionGate``): a new track's velocity is a
+    guess, and one that is rejecting measurements disagrees with the masks, so either would search for a
+    fast object where it is not (an apple rolling in at 1.7 m/s was lost for 4 frames)."""
     max_predict_s: Annotated[float, Range(ge=0, le=3600)] = 2.0
     """How long an absent object is still predicted (``predicted`` true); after that it is lost (NaN)
     until its id is seen again, when the track restarts at the measurement."""
@@ -403,10 +408,14 @@ class MotionGate:
 
     def prediction(self, obj_id: int) -> Prediction | None:
         """Where the object's track puts it at ``t`` in this frame's camera frame; None without a live
-        track (never seen, or absent longer than ``max_predict_s``)."""
+        track (never seen, or absent longer than ``max_predict_s``) or one not yet trusted to gate
+        (``gate_min_updates``)."""
         track = self.tracks.tracks.get(int(obj_id))
-        if track is None or self.t - track.last_seen > self.tracks.config.max_predict_s:
+        cfg = self.tracks.config
+        if track is None or self.t - track.last_seen > cfg.max_predict_s:
             return None
+        if track.updates < cfg.gate_min_updates or track.rejections > 0:
+            return None  # motion not known yet, or the track disagrees with the masks: no gate
         return self.tracks.predict_camera(int(obj_id), self.t, self.T_world_cam)
 
     def search_region(self, obj_id: int, object_radius_m: float) -> tuple[np.ndarray, float] | None:
