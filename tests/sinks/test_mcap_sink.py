@@ -133,6 +133,9 @@ def test_refuses_to_overwrite_and_symlinks(tmp_path: Path) -> None:
     with pytest.raises(FileExistsError, match="symlink"):
         McapSink(tmp_path / "b.mcap", overwrite=True)
     assert not (tmp_path / "elsewhere.mcap").exists()
+    with pytest.raises(FileNotFoundError, match="does not exist"):  # #13: no folders built for a typo
+        McapSink(tmp_path / "no" / "such" / "c.mcap")
+    assert not (tmp_path / "no").exists()
 
 
 def test_rosbags_reads_it_as_a_rosbag2_mcap(run: tuple[Path, Path, Path]) -> None:

@@ -18,6 +18,7 @@ from stereotrack import ros_codec
 from stereotrack.config import Range
 from stereotrack.frame import FrameResult
 from stereotrack.registry import register, require_extra
+from stereotrack.safe_io import require_parent
 from stereotrack.sinks import ros_msgs
 
 
@@ -66,7 +67,7 @@ class McapSink:
             )
         if self.path.suffix.lower() != ".mcap":
             raise ValueError(f"--mcap {self.path}: the file name must end in .mcap")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        require_parent(self.path, "--mcap")  # a typo does not build a tree of folders
         self.topics = ros_msgs.Topics(prefix=prefix)
         self.max_points = max_points
         codecs = {"zstd": "ZSTD", "lz4": "LZ4", "none": "NONE"}
