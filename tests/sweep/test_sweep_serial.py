@@ -167,6 +167,16 @@ def test_bad_spec_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.CaptureF
     assert not (tmp_path / "s").exists()  # nothing ran
 
 
+def test_out_in_a_missing_folder_is_one_line_and_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _write(tmp_path, small_spec(seeds=(0,)))
+    assert main([str(path), "--out", str(tmp_path / "no" / "such" / "s"), "--ray", "none", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "does not exist" in err[0] and "no" in err[0], err
+    assert not (tmp_path / "no").exists()  # nothing created
+
+
 def test_stereotrack_sweep_subcommand(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from stereotrack.cli import main as stereotrack_main
 

@@ -69,6 +69,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"{len(runs)} runs", file=sys.stderr)
         return 0
     out = Path(args.out or spec.out or f"runs/sweeps/{spec.name}")
+    if args.out and not out.is_dir():
+        from stereotrack.safe_io import make_dirs
+
+        make_dirs(out)  # the named folder only: a typo in --out does not build a tree of folders
     if args.json:
         from stereotrack.sources.synthetic.render import quiet_stdout
 
