@@ -221,3 +221,27 @@ def test_without_depth_a_look_alike_is_not_taken_for_the_lost_object() -> None:
         assert any(on_orange) == takes_look_alike, min_sim
         if not takes_look_alike:  # and the object itself is found again when it comes back
             assert min(back) > 0.8, back
+
+
+def test_sample_seed_drives_the_anchored_colour_draws_and_a_seed_repeats() -> None:
+    # The anchored path draws colour samples from the tracker's own RNG: the same sample_seed gives the
+    # same masks, another seed other draws (and still a tracked object): how robustness is measured.
+    rng = np.random.default_rng(7)
+    h, w = 160, 200
+    bg = _texture(rng, h, w, (90, 110, 90), 25)
+    fg = _texture(rng, h, w, (190, 60, 50), 25)
+    gts = [_disc(h, w, 70 + 6 * k, 80, 28) for k in range(4)]
+    frames = [np.where(m[..., None], fg, bg) for m in gts]
+    runs, anchors = [], []
+    for seed in (0, 0, 5):
+        tr = ClassicalTracker(config=ClassicalTrackerConfig(sample_seed=seed))
+        tr.add_object(1, mask=gts[0])
+        runs.append([tr.step(f).masks[0] for f in frames])
+        colour = tr._tracks[1].memory.colour
+        assert colour is not None
+        anchors.append(colour.anchor)
+    for a, b in zip(runs[0], runs[1], strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(anchors[0], anchors[1])
+    assert not np.array_equal(anchors[0], anchors[2])
+    assert all(iou(m, g) > 0.85 for m, g in zip(runs[2], gts, strict=True))

@@ -119,6 +119,9 @@ class ClassicalTrackerConfig:
     depth: the tracker runs its no-depth path instead of following a few stray pixels."""
     smooth_sigma: Annotated[float, Range(ge=0, le=50)] = 0.0
     """Gaussian blur (px) of the image before GrabCut; 0 disables (sensor noise is mostly harmless)."""
+    sample_seed: Annotated[int, Range(ge=0, le=2**31 - 1)] = 0
+    """Seed of the anchored path's colour-sample draws: a run repeats exactly with the same seed;
+    other seeds show how much a score owes to the draw (``benchmarks/vos_davis.py --set``)."""
     workers: Annotated[int, Range(ge=1, le=64)] = 2
     """Threads for the per-object GrabCut and the flow (OpenCV releases the GIL): 1 runs everything on
     the calling thread. Results do not depend on it (each object's GrabCut draws from its own seed)."""

@@ -198,7 +198,7 @@ class ClassicalTracker:
         self.config = config or ClassicalTrackerConfig()
         # Any: calc(I0, I1, None) is OpenCV's way to allocate the flow, which the cv2 stubs do not allow
         self._dis: Any = cv2.DISOpticalFlow.create(_FLOW_PRESETS[self.config.flow_preset])
-        self._rng = np.random.default_rng(0)
+        self._rng = np.random.default_rng(self.config.sample_seed)
         self._tracks: dict[int, _Track] = {}
         self._pending: dict[int, Prompt] = {}
         self._prev_gray: np.ndarray | None = None
@@ -246,7 +246,7 @@ class ClassicalTracker:
         self._prev_gray = None
         self._work_size = None
         self._steps = 0
-        self._rng = np.random.default_rng(0)
+        self._rng = np.random.default_rng(self.config.sample_seed)
         self.last_plane = None
 
     @property
