@@ -93,7 +93,9 @@ def test_cli_sam2_speed_options_reach_the_tracker(
 def test_cli_bad_sam2_option_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     rec = write_recording(tmp_path / "rec", 1)
     args = ["run", "--source", str(rec), "--tracker", "sam2", "--box", "1:50,40,80,70", "--image-size", "100"]
-    assert main(args) == 2  # bad input
+    with pytest.raises(SystemExit) as exit_:  # the generated flag's range check: argparse's usage + one line
+        main(args)
+    assert exit_.value.code == 2  # bad input
     assert "multiple of 32" in capsys.readouterr().err
 
 
