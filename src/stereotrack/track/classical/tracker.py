@@ -435,7 +435,11 @@ class ClassicalTracker:
         if f >= 1.0:
             return self._dis.calc(cur, prev, None)
         h, w = cur.shape
-        size = (max(round(w * f), 8), max(round(h * f), 8))
+        return self._flow_at(cur, prev, (max(round(w * f), 8), max(round(h * f), 8)))
+
+    def _flow_at(self, cur: np.ndarray, prev: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+        """Dense flow cur -> prev computed at ``size`` (w, h), returned at the images' size in their px."""
+        h, w = cur.shape
         small = self._dis.calc(
             cv2.resize(cur, size, interpolation=cv2.INTER_AREA),
             cv2.resize(prev, size, interpolation=cv2.INTER_AREA),
@@ -462,14 +466,7 @@ class ClassicalTracker:
         cw, ch = x1 - x0, y1 - y0
         size = (max(round(cw * fs), 16), max(round(ch * fs), 16))
         if size != (cw, ch):
-            small = self._dis.calc(
-                cv2.resize(c, size, interpolation=cv2.INTER_AREA),
-                cv2.resize(p, size, interpolation=cv2.INTER_AREA),
-                None,
-            )
-            flow = cv2.resize(small, (cw, ch), interpolation=cv2.INTER_LINEAR)
-            flow[..., 0] *= cw / size[0]
-            flow[..., 1] *= ch / size[1]
+            flow = self._flow_at(c, p, size)
         else:
             flow = self._dis.calc(np.ascontiguousarray(c), np.ascontiguousarray(p), None)
         gx, gy = np.meshgrid(np.arange(cw, dtype=np.float32), np.arange(ch, dtype=np.float32))
