@@ -99,3 +99,13 @@ class LiveSource:
 
     def close(self) -> None:
         pass
+
+
+def gt_box_args(frame: StereoFrame) -> list[str]:
+    """``--box ID:x0,y0,x1,y1`` arguments for every object in ``frame``'s GT masks (tight, exclusive end)."""
+    assert frame.gt is not None and frame.gt.masks is not None
+    boxes: list[str] = []
+    for obj_id in sorted(int(i) for i in np.unique(frame.gt.masks) if i):
+        ys, xs = np.nonzero(frame.gt.masks == obj_id)
+        boxes += ["--box", f"{obj_id}:{xs.min()},{ys.min()},{xs.max() + 1},{ys.max() + 1}"]
+    return boxes

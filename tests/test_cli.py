@@ -4,6 +4,7 @@ import json
 import numpy as np
 import pytest
 
+from pipeline_helpers import gt_box_args
 from stereotrack.cli import main, parse_prompts
 from stereotrack.sources import RecordingSource
 
@@ -60,10 +61,7 @@ def test_synth_run_eval_end_to_end(tmp_path, capsys: pytest.CaptureFixture[str])
     synth = ["synth", "apple", "--out", str(rec), "--frames", "10", "--resolution", "320x180", "--quiet"]
     assert main(synth) == 0
     first = RecordingSource(rec)[0]
-    boxes = []
-    for obj_id in sorted(int(i) for i in np.unique(first.gt.masks) if i):
-        ys, xs = np.nonzero(first.gt.masks == obj_id)
-        boxes += ["--box", f"{obj_id}:{xs.min()},{ys.min()},{xs.max() + 1},{ys.max() + 1}"]
+    boxes = gt_box_args(first)
     run = tmp_path / "run"
     args = ["run", "--source", str(rec), *boxes, "--out", str(run), "--video", str(run / "a.mp4"), "--quiet"]
     assert main(args) == 0

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pipeline_helpers import gt_box_args
 from stereotrack import registry
 from stereotrack.camera import StereoCamera
 from stereotrack.cli import main
@@ -32,10 +33,7 @@ def test_depth_none_through_run_eval_and_bench(tmp_path: Path, capsys: pytest.Ca
         == 0
     )
     first = RecordingSource(rec)[0]
-    boxes = []
-    for obj_id in sorted(int(i) for i in np.unique(first.gt.masks) if i):
-        ys, xs = np.nonzero(first.gt.masks == obj_id)
-        boxes += ["--box", f"{obj_id}:{xs.min()},{ys.min()},{xs.max() + 1},{ys.max() + 1}"]
+    boxes = gt_box_args(first)
     run = tmp_path / "run"
     args = [
         "run",
