@@ -76,6 +76,7 @@ class Tally:
     depth_px: int = 0
     depth_valid: int = 0
     full_passes: int = 0
+    computed: list[float] = field(default_factory=list)
 
     def add(
         self, result: FrameResult, wall_ms: float, cpu_ms: tuple[float, float], objects: Sequence[int]
@@ -120,6 +121,8 @@ class Tally:
             "depth_err_mm": round(1e3 * float(np.median(err)), 3) if len(err) else None,
             "density": round(self.depth_valid / self.depth_px, 4) if self.depth_px else None,
             "full_passes": self.full_passes,
+            # share of the frame's pixels the depth stage computed (1.0 for a full-frame backend)
+            "computed": round(float(np.mean(self.computed)), 4) if self.computed else None,
         }
 
 
@@ -207,6 +210,7 @@ def speed_cell(
         tallies[name].add(result, wall, cpu, ids)
         stats = getattr(depths[name], "stats", None)
         tallies[name].full_passes += int(bool(stats and stats.full))
+        tallies[name].computed.append(stats.computed_fraction if stats is not None else 1.0)
 
     interleave(pipes, warmup, on_result)
     w, h = frames[0].camera.size
@@ -264,9 +268,9 @@ def _fmt(v: Any, digits: int = 1) -> str:
 def speed_markdown(rows: Sequence[dict[str, Any]]) -> str:
     head = (
         "| resolution | objects | depth | FPS | frame ms | depth / track / 3d / sinks ms | cores | "
-        "CPU ms (main thread) | IoU | depth err mm (density) | full passes |"
+        "CPU ms (main thread) | IoU | depth err mm (density) | px computed | full passes |"
     )
-    lines = [head, "|" + "|".join(["---"] * 11) + "|"]
+    lines = [head, "|" + "|".join(["---"] * 12) + "|"]
     for r in rows:
         ms = r["stage_ms"]
         stages = " / ".join(_fmt(ms.get(k), 0) for k in ("depth", "track", "3d", "sinks"))
@@ -274,7 +278,7 @@ def speed_markdown(rows: Sequence[dict[str, Any]]) -> str:
         lines.append(
             f"| {r['resolution']} | {r['objects']} | {r['variant']} | {_fmt(r['fps'])} | {_fmt(r['frame_ms'], 0)} | "
             f"{stages} | {_fmt(r['cores'], 2)} | {_fmt(r['cpu_ms'], 0)} ({_fmt(r['main_cpu_ms'], 0)}) | "
-            f"{_fmt(r['iou'], 3)} | {err} | {r['full_passes']}/{r['frames']} |"
+            f"{_fmt(r['iou'], 3)} | {err} | {_fmt(r['computed'], 3)} | {r['full_passes']}/{r['frames']} |"
         )
     return "\n".join(lines)
 

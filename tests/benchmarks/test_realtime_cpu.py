@@ -28,7 +28,9 @@ def test_speed_cell_compares_the_three_depth_paths(capsys: pytest.CaptureFixture
     assert rows["gt"]["depth_err_mm"] == 0.0
     assert abs(rows["sgbm-roi"]["iou"] - rows["sgbm"]["iou"]) <= 0.02
     assert abs(rows["sgbm-roi"]["depth_err_mm"] - rows["sgbm"]["depth_err_mm"]) <= 0.5
-    assert rows["sgbm-roi"]["stage_ms"]["depth"] < rows["sgbm"]["stage_ms"]["depth"]
+    # the saving is in pixels computed, not in a wall-clock figure (timings belong to the benchmark)
+    assert rows["sgbm"]["computed"] == 1.0
+    assert rows["sgbm-roi"]["computed"] < 1.0
 
 
 def test_unknown_variant_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
