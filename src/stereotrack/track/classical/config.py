@@ -73,6 +73,22 @@ class ClassicalTrackerConfig:
     """Histogram similarity to memory a candidate needs to be accepted as the lost object."""
     reid_min_similarity_no_depth: Annotated[float, Range(ge=0, le=1)] = 0.85
     """The same without depth, where no 3-D gate rules out look-alike background."""
+    reid_predict_frames: Annotated[int, Range(ge=0, le=1000)] = 25
+    """Without depth, for this many frames after an object's last confident frame its 2-D motion
+    prediction (``recover.py``) is trusted: re-identification candidates must lie on it
+    (``reid_confirm_overlap``); later the search goes by appearance alone (the object may be anywhere)."""
+    reid_at_prediction: bool = True
+    """Without depth, a lost object is first re-segmented where its last confident mask, coasted by
+    its image velocity, puts it (``recover.py``): the motion model vouches for that candidate."""
+    reid_min_similarity_coast: Annotated[float, Range(ge=0, le=1)] = 0.8
+    """Histogram similarity that candidate needs (between the 3-D-gated 0.6 and the free 0.85: the
+    motion model vouches for its place, as the 3-D gate does with depth)."""
+    reid_confirm_frames: Annotated[int, Range(ge=0, le=100)] = 3
+    """Without depth, an object re-found at its motion prediction is on probation this many frames: its
+    memory is not written, and it is lost again when it leaves the prediction (0: off)."""
+    reid_confirm_overlap: Annotated[float, Range(ge=0, le=1)] = 0.3
+    """Share of a candidate's (or a re-found object's) mask that must lie on the prediction (the last
+    confident mask coasted by its image velocity)."""
     reid_gate_m: Annotated[float, Range(ge=0, le=100)] = 0.25
     """Re-identification searches within this 3-D distance (m) of the last known position ..."""
     reid_gate_growth_m: Annotated[float, Range(ge=0, le=10)] = 0.02

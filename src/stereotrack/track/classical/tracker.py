@@ -42,6 +42,7 @@ from stereotrack.track.classical.box_init import segment_box_contexts
 from stereotrack.track.classical.config import ClassicalTrackerConfig
 from stereotrack.track.classical.plane import Plane, fit_plane, point_map
 from stereotrack.track.classical.propagate import ColourSamples, anchored_cut, sample_pixels, surroundings
+from stereotrack.track.classical.recover import Trusted, share_on
 from stereotrack.track.classical.segment import (
     BGD,
     FGD,
@@ -116,6 +117,10 @@ class _Track:
     anchors: dict[int, np.ndarray] = field(default_factory=dict)
     """3-D positions of the other visible objects when this one was lost: their shift since then
     estimates the camera's own motion, which moves a hidden object in the camera frame too."""
+    trusted: Trusted | None = None
+    """Last confident mask and image velocity: the 2-D motion prediction of recovery (``recover.py``)."""
+    probation: int = 0
+    """Frames a re-found object still has to agree with that prediction before memory follows it."""
 
 
 @dataclass
@@ -271,6 +276,8 @@ class ClassicalTracker:
         cfg = self.config
         for t in self._tracks.values():
             t.frames_lost += int(t.lost)
+            if t.trusted is not None:
+                t.trusted.age += 1
         s = min(1.0, cfg.work_long_side / max(H, W))
         w, h = max(round(W * s), 1), max(round(H * s), 1)
         if self._work_size != (w, h):
@@ -500,6 +507,7 @@ class ClassicalTracker:
         """A new working size (first frame or a resolution change): rescale masks, restart flow."""
         for t in self._tracks.values():
             t.mask = cv2.resize(t.mask.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
+            t.trusted, t.probation = None, 0  # a prediction in the old pixels
         self._prev_gray = None
         self._work_size = (w, h)
 
@@ -853,6 +861,9 @@ class ClassicalTracker:
                 # not a switch to another object.
                 held = np.count_nonzero(m & warped) / max(int(np.count_nonzero(warped)), 1)
                 lost |= jump and not (held > 0.6 and sim > 0.8 and area / expected > 0.6)
+        if not lost and t.probation > 0:  # re-found: must stay where the motion model puts it
+            t.probation -= 1
+            lost = t.trusted is not None and not t.trusted.agrees(m, cfg.reid_confirm_overlap)
         if lost:
             self._mark_lost(t, frame.gray.shape)
             t.anchors = {
@@ -873,10 +884,12 @@ class ClassicalTracker:
                 t.velocity = 0.5 * t.velocity + 0.5 * step
                 t.jitter_m = 0.7 * t.jitter_m + 0.3 * resid
             t.position = pos
-        # Memory follows confident frames only, so a gradual occlusion cannot rewrite it.
-        if ratio > 0.75 and sim > 0.7:
+        # Memory follows confident frames only, so a gradual occlusion cannot rewrite it (nor a
+        # re-found object on probation).
+        if ratio > 0.75 and sim > 0.7 and t.probation == 0:
             a = cfg.memory_rate
             t.velocity_px = 0.5 * t.velocity_px + 0.5 * np.asarray(t.shift, np.float32)
+            t.trusted = Trusted(m, t.velocity_px.copy())
             t.age += 1
             mem.hist = (1 - a) * mem.hist + a * hist
             mem.bg_hist = (1 - a) * mem.bg_hist + a * _surround_histogram(
@@ -897,6 +910,12 @@ class ClassicalTracker:
     def _reidentify(self, t: _Track, frame: _Frame) -> None:
         cfg = self.config
         mem = t.memory
+        # Without depth the motion model is the second witness while its prediction is recent.
+        predicted = None
+        if self._use_anchored(frame) and t.trusted is not None and t.trusted.age <= cfg.reid_predict_frames:
+            predicted = t.trusted.predict()
+            if cfg.reid_at_prediction and self._recover_at_prediction(t, predicted, frame):
+                return
         prob = back_project(frame.index, ratio_table(mem.hist, mem.bg_hist))
         prob = cv2.blur(prob, (5, 5))  # per-pixel colour votes are noisy; vote over a neighbourhood
         cand = (prob > cfg.reid_threshold) & ~frame.claimed
@@ -930,6 +949,8 @@ class ClassicalTracker:
             expected = mem.expected_area(None if cpos is None else float(cpos[2]))
             if not cfg.reid_min_area_frac * expected <= areas[k - 1] <= cfg.reid_max_area_frac * expected:
                 continue
+            if predicted is not None and share_on(comp, predicted) < cfg.reid_confirm_overlap:
+                continue  # a look-alike off the object's path (motion disagrees)
             sim = similarity(colour_histogram(frame.index, comp, cfg.hist_bins), mem.hist)
             if sim > best_sim:
                 best, best_sim, best_expected = comp, sim, expected
@@ -957,6 +978,33 @@ class ClassicalTracker:
         t.position = pos if pos is not None else t.position
         t.centre = _centre(m)
         frame.claimed |= m
+
+    def _recover_at_prediction(self, t: _Track, predicted: np.ndarray, frame: _Frame) -> bool:
+        """Re-segment a lost object where its motion model puts it (no depth): the last confident mask
+        coasted by its image velocity is the prior of one frozen-model cut; the cut is the object
+        again when its size and colour agree with memory (``recover.py``)."""
+        cfg = self.config
+        mem = t.memory
+        if mem.colour is None:
+            return False
+        prior = predicted & ~frame.claimed
+        if np.count_nonzero(prior) < _MIN_AREA_PX:
+            return False
+        m = self._anchored(t, prior, frame.claimed, None, None, frame)
+        area = float(np.count_nonzero(m))
+        if not cfg.reid_min_area_frac * mem.area <= area <= cfg.reid_max_area_frac * mem.area:
+            return False
+        sim = similarity(colour_histogram(frame.index, m, cfg.hist_bins), mem.hist)
+        if sim < cfg.reid_min_similarity_coast:
+            return False
+        ratio = min(area / mem.area, mem.area / area)
+        t.mask, t.lost, t.frames_lost, t.anchors = m, False, 0, {}
+        t.score = float(np.clip(sim * np.sqrt(ratio), 0.0, 1.0))
+        t.quality = _iou(m, prior)
+        t.centre = _centre(m)
+        t.probation = cfg.reid_confirm_frames
+        frame.claimed |= m
+        return True
 
     def _current_position(self, t: _Track, core: np.ndarray, frame: _Frame) -> np.ndarray | None:
         """Where the object is in 3-D now, for the depth cues: this frame's depth under the warped
