@@ -208,8 +208,11 @@ def test_without_depth_a_look_alike_is_not_taken_for_the_lost_object() -> None:
     idx = [bin_index(f[0], 16) for f in frames]
     sim = similarity(colour_histogram(idx[0], frames[0][1], 16), colour_histogram(idx[5], frames[5][2], 16))
     assert 0.6 < sim < 0.85
-    for min_sim, takes_look_alike in ((0.6, True), (0.85, False)):
-        tr = ClassicalTracker(cam, ClassicalTrackerConfig(reid_min_similarity_no_depth=min_sim))
+    # The look-alike sits off the object's path: the 2-D motion prediction (recover.py) refuses it even
+    # at the old similarity; with the prediction off (predict frames 0) only the similarity does.
+    for min_sim, predict, takes_look_alike in ((0.6, 0, True), (0.85, 0, False), (0.6, 25, False)):
+        cfg = ClassicalTrackerConfig(reid_min_similarity_no_depth=min_sim, reid_predict_frames=predict)
+        tr = ClassicalTracker(cam, cfg)
         tr.add_object(1, mask=frames[0][1])
         on_orange, back = [], []
         for k, (img, red, orange) in enumerate(frames):
@@ -218,7 +221,7 @@ def test_without_depth_a_look_alike_is_not_taken_for_the_lost_object() -> None:
                 on_orange.append(iou(m, orange) > 0.5)
             if k >= 9:
                 back.append(iou(m, red))
-        assert any(on_orange) == takes_look_alike, min_sim
+        assert any(on_orange) == takes_look_alike, (min_sim, predict)
         if not takes_look_alike:  # and the object itself is found again when it comes back
             assert min(back) > 0.8, back
 
