@@ -347,6 +347,7 @@ class ClassicalTracker:
         # GrabCut objects run on the worker threads, each with its own seed (the same masks whatever
         # the thread count); the anchored cut draws from the shared numpy RNG and stays sequential.
         found: dict[int, np.ndarray | Future[np.ndarray]] = {}
+        inline: tuple[Any, ...] | None = None  # the latest cut, held back: the last one runs here
         for t in tracked:
             prior = warped[t.id] & ~prompt_union
             if np.count_nonzero(prior) < _MIN_AREA_PX:
@@ -364,7 +365,17 @@ class ClassicalTracker:
                 found[t.id] = self._anchored(t, prior, others, far, here, frame)
                 continue
             seed = (self._steps * 1_000_003 + t.id * 7919) % 2**31
-            found[t.id] = self._submit(self._propose, t, prior, others, core, frame, seed)
+            if inline is not None:
+                found[inline[0].id] = self._submit(self._propose, *inline)
+            inline = (t, prior, others, core, frame, seed)
+            found[t.id] = np.zeros(0, bool)  # placeholder: keeps the objects' order
+        if inline is not None:
+            # The last object's cut runs here rather than queueing behind the workers, where this thread
+            # would only wait (3 objects on 2 workers: two rounds of cuts, now about 1.5). Each cut seeds
+            # its own thread's RNG, so the masks do not depend on where it ran.
+            done: Future[np.ndarray] = Future()
+            done.set_result(self._propose(*inline))
+            found[inline[0].id] = done
         proposals = {i: m if isinstance(m, np.ndarray) else m.result() for i, m in found.items()}
         if any(isinstance(m, Future) for m in found.values()):  # re-identification's GrabCut below:
             cv2.setRNGSeed(self._steps + 2**30)  # the same draws whether the cuts ran here or on workers
