@@ -292,3 +292,38 @@ def test_idle_without_objects_until_a_prompt_requests_a_full_pass() -> None:
     standalone = SGBMRoiDepth(cam)  # never observed: every frame is a full pass, like SGBMDepth
     for f in frames[:2]:
         assert np.isfinite(standalone.estimate(f)).mean() > 0.8
+
+
+@pytest.mark.slow
+def test_boxes_keep_full_frame_confident_pixels() -> None:
+    """The crops run full-frame SGBM's confidence checks (right-view pass, texture, full-range limits,
+    connected support), so inside the masks they keep the pixels full-frame keeps (unchecked crops
+    kept wrong matches that full-frame drops: up to 11 % of the mask pixels here); and each band still
+    covers its box's background as the last full pass saw it (matched beyond the band that is NaN, so
+    a band of only what was matched crept onto the object: 5 px here by frame 7)."""
+    from stereotrack.sources.synthetic.source import SyntheticSource
+
+    with SyntheticSource.from_spec("fruit-1", frames=8, resolution=(640, 360)) as src:
+        frames = [src[i] for i in range(8)]
+    cam = frames[0].camera
+    full, roi = SGBMDepth(cam), SGBMRoiDepth(cam)
+    partial = 0
+    for k, frame in enumerate(frames):
+        z, zf = roi.estimate(frame), full.estimate(frame)
+        ids, masks = _gt_masks(frame)
+        inside = masks.any(axis=0)
+        if not roi.stats.full:  # (frames whose boxes cover half the frame get a full pass)
+            partial += 1
+            valid_differs = np.mean(np.isfinite(z[inside]) != np.isfinite(zf[inside]))
+            assert valid_differs <= 0.015, (k, valid_differs)
+        roi.observe(_result(frame.index, ids, masks))
+        for obj_id, m in zip(ids, masks, strict=True):
+            x0, x1 = np.flatnonzero(m.any(axis=0))[[0, -1]]
+            y0, y1 = np.flatnonzero(m.any(axis=1))[[0, -1]]
+            low = np.nanpercentile(cam.disparity_from_depth(zf[y0 : y1 + 1, x0 : x1 + 1]), 1.0)
+            band = roi._objects[obj_id].band
+            assert band is not None
+            # the background of these static-camera boxes barely moves: the band's low end stays within
+            # 1 px of full-frame's 1st percentile of the box
+            assert band[0] <= low + 1.0, (k, obj_id, band, low)
+    assert partial >= 4

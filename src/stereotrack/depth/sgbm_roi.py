@@ -39,6 +39,7 @@ import numpy as np
 
 from stereotrack.camera import StereoCamera
 from stereotrack.config import Range
+from stereotrack.depth.confidence import disparity_confidence, right_disparity
 from stereotrack.depth.roi_regions import ObjectTrack, Region, merge_regions, predict, region_of, widen
 from stereotrack.depth.sgbm import SGBMConfig, SGBMDepth
 from stereotrack.frame import FrameResult, StereoFrame
@@ -63,6 +64,14 @@ class SGBMRoiConfig:
     """Disparity margin (px) added on both sides of the band the box held last frame."""
     band_percentile: Annotated[float, Range(ge=0, lt=50)] = 1.0
     """The band spans these percentiles (p, 100 - p) of the box's last valid disparities (outliers)."""
+    confidence: bool = True
+    """With ``sgbm.confidence`` on, the boxes run full-frame SGBM's confidence checks too (a right-view
+    pass per box: depth inside the masks then matches full-frame's, cup-dark 2.9 mm closer; 720p, 3
+    objects: depth CPU 22 -> 61 ms); false matches each box once and keeps every unchecked match."""
+    background_reach_px: Annotated[float, Range(ge=0, le=1000)] = 16.0
+    """The band's low end reaches down (by at most this, px) to the disparities the box's background had
+    in the last full pass, so the background around an object keeps full-frame SGBM's depth (the
+    tracker's depth cues read it; occlusion: IoU 0.896 without, 0.935 with, full-frame 0.935)."""
     clip_fraction: Annotated[float, Range(ge=0, le=1)] = 0.03
     """Widen and retry when more than this fraction of an object's predicted mask matched on the
     band's edge (the object moved in depth faster than predicted) ..."""
@@ -133,6 +142,7 @@ class SGBMRoiDepth:
             )
         self.camera = camera
         self._matchers: dict[int, cv2.StereoSGBM] = {}
+        self._strict: dict[int, cv2.StereoSGBM] = {}
         self._objects: dict[int, ObjectTrack] = {}
         self._masks: dict[int, np.ndarray] = {}
         self._force_full: str | None = "first"
@@ -140,6 +150,7 @@ class SGBMRoiDepth:
         self._full_res_pass = False
         self._since_full = 0
         self._last_disp: np.ndarray | None = None
+        self._scene_disp: np.ndarray | None = None  # the last full-frame pass's disparity (any scale)
         self.computed = np.zeros((camera.height, camera.width), bool)
         self._last_regions: list[Region] = []
         self._coarse: SGBMDepth | None = None
@@ -154,6 +165,7 @@ class SGBMRoiDepth:
         self._objects.clear()
         self._masks.clear()
         self._seen_ids = None
+        self._scene_disp = None
         self._force_full = "first"
 
     def observe(self, result: FrameResult) -> None:
@@ -187,6 +199,15 @@ class SGBMRoiDepth:
                     q = self.config.band_percentile
                     lo, hi = np.percentile(vals, [q, 100 - q])
                     band = (float(lo), float(hi))
+                    reach = self.config.background_reach_px
+                    if self._scene_disp is not None and reach > 0 and not finite.all():
+                        # With the confidence checks, background beyond the band is NaN (not a wrong
+                        # in-band match), so a band of only what was matched creeps onto the object and
+                        # leaves the tracker without the background depth full-frame SGBM gives it: the
+                        # low end reaches down to the box's background as the last full pass saw it.
+                        scene = self._scene_disp[by : by + bh, bx : bx + bw][~finite]
+                        both = np.concatenate([vals, scene[np.isfinite(scene)]])
+                        band = (max(float(np.percentile(both, q)), band[0] - reach), band[1])
                 if len(inside) >= 20:
                     median_d = float(np.median(inside))
                 if old is not None and math.isfinite(old.median_d) and math.isfinite(median_d):
@@ -215,6 +236,47 @@ class SGBMRoiDepth:
             self._matchers[count] = self.full.matcher(0, count)
         return self._matchers[count]
 
+    def _strict_matcher(self, count: int) -> cv2.StereoSGBM:
+        """The confidence pass's right-view matcher over ``count`` disparities (strict uniqueness)."""
+        assert self.full._conf is not None
+        if count not in self._strict:
+            m = self.full.matcher(0, count)
+            m.setUniquenessRatio(self.full._conf[1].uniqueness_ratio)
+            self._strict[count] = m
+        return self._strict[count]
+
+    def _confident(
+        self,
+        gl: np.ndarray,
+        gr: np.ndarray,
+        ya: int,
+        yb: int,
+        xa: int,
+        xb: int,
+        lo: int,
+        n: int,
+        rel: np.ndarray,
+    ) -> np.ndarray:
+        """Full-frame SGBM's confidence (``depth/confidence.py``) on one crop: bool like ``rel`` (the
+        crop's left disparities minus ``lo``, NaN invalid).
+
+        The right-view pass matches the same crop over the same band, widened on the right by the band
+        and the context (right pixels up to the crop's end then see their whole band in real image,
+        mirrored only at the image's edge as full-frame's pass is); the search-limit test uses the
+        full-frame range (the band's own edges are dropped by ``match_region``), texture reads real
+        context, and the connected-support test runs on the whole crop, context included.
+        """
+        assert self.full._conf is not None
+        cfg = self.full._conf[1]
+        ctx = self.config.context_px
+        xe = min(gl.shape[1], xb + n + ctx)
+        left = np.ascontiguousarray(gl[ya:yb, xa:xe])
+        right = np.ascontiguousarray(gr[ya:yb, xa - lo : xe - lo])
+        d_right = right_disparity(self._strict_matcher(n), left, right, 0, n)[:, : xb - xa]
+        # (the crop's first n columns have no left match: texture's border there changes nothing)
+        search = (self.full.min_disparity - lo, self.full.num_disparities)
+        return disparity_confidence(rel, d_right, np.ascontiguousarray(gl[ya:yb, xa:xb]), search, cfg)
+
     def match_region(
         self, gl: np.ndarray, gr: np.ndarray, pad: int, region: Region
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -230,16 +292,29 @@ class SGBMRoiDepth:
         xb = min(Wp, region.x1 + pad + ctx)
         left = np.ascontiguousarray(gl[ya:yb, xa:xb])
         right = np.ascontiguousarray(gr[ya:yb, xa - lo : xb - lo])
-        crop = self._matcher(n).compute(left, right)[region.y0 - ya : region.y1 - ya]
+        full_crop = self._matcher(n).compute(left, right)
+        crop = full_crop[region.y0 - ya : region.y1 - ya]
         # Columns left of the crop (no padding and a band beyond x) have no match: invalid (-16).
         raw = np.full((region.y1 - region.y0, region.x1 - region.x0), -16, np.int16)
         start = max(0, xa - (region.x0 + pad))
-        raw[:, start:] = crop[:, region.x0 + pad + start - xa : region.x1 + pad - xa]
+        cols = np.s_[region.x0 + pad + start - xa : region.x1 + pad - xa]
+        raw[:, start:] = crop[:, cols]
         rel = raw.astype(np.float32) / 16.0  # 0..n-1 in band coordinates; -1 marks invalid
+        # band edges from the raw matches: a match the true disparity drags to the edge is what
+        # widening looks for, whether or not it passes the confidence checks
         low_edge = (rel >= 0) & (rel < 1.0)
         high_edge = rel > n - 2
         disp = rel + np.float32(lo)
-        disp[(rel < 0) | low_edge | high_edge] = np.nan
+        drop = (rel < 0) | low_edge | high_edge
+        if self.full._conf is not None and self.config.confidence:  # full-frame's checks, on the crop
+            # as full-frame checks them: after ``finish`` (working range, a match inside the right image),
+            # mirrored padding columns outside the image
+            d_all = full_crop.astype(np.float32) / 16.0 + np.float32(lo)
+            d_all[full_crop < 0] = np.nan
+            rel_all = self.full.finish(d_all, xa - pad) - np.float32(lo)
+            sure = self._confident(gl, gr, ya, yb, xa, xb, lo, n, rel_all)[region.y0 - ya : region.y1 - ya]
+            drop[:, start:] |= ~sure[:, cols]
+        disp[drop] = np.nan
         return disp, low_edge, high_edge
 
     def _full_reason(self) -> str | None:
@@ -293,6 +368,8 @@ class SGBMRoiDepth:
             )
         if reason is not None:
             self._force_full, self._since_full = None, 0
+            if not coarse:
+                self._scene_disp = disp
         else:
             self._since_full += 1
         self._last_disp = disp
@@ -315,6 +392,8 @@ class SGBMRoiDepth:
         disp[outside] = d_full[outside]
         depth[outside] = self.camera.depth_from_disparity(d_full)[outside]
         self.computed[:] = True
+        # the scene as a full pass sees it, the boxes' background beyond their bands included
+        self._scene_disp = np.where(np.isfinite(disp), disp, d_full)
 
     def _match_regions(self, frame: StereoFrame, regions: list[Region]) -> tuple[np.ndarray, np.ndarray, int]:
         H, W = self.camera.height, self.camera.width
