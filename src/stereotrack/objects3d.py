@@ -28,6 +28,7 @@ from stereotrack.camera import StereoCamera
 from stereotrack.config import Range
 from stereotrack.geometry import robust_centroid
 from stereotrack.grasp import DEFAULT_STROKE_M, Grasp, grasp_from_box
+from stereotrack.scene_flow import SceneFlowConfig, object_velocity
 from stereotrack.track3d import MotionGate, Prediction, Track3DConfig, Track3DStates, Tracker3D
 
 __all__ = ["PLANES", "Frame3D", "Objects3DConfig", "Objects3DStage"]
@@ -58,6 +59,8 @@ class Objects3DConfig:
     them still drives the partial-visibility noise)."""
     track: Track3DConfig = field(default_factory=Track3DConfig)
     """The Kalman tracks' noise model, gate and absence handling."""
+    flow: SceneFlowConfig = field(default_factory=SceneFlowConfig)
+    """Velocity measurements from the visible surface's motion (needs the left images)."""
 
     def __post_init__(self) -> None:
         if self.plane not in PLANES:
@@ -143,6 +146,10 @@ class Objects3DStage:
         self.tracker = Tracker3D(camera, self.config.track)
         self._plane: Any = None  # classical.plane.Plane of the last frame (RANSAC seed)
         self._rng = np.random.default_rng(0)
+        self._prev: tuple[float, np.ndarray, np.ndarray, dict[int, np.ndarray], np.ndarray | None] | None = (
+            None
+        )
+        """(t, left image, depth, trimmed mask by id, pose) of the last frame, for the scene flow."""
 
     def step(
         self,
@@ -152,8 +159,10 @@ class Objects3DStage:
         present: np.ndarray | None,
         depth: np.ndarray,
         T_world_cam: np.ndarray | None = None,
+        left: np.ndarray | None = None,
     ) -> Frame3D:
-        """Boxes, grasps and track states of one frame (``masks``: (N, H, W) bool, ``depth`` in m)."""
+        """Boxes, grasps and track states of one frame (``masks``: (N, H, W) bool, ``depth`` in m;
+        ``left``: the left image, which adds scene-flow velocity measurements from the second frame on)."""
         cfg = self.config
         ids = np.asarray(ids, dtype=np.int64).reshape(-1)
         masks = np.asarray(masks, dtype=bool)
@@ -168,10 +177,12 @@ class Objects3DStage:
         plane = self._support_plane(depth, masks, T_world_cam)
         radius = round(cfg.trim_occlusion * self.camera.width)
         boxes_px = [_bbox(m) for m in masks]
+        used = masks
         clouds = [self._points(depth, m, b) for m, b in zip(masks, boxes_px, strict=True)]
         if n > 1 and radius > 0:  # who hides whom: median depth of each mask, then trim the hidden one
             order = np.array([np.median(p[:, 2]) if len(p) else np.inf for p, _ in clouds])
             trimmed = trim_occlusion_edges(masks, radius, order)
+            used = trimmed
             # trimming only removes pixels: the mask's box still holds the trimmed mask (same points)
             clouds = [self._points(depth, t, b) if _changed(t, m, b) else c
                       for t, m, b, c in zip(trimmed, masks, boxes_px, clouds, strict=True)]  # fmt: skip
@@ -191,9 +202,48 @@ class Objects3DStage:
             grasps.append(grasp_from_box(box, cfg.stroke_m))
             measured[i] = box.center_m if box.on_plane else robust_centroid(pts)
             sizes[i] = float(np.max(box.size_m))
-        states = self.tracker.update(t, ids, measured, present, T_world_cam, npts, sizes)
+        normal = None if plane is None else plane[0]
+        vel, vcov = self._flow_velocities(t, ids, used, present, depth, T_world_cam, left)
+        states = self.tracker.update(t, ids, measured, present, T_world_cam, npts, sizes, normal, vel, vcov)
         pose = None if T_world_cam is None else np.asarray(T_world_cam, dtype=np.float64)
         return Frame3D(ids, boxes, grasps, states, plane, measured, pose)
+
+    def _flow_velocities(
+        self,
+        t: float,
+        ids: np.ndarray,
+        masks: np.ndarray,
+        present: np.ndarray | None,
+        depth: np.ndarray,
+        pose: np.ndarray | None,
+        left: np.ndarray | None,
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Scene-flow velocity per object from the last frame to this one (None without images)."""
+        if left is None or not self.config.flow.enabled:
+            self._prev = None
+            return None, None
+        n = len(ids)
+        vel, cov = np.full((n, 3), np.nan), np.full((n, 3, 3), np.nan)
+        prev = self._prev
+        seen = np.ones(n, dtype=bool) if present is None else np.asarray(present, dtype=bool).reshape(-1)
+        if prev is not None and (prev[4] is None) == (pose is None):
+            t0, img0, depth0, masks0, pose0 = prev
+            for i, obj_id in enumerate(ids):
+                m0 = masks0.get(int(obj_id))
+                if m0 is None or not seen[i]:
+                    continue
+                got = object_velocity(img0, left, depth0, depth, m0, masks[i], self.camera, t - t0, pose0,
+                                      pose, self.config.flow)  # fmt: skip
+                if got is not None:
+                    vel[i], cov[i] = got
+        self._prev = (
+            float(t),
+            np.asarray(left),
+            np.asarray(depth),
+            {int(k): masks[i] for i, k in enumerate(ids) if seen[i]},
+            None if pose is None else np.asarray(pose, dtype=np.float64),
+        )
+        return vel, cov
 
     def _points(
         self, depth: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, int] | None
@@ -234,6 +284,7 @@ class Objects3DStage:
     def reset(self) -> None:
         self.tracker.reset()
         self._plane = None
+        self._prev = None
 
     def _support_plane(
         self, depth: np.ndarray, masks: np.ndarray, T_world_cam: np.ndarray | None

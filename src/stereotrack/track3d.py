@@ -83,6 +83,12 @@ class Track3DConfig:
     prediction gates the 2-D tracker's re-identification (``MotionGate``): a new track's velocity is a
     guess, and one that is rejecting measurements disagrees with the masks, so either would search for a
     fast object where it is not (an apple rolling in at 1.7 m/s was lost for 4 frames)."""
+    plane_velocity_sigma_mps: Annotated[float, Range(ge=0, le=1000)] = 0.005
+    """With a support plane, each accepted measurement also says the object's velocity across the plane is
+    0 +- this (m/s; 0 turns it off): a box stands on the table (its bottom is the plane, by construction),
+    so its centre moves along the table, and a height estimate that changes with the view (the camera
+    approaching a round object) must not be read as the object rising or sinking, which a hidden object's
+    prediction would carry on for a second."""
     max_predict_s: Annotated[float, Range(ge=0, le=3600)] = 2.0
     """How long an absent object is still predicted (``predicted`` true); after that it is lost (NaN)
     until its id is seen again, when the track restarts at the measurement."""
@@ -204,6 +210,9 @@ class Tracker3D:
         T_world_cam: np.ndarray | None = None,
         n_points: np.ndarray | None = None,
         sizes_m: np.ndarray | None = None,
+        plane_normal: np.ndarray | None = None,
+        velocities_mps: np.ndarray | None = None,
+        velocity_cov: np.ndarray | None = None,
     ) -> Track3DStates:
         """Fold in one frame's measurements and return every listed object's state at ``t``.
 
@@ -219,6 +228,14 @@ class Tracker3D:
             n_points: (N,) valid 3-D points per object and
             sizes_m: (N,) object sizes (largest extent), m: with both, a partly hidden object's
                 measurement gets the truncation noise (see ``Track3DConfig.truncation_memory``).
+            plane_normal: (3,) the support plane's normal in the left camera frame, or None; rows whose
+                measurement is ``on_plane`` (None: all) are held to move along it
+                (``Track3DConfig.plane_velocity_sigma_mps``).
+            velocities_mps: (N, 3) measured velocities in this frame's left camera axes (camera motion
+                removed, e.g. ``scene_flow.object_velocity``), NaN rows none, with
+            velocity_cov: (N, 3, 3) their covariances: folded in (gated like the positions) after the
+                position, also when the position is not used (a partly hidden object's visible points
+                still move with it).
         """
         ids = np.asarray(ids, dtype=np.int64).reshape(-1)
         n = len(ids)
@@ -257,6 +274,24 @@ class Tracker3D:
                 elif t >= track.t:
                     predicted[i] = not self._correct(track, zw, Rw, t)
                     track = self.tracks[int(obj_id)]  # a restart replaces it
+            vel_ok = (
+                velocities_mps is not None
+                and velocity_cov is not None
+                and measurable
+                and bool(seen[i])
+                and track is not None
+                and t - track.last_seen <= self.config.max_predict_s
+                and t >= track.t
+                and bool(np.isfinite(velocities_mps[i]).all())
+            )
+            used = not predicted[i]
+            if vel_ok and track is not None and velocities_mps is not None and velocity_cov is not None:
+                cov = R @ np.asarray(velocity_cov[i], dtype=np.float64) @ R.T
+                if self._correct_velocity(track, R @ np.asarray(velocities_mps[i], np.float64), cov, t):
+                    track.last_seen = t
+                    used = True
+            if track is not None and used and plane_normal is not None:
+                self._along_plane(track, R @ np.asarray(plane_normal, dtype=np.float64))
             if track is None or t - track.last_seen > self.config.max_predict_s:
                 continue  # never seen, or lost: NaN row
             x, P = track.at(t, self.config.accel_noise)
@@ -364,6 +399,35 @@ class Tracker3D:
         track = Track3D(obj_id, np.r_[zw, 0.0, 0.0, 0.0], P, t, t)
         self.tracks[obj_id] = track
         return track
+
+    def _along_plane(self, track: Track3D, normal_w: np.ndarray) -> None:
+        """Pseudo-measurement n . v = 0 (sigma ``plane_velocity_sigma_mps``): the object moves along its
+        support plane."""
+        sigma = self.config.plane_velocity_sigma_mps
+        n_len = float(np.linalg.norm(normal_w))
+        if not (sigma > 0 and n_len > 0):
+            return
+        H = np.r_[np.zeros(3), normal_w / n_len]
+        S = float(H @ track.P @ H) + sigma**2
+        K = track.P @ H / S
+        track.x = track.x - K * float(H @ track.x)
+        IKH = np.eye(6) - np.outer(K, H)
+        track.P = IKH @ track.P @ IKH.T + sigma**2 * np.outer(K, K)
+
+    def _correct_velocity(self, track: Track3D, vw: np.ndarray, Rv: np.ndarray, t: float) -> bool:
+        """Propagate to ``t`` and fold in a velocity measurement if it passes the gate; True when used."""
+        x, P = track.at(t, self.config.accel_noise)
+        S = P[3:, 3:] + Rv
+        r = vw - x[3:]
+        track.x, track.P, track.t = x, P, t
+        if r @ np.linalg.solve(S, r) > self.config.gate_chi2:
+            return False
+        K = np.linalg.solve(S, P[3:, :]).T
+        track.x = x + K @ r
+        IKH = np.eye(6)
+        IKH[:, 3:] -= K
+        track.P = IKH @ P @ IKH.T + K @ Rv @ K.T
+        return True
 
     def _correct(self, track: Track3D, zw: np.ndarray, Rw: np.ndarray, t: float) -> bool:
         """Propagate to ``t`` and fold in the measurement if it passes the gate; True when accepted."""

@@ -73,8 +73,10 @@ class Inputs:
     gt_poses: dict[str, dict[str, dict[str, Any]]]
     camera: Any
     ids: np.ndarray
-    frames: list[tuple[int, float, np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list)
-    """(index, timestamp, T_world_cam, depth, masks) per frame."""
+    frames: list[tuple[int, float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = field(
+        default_factory=list
+    )
+    """(index, timestamp, T_world_cam, depth, masks, left image) per frame."""
 
 
 def render_inputs(
@@ -102,7 +104,8 @@ def render_inputs(
         for frame in src:
             assert frame.gt is not None and frame.gt.masks is not None and frame.pose is not None  # synthetic
             masks = np.stack([frame.gt.masks == i for i in ids])
-            out.frames.append((frame.index, frame.timestamp, frame.pose, sgbm.estimate(frame), masks))
+            depth = sgbm.estimate(frame)
+            out.frames.append((frame.index, frame.timestamp, frame.pose, depth, masks, frame.left))
     return out
 
 
@@ -124,9 +127,9 @@ def score_inputs(inputs: Inputs, config: Objects3DConfig | None = None, latency_
     stage = Objects3DStage(inputs.camera, config)
     ids, labels, gt = inputs.ids, inputs.labels, inputs.gt_poses
     run = Run(inputs.scenario, len(inputs.frames), inputs.fps, inputs.gt_sizes, latency_s=latency_s)
-    for index, timestamp, pose, depth, masks in inputs.frames:
+    for index, timestamp, pose, depth, masks, left in inputs.frames:
         pixels = masks.sum(axis=(1, 2))
-        out = stage.step(timestamp, ids, masks, pixels > 0, depth, pose)
+        out = stage.step(timestamp, ids, masks, pixels > 0, depth, pose, left)
         R, t = pose[:3, :3], pose[:3, 3]
         poses = gt.get(str(index), {})
         for row, obj_id in enumerate(ids):

@@ -1,0 +1,144 @@
+"""An object's 3-D velocity from the motion of its visible surface between two frames (scene flow).
+
+One job: for one object, 2-D optical flow on its mask pixels from the previous left image to this one,
+each pixel's depth at both ends, so each visible point gives a 3-D displacement; their median over the
+frame interval is a velocity measurement.
+
+Why beside the tracked centre: a partly hidden object's centre (of the box or of the visible points) moves
+with the part that is visible, so while a hand or an edge slides over it, or while the camera's view of
+its far side changes, the centre's track reads that as motion (an apple going behind a box was measured
+3-7 cm/s off in the few frames it was fully seen). The displacement of the points that *are* seen in both
+frames is the object's motion whatever share of it is visible. Assumes the object translates over one
+frame interval (a rolling or spinning object's surface moves faster than its centre on one side).
+
+Only pixels inside both masks, away from their edges (``erode_px``: a mask edge holds mixed or occluder
+depth) count; the noise is the displacements' robust spread over the square root of the independent
+samples (stereo errors are correlated over a matching block, ``block_px``), never below a floor.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Annotated
+
+import numpy as np
+
+from stereotrack.camera import StereoCamera
+from stereotrack.config import Range
+
+__all__ = ["SceneFlowConfig", "object_velocity"]
+
+
+@dataclass(frozen=True)
+class SceneFlowConfig:
+    """Velocity measurements from the visible surface's motion (``scene_flow``)."""
+
+    enabled: bool = True
+    """Measure each object's velocity from optical flow + depth when the stage is given the left images."""
+    erode_px: Annotated[int, Range(ge=0, le=100)] = 3
+    """Mask pixels closer than this to the mask's edge are not used (mixed or occluder depth there)."""
+    max_points: Annotated[int, Range(ge=10, le=1_000_000)] = 2000
+    """Pixels sampled per object (evenly)."""
+    min_points: Annotated[int, Range(ge=3, le=1_000_000)] = 50
+    """Fewer matched points than this give no measurement."""
+    block_px: Annotated[float, Range(gt=0, le=10_000)] = 49.0
+    """Pixels whose stereo errors move together (about the matching block's area): the noise of the
+    median is the spread over sqrt(points / this)."""
+    min_sigma_m: Annotated[float, Range(ge=0, le=1)] = 0.0015
+    """Floor of the displacement's 1-sigma error per axis, m (over one frame interval). The flow of a
+    dark, weakly textured surface with highlights that stay put is biased low (a black cup sliding at
+    10 cm/s read 7-8 cm/s, ~1 mm per frame): at 0.5 mm that bias pulled its track (median velocity error
+    0.6 -> 1.9 cm/s in benchmarks/track3d_scenes.py's moving); at 1.5 mm the centres dominate while
+    they are seen and the flow carries the velocity while they are not (0.5 cm/s)."""
+
+
+def _gray(image: np.ndarray) -> np.ndarray:
+    import cv2
+
+    img = np.asarray(image)
+    if img.ndim == 3:
+        img = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+    return np.ascontiguousarray(img, dtype=np.uint8)
+
+
+def object_velocity(
+    prev_image: np.ndarray,
+    image: np.ndarray,
+    prev_depth: np.ndarray,
+    depth: np.ndarray,
+    prev_mask: np.ndarray,
+    mask: np.ndarray,
+    camera: StereoCamera,
+    dt: float,
+    T_prev: np.ndarray | None = None,
+    T_now: np.ndarray | None = None,
+    config: SceneFlowConfig | None = None,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """(velocity (3,) m/s, covariance (3, 3)) of one object in this frame's left camera axes, or None.
+
+    ``prev_*`` / unprimed: the previous and this frame's left image (RGB or gray), metric depth and the
+    object's mask; ``T_prev`` / ``T_now``: the camera poses (both or neither), so the camera's own motion
+    is removed. None when the masks do not overlap enough, ``dt`` is not positive, or too few points
+    match.
+    """
+    import cv2
+
+    cfg = config or SceneFlowConfig()
+    if not dt > 0:
+        return None
+    m0, m1 = np.asarray(prev_mask, dtype=bool), np.asarray(mask, dtype=bool)
+    if cfg.erode_px > 0:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * cfg.erode_px + 1, 2 * cfg.erode_px + 1))
+        m0 = cv2.erode(m0.view(np.uint8), k) > 0
+        m1 = cv2.erode(m1.view(np.uint8), k) > 0
+    both = m0 | m1
+    rows, cols = np.flatnonzero(both.any(axis=1)), np.flatnonzero(both.any(axis=0))
+    if not len(rows) or not m0.any() or not m1.any():
+        return None
+    h, w = m0.shape
+    pad = 16
+    r0, r1 = max(int(rows[0]) - pad, 0), min(int(rows[-1]) + 1 + pad, h)
+    c0, c1 = max(int(cols[0]) - pad, 0), min(int(cols[-1]) + 1 + pad, w)
+    if r1 - r0 < 16 or c1 - c0 < 16:
+        return None
+    g0 = np.ascontiguousarray(_gray(prev_image)[r0:r1, c0:c1])
+    g1 = np.ascontiguousarray(_gray(image)[r0:r1, c0:c1])
+    # Farneback rather than DIS: DIS's variational refinement smooths the flow across the mask edge into
+    # the static background and read a rolling apple 15 % slow (3 cm/s) next to the box hiding it
+    flow = cv2.calcOpticalFlowFarneback(g0, g1, None, 0.5, 3, 15, 3, 5, 1.2, 0)
+    v, u = np.nonzero(m0[r0:r1, c0:c1])
+    if len(v) > cfg.max_points:
+        keep = (np.arange(cfg.max_points) * len(v)) // cfg.max_points
+        v, u = v[keep], u[keep]
+    fu, fv = flow[v, u, 0], flow[v, u, 1]
+    u0, v0 = u + c0, v + r0
+    u1, v1 = np.rint(u0 + fu).astype(np.int64), np.rint(v0 + fv).astype(np.int64)
+    inside = (u1 >= 0) & (u1 < w) & (v1 >= 0) & (v1 < h)
+    u0, v0, u1, v1 = u0[inside], v0[inside], u1[inside], v1[inside]
+    fu, fv = fu[inside], fv[inside]
+    ok = m1[v1, u1]
+    z0 = np.asarray(prev_depth, dtype=np.float64)[v0, u0]
+    z1 = np.asarray(depth, dtype=np.float64)[v1, u1]
+    ok &= np.isfinite(z0) & (z0 > 0) & np.isfinite(z1) & (z1 > 0)
+    if int(ok.sum()) < cfg.min_points:
+        return None
+    x0 = u0[ok].astype(np.float64)
+    y0 = v0[ok].astype(np.float64)
+    # the end point at the flow's sub-pixel position (its depth from the nearest pixel)
+    x1, y1 = x0 + fu[ok], y0 + fv[ok]
+    z0, z1 = z0[ok], z1[ok]
+    p0 = np.stack([(x0 - camera.cx) * z0 / camera.fx, (y0 - camera.cy) * z0 / camera.fy, z0], axis=1)
+    p1 = np.stack([(x1 - camera.cx) * z1 / camera.fx, (y1 - camera.cy) * z1 / camera.fy, z1], axis=1)
+    if (T_prev is None) != (T_now is None):
+        raise ValueError("object_velocity: give both camera poses (T_prev, T_now) or neither")
+    if T_prev is not None and T_now is not None:
+        A, B = np.asarray(T_prev, dtype=np.float64), np.asarray(T_now, dtype=np.float64)
+        # the previous points seen from this frame's camera: p_now = R_now^T (R_prev p + t_prev - t_now)
+        rel = np.linalg.solve(B, A)
+        p0 = p0 @ rel[:3, :3].T + rel[:3, 3]
+    d = p1 - p0
+    med = np.median(d, axis=0)
+    mad = np.median(np.abs(d - med), axis=0) * 1.4826
+    n_eff = max(len(d) / cfg.block_px, 1.0)
+    sigma = np.maximum(mad / np.sqrt(n_eff), cfg.min_sigma_m)
+    return med / dt, np.diag((sigma / dt) ** 2)
