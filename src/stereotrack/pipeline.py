@@ -307,7 +307,9 @@ class Pipeline:
         present = np.asarray(out.present, dtype=bool)
         objects3d = None
         if self.objects3d is not None:
-            objects3d = self.objects3d.step(frame.timestamp, ids, masks, present, depth, frame.pose)
+            objects3d = self.objects3d.step(
+                frame.timestamp, ids, masks, present, depth, frame.pose, frame.left
+            )
         result = FrameResult(  # validated: every per-object field has one row per id
             index=frame.index,
             timestamp=frame.timestamp,
