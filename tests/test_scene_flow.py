@@ -93,3 +93,12 @@ def test_tracker_folds_in_velocity_measurements_and_refuses_outliers() -> None:
     before = tracks.predict(1, 9 * DT).velocity_mps.copy()
     s = tracks.update(10 * DT, np.array([1]), None, velocities_mps=np.array([[3.0, 0, 0]]), velocity_cov=cov)
     assert np.allclose(s.velocity_mps[0], before, atol=0.01)  # a 3 m/s flow outlier is gated out
+
+
+def test_unrelated_images_give_no_measurement() -> None:
+    # a new texture each frame (nothing to follow): the flow's end points do not look like its starts
+    a, b = _frame(100), _frame(104)
+    rng = np.random.default_rng(5)
+    noise = rng.integers(0, 256, b[0].shape).astype(np.uint8)
+    assert object_velocity(a[0], noise, a[1], b[1], a[2], b[2], CAM, DT) is None
+    assert object_velocity(a[0], b[0], a[1], b[1], a[2], b[2], CAM, DT) is not None

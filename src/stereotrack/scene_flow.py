@@ -39,6 +39,11 @@ class SceneFlowConfig:
     """Mask pixels closer than this to the mask's edge are not used (mixed or occluder depth there)."""
     max_points: Annotated[int, Range(ge=10, le=1_000_000)] = 2000
     """Pixels sampled per object (evenly)."""
+    max_photo_error: Annotated[int, Range(ge=0, le=255)] = 24
+    """A point is used only when its gray level at the flow's end is within this of its start (8 bit)."""
+    min_match_fraction: Annotated[float, Range(ge=0, le=1)] = 0.5
+    """Fewer of the object's points matching (``max_photo_error``) than this share: the flow failed
+    (random matches of unrelated images pass the gray-level test at ~20 %), no measurement."""
     min_points: Annotated[int, Range(ge=3, le=1_000_000)] = 50
     """Fewer matched points than this give no measurement."""
     block_px: Annotated[float, Range(gt=0, le=10_000)] = 49.0
@@ -113,10 +118,17 @@ def object_velocity(
     fu, fv = flow[v, u, 0], flow[v, u, 1]
     u0, v0 = u + c0, v + r0
     u1, v1 = np.rint(u0 + fu).astype(np.int64), np.rint(v0 + fv).astype(np.int64)
-    inside = (u1 >= 0) & (u1 < w) & (v1 >= 0) & (v1 < h)
+    inside = (u1 >= c0) & (u1 < c1) & (v1 >= r0) & (v1 < r1)  # in the window (and so the image)
     u0, v0, u1, v1 = u0[inside], v0[inside], u1[inside], v1[inside]
     fu, fv = fu[inside], fv[inside]
     ok = m1[v1, u1]
+    # the flow must match the image: where the end pixel does not look like the start (a mismatch, a
+    # surface that came into view, a lighting change) the point says nothing about the motion
+    photo = np.abs(g1[v1 - r0, u1 - c0].astype(np.int16) - g0[v0 - r0, u0 - c0].astype(np.int16))
+    matched = photo <= cfg.max_photo_error
+    if len(matched) == 0 or float(matched.mean()) < cfg.min_match_fraction:
+        return None  # the flow failed on this object (too little texture, a jump): no measurement
+    ok &= matched
     z0 = np.asarray(prev_depth, dtype=np.float64)[v0, u0]
     z1 = np.asarray(depth, dtype=np.float64)[v1, u1]
     ok &= np.isfinite(z0) & (z0 > 0) & np.isfinite(z1) & (z1 > 0)
