@@ -41,6 +41,10 @@ class SceneFlowConfig:
     """Pixels sampled per object (evenly)."""
     max_photo_error: Annotated[int, Range(ge=0, le=255)] = 24
     """A point is used only when its gray level at the flow's end is within this of its start (8 bit)."""
+    max_window_px: Annotated[int, Range(ge=16, le=100_000)] = 96
+    """The flow of an object whose window (mask box + 16 px) is larger than this is computed on the window
+    shrunk to this size (Farneback's cost grows with the area: 3 objects at 640x360 took 9 ms at full
+    size)."""
     min_match_fraction: Annotated[float, Range(ge=0, le=1)] = 0.5
     """Fewer of the object's points matching (``max_photo_error``) than this share: the flow failed
     (random matches of unrelated images pass the gray-level test at ~20 %), no measurement."""
@@ -60,7 +64,7 @@ class SceneFlowConfig:
 def _gray(image: np.ndarray) -> np.ndarray:
     import cv2
 
-    img = np.asarray(image)
+    img = np.ascontiguousarray(image)
     if img.ndim == 3:
         img = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
     return np.ascontiguousarray(img, dtype=np.uint8)
@@ -92,36 +96,48 @@ def object_velocity(
     if not dt > 0:
         return None
     m0, m1 = np.asarray(prev_mask, dtype=bool), np.asarray(mask, dtype=bool)
-    if cfg.erode_px > 0:
-        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * cfg.erode_px + 1, 2 * cfg.erode_px + 1))
-        m0 = cv2.erode(m0.view(np.uint8), k) > 0
-        m1 = cv2.erode(m1.view(np.uint8), k) > 0
     both = m0 | m1
     rows, cols = np.flatnonzero(both.any(axis=1)), np.flatnonzero(both.any(axis=0))
-    if not len(rows) or not m0.any() or not m1.any():
+    if not len(rows):
         return None
     h, w = m0.shape
-    pad = 16
+    pad = 16  # the window: both masks' box and a margin (the flow needs some context around the object)
     r0, r1 = max(int(rows[0]) - pad, 0), min(int(rows[-1]) + 1 + pad, h)
     c0, c1 = max(int(cols[0]) - pad, 0), min(int(cols[-1]) + 1 + pad, w)
     if r1 - r0 < 16 or c1 - c0 < 16:
         return None
-    g0 = np.ascontiguousarray(_gray(prev_image)[r0:r1, c0:c1])
-    g1 = np.ascontiguousarray(_gray(image)[r0:r1, c0:c1])
+    m0, m1 = m0[r0:r1, c0:c1], m1[r0:r1, c0:c1]
+    if cfg.erode_px > 0:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * cfg.erode_px + 1, 2 * cfg.erode_px + 1))
+        m0 = cv2.erode(m0.view(np.uint8), k) > 0
+        m1 = cv2.erode(m1.view(np.uint8), k) > 0
+    if not m0.any() or not m1.any():
+        return None
+    g0 = _gray(np.asarray(prev_image)[r0:r1, c0:c1])
+    g1 = _gray(np.asarray(image)[r0:r1, c0:c1])
+    g0s, g1s = g0, g1
+    scale = min(1.0, cfg.max_window_px / max(r1 - r0, c1 - c0))
+    if scale < 1.0:  # a large object: its flow at a coarser grid costs a fraction and loses little
+        size = (max(round((c1 - c0) * scale), 16), max(round((r1 - r0) * scale), 16))
+        g0s = cv2.resize(g0, size, interpolation=cv2.INTER_AREA)
+        g1s = cv2.resize(g1, size, interpolation=cv2.INTER_AREA)
     # Farneback rather than DIS: DIS's variational refinement smooths the flow across the mask edge into
     # the static background and read a rolling apple 15 % slow (3 cm/s) next to the box hiding it
-    flow = cv2.calcOpticalFlowFarneback(g0, g1, None, 0.5, 3, 15, 3, 5, 1.2, 0)
-    v, u = np.nonzero(m0[r0:r1, c0:c1])
+    flow = cv2.calcOpticalFlowFarneback(g0s, g1s, None, 0.5, 3, 15, 3, 5, 1.2, 0)
+    v, u = np.nonzero(m0)
     if len(v) > cfg.max_points:
         keep = (np.arange(cfg.max_points) * len(v)) // cfg.max_points
         v, u = v[keep], u[keep]
-    fu, fv = flow[v, u, 0], flow[v, u, 1]
+    fy, fx = flow.shape[0] / (r1 - r0), flow.shape[1] / (c1 - c0)
+    ri = np.minimum((v * fy).astype(np.int64), flow.shape[0] - 1)
+    ci = np.minimum((u * fx).astype(np.int64), flow.shape[1] - 1)
+    fu, fv = flow[ri, ci, 0] / fx, flow[ri, ci, 1] / fy
     u0, v0 = u + c0, v + r0
     u1, v1 = np.rint(u0 + fu).astype(np.int64), np.rint(v0 + fv).astype(np.int64)
     inside = (u1 >= c0) & (u1 < c1) & (v1 >= r0) & (v1 < r1)  # in the window (and so the image)
     u0, v0, u1, v1 = u0[inside], v0[inside], u1[inside], v1[inside]
     fu, fv = fu[inside], fv[inside]
-    ok = m1[v1, u1]
+    ok = m1[v1 - r0, u1 - c0]
     # the flow must match the image: where the end pixel does not look like the start (a mismatch, a
     # surface that came into view, a lighting change) the point says nothing about the motion
     photo = np.abs(g1[v1 - r0, u1 - c0].astype(np.int16) - g0[v0 - r0, u0 - c0].astype(np.int16))
