@@ -548,7 +548,7 @@ class ClassicalTracker:
             z = np.asarray(depth, dtype=np.float32)
             if (w, h) != (W, H):
                 z = np.asarray(cv2.resize(z, (w, h), interpolation=cv2.INTER_NEAREST))
-            z = np.where(np.isfinite(z) & (z > 0), z, np.nan).astype(np.float32)
+            z = np.where(np.isfinite(z) & (z > 0), z, np.nan).astype(np.float32, copy=False)
             cam = self.camera.resized(w, h) if self.camera is not None else None
             fx, fy, cx, cy = (
                 (cam.fx, cam.fy, cam.cx, cam.cy) if cam else (float(w), float(w), (w - 1) / 2, (h - 1) / 2)
