@@ -145,8 +145,9 @@ def object_velocity(
     if len(matched) == 0 or float(matched.mean()) < cfg.min_match_fraction:
         return None  # the flow failed on this object (too little texture, a jump): no measurement
     ok &= matched
-    z0 = np.asarray(prev_depth, dtype=np.float64)[v0, u0]
-    z1 = np.asarray(depth, dtype=np.float64)[v1, u1]
+    # gathered, then widened: converting the whole frame's depth first cost ~1.5 ms per map at 720p
+    z0 = np.asarray(prev_depth)[v0, u0].astype(np.float64)
+    z1 = np.asarray(depth)[v1, u1].astype(np.float64)
     ok &= np.isfinite(z0) & (z0 > 0) & np.isfinite(z1) & (z1 > 0)
     if int(ok.sum()) < cfg.min_points:
         return None
