@@ -225,3 +225,23 @@ def test_motion_gate_waits_for_a_known_motion_and_steps_aside_while_rejecting() 
     tr.update(t, [1], far[None])  # the masks say it moved; the track rejects it once
     assert tr.tracks[1].rejections == 1
     assert MotionGate(tr, t + 1 / 30).prediction(1) is None  # a disagreeing track does not gate
+
+
+def test_support_plane_holds_the_velocity_along_it() -> None:
+    # camera frame, table normal along -y (y down): the object slides along x at 10 cm/s while its
+    # measured centre rises 1.5 cm/s (a height estimate changing with the view), which is not motion
+    cfg = Track3DConfig()
+    normal = np.array([0.0, -1.0, 0.0])
+    vz = {}
+    for use_plane in (False, True):
+        tracks = Tracker3D(CAM, cfg)
+        rng = np.random.default_rng(3)
+        for k in range(30):
+            t = k / FPS
+            p = np.array([0.1 * t, -0.015 * t, 0.6])
+            z = _noisy(p, rng, cfg)[None]
+            s = tracks.update(t, np.array([1]), z, plane_normal=normal if use_plane else None)
+        vz[use_plane] = s.velocity_mps[0]
+        assert tracks.tracks[1].updates == 30  # every measurement taken, no restart
+    assert abs(vz[False][1] + 0.015) < 0.006  # without the plane the drift is read as rising
+    assert abs(vz[True][1]) < 0.004 and abs(vz[True][0] - 0.1) < 0.02, vz[True]
