@@ -38,6 +38,16 @@ def test_trusted_prediction_coasts_by_velocity_times_age() -> None:
     assert share_on(np.zeros_like(m), m) == 0.0
 
 
+def test_the_search_region_grows_by_three_times_the_spread_per_frame() -> None:
+    m = np.zeros((80, 80), bool)
+    m[40, 30] = True
+    t = Trusted(m, np.array([1.0, 0.0], np.float32), age=3, spread=2.0)
+    assert np.array_equal(Trusted(m, t.velocity, age=3).region(), t.predict())  # a steady mover
+    reg = t.region()  # predicted at (33, 40), grown by 3 * 2 px * (3 - 1) frames = 12 px
+    assert reg[40, 33 + 12] and reg[40 + 12, 33] and not reg[40, 33 + 14] and not reg[40 - 14, 33]
+    assert reg[40, 33] and np.count_nonzero(reg) == pytest.approx(np.pi * 12**2, rel=0.15)
+
+
 def _disc(cx: float, cy: float) -> np.ndarray:
     yy, xx = np.mgrid[:H, :W]
     return (xx - cx) ** 2 + (yy - cy) ** 2 <= R * R

@@ -10,6 +10,8 @@ is the other witness:
   the mask by that constant velocity to where the object should be now. A lost object is first
   re-segmented there (the frozen colour models of the anchored propagation) and accepted when size
   and colour agree: appearance *and* motion.
+* Colour-search candidates must have ``reid_confirm_overlap`` of their pixels on ``region``: the
+  prediction grown by the model's own uncertainty (how far the object's motion departed from it).
 * Probation: a re-found object writes nothing to its memory (colours, area, velocity, trusted mask)
   for ``reid_confirm_frames`` frames and is dropped again as soon as less than ``reid_confirm_overlap``
   of its mask lies on the prediction: a look-alike that stays with the background leaves the
@@ -22,6 +24,8 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from stereotrack.track.classical.segment import dilate
 
 
 def translate(mask: np.ndarray, shift: np.ndarray) -> np.ndarray:
@@ -45,10 +49,18 @@ class Trusted:
     velocity: np.ndarray
     age: int = 0
     """Frames since that mask (the tracker counts them up)."""
+    spread: float = 0.0
+    """EMA of how far (px) the object's per-frame image motion departed from the model: its error."""
 
     def predict(self) -> np.ndarray:
         """Where the constant-velocity model puts the object now."""
         return translate(self.mask, self.velocity * self.age)
+
+    def region(self) -> np.ndarray:
+        """The prediction grown by the model's uncertainty: 3x its spread per frame since the mask (as
+        the 3-D jump gate allows 3x the 3-D jitter); a steady mover's region is its prediction."""
+        r = int(3.0 * self.spread * max(self.age - 1, 0))
+        return dilate(self.predict(), r) if r > 0 else self.predict()
 
     def agrees(self, mask: np.ndarray, min_share: float) -> bool:
         """Whether at least ``min_share`` of ``mask`` lies on the prediction."""

@@ -899,8 +899,11 @@ class ClassicalTracker:
         # re-found object on probation).
         if ratio > 0.75 and sim > 0.7 and t.probation == 0:
             a = cfg.memory_rate
-            t.velocity_px = 0.5 * t.velocity_px + 0.5 * np.asarray(t.shift, np.float32)
-            t.trusted = Trusted(m, t.velocity_px.copy())
+            shift = np.asarray(t.shift, np.float32)
+            spread = 0.0 if t.trusted is None else t.trusted.spread  # EMA of |step - model|, like jitter_m
+            spread = 0.7 * spread + 0.3 * float(np.hypot(*(shift - t.velocity_px)))
+            t.velocity_px = 0.5 * t.velocity_px + 0.5 * shift
+            t.trusted = Trusted(m, t.velocity_px.copy(), spread=spread)
             t.age += 1
             mem.hist = (1 - a) * mem.hist + a * hist
             mem.bg_hist = (1 - a) * mem.bg_hist + a * _surround_histogram(
@@ -922,9 +925,9 @@ class ClassicalTracker:
         cfg = self.config
         mem = t.memory
         # Without depth the motion model is the second witness while its prediction is recent.
-        predicted = None
+        predicted = region = None
         if self._use_anchored(frame) and t.trusted is not None and t.trusted.age <= cfg.reid_predict_frames:
-            predicted = t.trusted.predict()
+            predicted, region = t.trusted.predict(), t.trusted.region()
             if cfg.reid_at_prediction and self._recover_at_prediction(t, predicted, frame):
                 return
         prob = back_project(frame.index, ratio_table(mem.hist, mem.bg_hist))
@@ -960,7 +963,7 @@ class ClassicalTracker:
             expected = mem.expected_area(None if cpos is None else float(cpos[2]))
             if not cfg.reid_min_area_frac * expected <= areas[k - 1] <= cfg.reid_max_area_frac * expected:
                 continue
-            if predicted is not None and share_on(comp, predicted) < cfg.reid_confirm_overlap:
+            if region is not None and share_on(comp, region) < cfg.reid_confirm_overlap:
                 continue  # a look-alike off the object's path (motion disagrees)
             sim = similarity(colour_histogram(frame.index, comp, cfg.hist_bins), mem.hist)
             if sim > best_sim:
