@@ -34,6 +34,7 @@ ROOT_LAYERS = {
     "box3d": BOTTOM,
     "grasp": BOTTOM,
     "track3d": BOTTOM,
+    "scene_flow": BOTTOM,
     "objects3d": PIPELINE,
     "pipeline": PIPELINE,
     "capture": PIPELINE,
