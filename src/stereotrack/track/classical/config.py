@@ -127,9 +127,29 @@ class ClassicalTrackerConfig:
     leak_guard: bool = True
     """Anchored: sure-foreground core pixels whose colour the prompt-frame histogram hardly shows
     (P(object | colour) < 0.25 against the surroundings) may be cut away (a leak that reached the core)."""
+    prior_fusion: bool = False
+    """Anchored: after the cut, each uncertain pixel is decided by the colour models' log-likelihood
+    ratio plus the warped mask's signed distance as a prior, smoothed by a guided filter, within the
+    union of cut and warped mask (``fuse.py``): parts the colour model finds ambiguous are kept while
+    the flow vouches for them instead of being trimmed frame after frame. Off by default: on the DAVIS
+    dev set (with ``target_px=110``) it raised mask-prompt J&F 0.70 -> 0.74 over seeds 0-2 (camel,
+    cows, goat +0.08..0.15) but lowered bmx-trees (thin wheels) and the box prompt, and it loses a
+    fast disc's leading edge (tests/track/test_classical_realvideo.py): opt in with
+    ``--set prior_fusion=true --set target_px=110``."""
+    prior_colour_weight: Annotated[float, Range(gt=0, le=10)] = 0.5
+    """Prior fusion: weight of the colour log-likelihood ratio (pixels' colours are not independent
+    evidence: the raw GMM ratio is overconfident)."""
+    prior_tau_frac: Annotated[float, Range(gt=0, le=10)] = 0.33
+    """Prior fusion: the prior's log-odds grow by one per this fraction of the band (px) inside the
+    warped mask's edge (and fall as fast outside): the band is how far the flow may be off."""
+    fusion_radius_px: Annotated[int, Range(ge=1, le=64)] = 4
+    """Prior fusion: guided-filter radius (working px) that snaps the posterior's 0.5 level to edges."""
+    fusion_eps: Annotated[float, Range(gt=0, le=1)] = 1e-3
+    """Prior fusion: guided-filter regulariser (colours in [0, 1]): smaller follows weaker edges."""
     target_px: Annotated[int, Range(ge=8, le=8192)] = 160
-    """Anchored: an object whose sqrt(area) exceeds this (working px) is cut at a reduced resolution
-    that brings it to this size: the cost per object is bounded, the mask is upsampled smoothly."""
+    """Anchored: an object whose sqrt(area) exceeds this (working px) is cut (and prior-fused) at a
+    reduced resolution that brings it to this size: the cost per object is bounded, the mask is
+    upsampled smoothly (with ``prior_fusion`` 110 scored better and cost ~30 % less CPU)."""
     min_depth_fraction: Annotated[float, Range(ge=0, le=1)] = 0.01
     """A depth map with valid (confident) depth on at most this fraction of the frame is treated as no
     depth: the tracker runs its no-depth path instead of following a few stray pixels."""

@@ -87,6 +87,7 @@ def anchored_cut(
     bg_samples: np.ndarray,
     target_px: int,
     p_object: np.ndarray | None = None,
+    models: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray | None:
     """Graph cut of a full-size label map (cv2.GC_*) with frozen models; bool mask or None.
 
@@ -94,12 +95,14 @@ def anchored_cut(
     ``target_px`` the crop is cut at the reduced scale and the result upsampled smoothly.
     ``p_object`` (P(object | colour) per pixel) is the leak guard: sure-foreground pixels whose colour
     the object hardly shows (< 0.25) become probable foreground, so the cut can give back a leak that
-    reached the eroded core of the last mask.
+    reached the eroded core of the last mask. ``models`` (bgd, fgd) are used as given instead of
+    being fitted to the samples (the caller reuses them, e.g. ``fuse.fuse_prior``).
     """
     if p_object is not None:
         labels = labels.copy()
         labels[(labels == FGD) & (p_object < 0.25)] = PR_FGD
-    models = fit_models(fg_samples, bg_samples)
+    if models is None:
+        models = fit_models(fg_samples, bg_samples)
     box = bbox(labels != BGD)
     if models is None or box is None:
         return None

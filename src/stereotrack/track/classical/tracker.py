@@ -40,8 +40,15 @@ from stereotrack.track.classical.appearance import (
 )
 from stereotrack.track.classical.box_init import segment_box_contexts
 from stereotrack.track.classical.config import ClassicalTrackerConfig
+from stereotrack.track.classical.fuse import fuse_prior
 from stereotrack.track.classical.plane import Plane, fit_plane, point_map
-from stereotrack.track.classical.propagate import ColourSamples, anchored_cut, sample_pixels, surroundings
+from stereotrack.track.classical.propagate import (
+    ColourSamples,
+    anchored_cut,
+    fit_models,
+    sample_pixels,
+    surroundings,
+)
 from stereotrack.track.classical.recover import Trusted, share_on
 from stereotrack.track.classical.segment import (
     BGD,
@@ -602,9 +609,30 @@ class ClassicalTracker:
         if cfg.leak_guard:
             table = ratio_table(t.memory.colour.hist, colour_histogram(frame.index, ring, cfg.hist_bins))
             p_obj = cv2.blur(back_project(frame.index, table), (3, 3))
-        cut = anchored_cut(frame.image, labels, fg, bg, cfg.target_px, p_obj)
-        if cut is None:
+        models = fit_models(fg, bg)
+        cut = (
+            None
+            if models is None
+            else anchored_cut(frame.image, labels, fg, bg, cfg.target_px, p_obj, models)
+        )
+        if cut is None or models is None:
             return prior & (labels != BGD)
+        if cfg.prior_fusion:  # the warped mask as a prior beside colour: the cut alone trims and shrinks
+            fused = fuse_prior(
+                frame.image,
+                labels,
+                prior,
+                cut,
+                models,
+                tau_px=cfg.prior_tau_frac * band,
+                colour_weight=cfg.prior_colour_weight,
+                radius_px=cfg.fusion_radius_px,
+                eps=cfg.fusion_eps,
+                sure=None if p_obj is None else p_obj >= 0.25,
+                target_px=cfg.target_px,
+            )
+            if fused.any():
+                return keep_components(fused, fused & (labels == FGD), min_frac=0.05)
         return keep_components(cut, labels == FGD, min_frac=0.05)
 
     def _core_px(self, m: np.ndarray) -> int:
@@ -896,8 +924,11 @@ class ClassicalTracker:
                 t.jitter_m = 0.7 * t.jitter_m + 0.3 * resid
             t.position = pos
         # Memory follows confident frames only, so a gradual occlusion cannot rewrite it (nor a
-        # re-found object on probation).
-        if ratio > 0.75 and sim > 0.7 and t.probation == 0:
+        # re-found object on probation). With the prior fusion, confident means the mask agrees with
+        # the flow-warped one, not an area ratio: once a cut trims a thin part (a wheel rim) the area
+        # never returns and the memory would freeze (without the fusion the ratio scored better).
+        agrees = t.quality > 0.75 if cfg.prior_fusion and self._use_anchored(frame) else ratio > 0.75
+        if agrees and sim > 0.7 and t.probation == 0:
             a = cfg.memory_rate
             shift = np.asarray(t.shift, np.float32)
             spread = 0.0 if t.trusted is None else t.trusted.spread  # EMA of |step - model|, like jitter_m

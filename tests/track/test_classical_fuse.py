@@ -1,0 +1,113 @@
+"""Prior fusion (``fuse.py``) and the memory gate of the no-depth (anchored) path: an object part whose
+colour the background shares is kept while the flow-warped mask vouches for it, and the memory follows
+an object that grows. Scenes are built in the test; expectations are their ground truth."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from scipy.stats import multivariate_normal
+
+from stereotrack.eval import iou
+from stereotrack.track.classical import ClassicalTracker, ClassicalTrackerConfig
+from stereotrack.track.classical.fuse import fuse_prior, gmm_log_likelihood, signed_distance
+from stereotrack.track.classical.propagate import anchored_cut, fit_models, sample_pixels
+from stereotrack.track.classical.segment import prior_labels
+
+
+def _texture(rng: np.random.Generator, h: int, w: int, base: tuple[int, int, int], amp: float) -> np.ndarray:
+    noise = cv2.GaussianBlur(rng.normal(0, 1, (h, w, 3)).astype(np.float32), (0, 0), 2.0)
+    return np.clip(np.asarray(base, np.float32) + amp * noise / (noise.std() + 1e-6), 0, 255).astype(np.uint8)
+
+
+def _disc(h: int, w: int, cx: float, cy: float, r: float) -> np.ndarray:
+    yy, xx = np.mgrid[0:h, 0:w]
+    return (xx - cx) ** 2 + (yy - cy) ** 2 <= r * r
+
+
+def test_gmm_log_likelihood_matches_the_mixture_density() -> None:
+    rng = np.random.default_rng(0)
+    fg = np.clip(rng.normal((200, 40, 40), 12, (600, 3)), 0, 255).astype(np.uint8)
+    bg = np.concatenate(
+        [np.clip(rng.normal(c, 10, (300, 3)), 0, 255) for c in ((40, 120, 60), (90, 90, 200))]
+    ).astype(np.uint8)
+    models = fit_models(fg, bg)
+    assert models is not None
+    x = rng.integers(0, 256, (500, 3)).astype(np.uint8)
+    for model in models:
+        m = model.ravel()
+        dens = sum(
+            m[k]
+            * multivariate_normal(
+                m[5 + 3 * k : 8 + 3 * k], m[20 + 9 * k : 29 + 9 * k].reshape(3, 3) + 0.01 * np.eye(3)
+            ).pdf(x)
+            for k in range(5)
+            if m[k] > 0
+        )
+        # (the 0.01 ridge is fuse.py's documented regulariser of a flat-colour component)
+        ok = dens > 1e-250  # far tails underflow in the reference, not in the log-sum-exp
+        np.testing.assert_allclose(gmm_log_likelihood(model, x)[ok], np.log(dens[ok]), atol=1e-2)
+
+
+def test_signed_distance_is_positive_inside_and_negative_outside() -> None:
+    m = np.zeros((41, 41), bool)
+    m[10:31, 10:31] = True
+    sd = signed_distance(m)
+    assert sd[20, 20] > 9 and sd[20, 5] < -4
+    assert np.all(sd[m] > 0) and np.all(sd[~m] < 0)
+
+
+def _half_lookalike_scene(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A disc whose right half has the background's colour (a black goat's flank against shadow)."""
+    h, w = 200, 260
+    gt = _disc(h, w, 130, 100, 60)
+    bg = _texture(rng, h, w, (60, 110, 70), 14)
+    obj = np.where((np.mgrid[0:h, 0:w][1] < 130)[..., None], _texture(rng, h, w, (200, 50, 40), 14), bg)
+    return np.where(gt[..., None], obj, bg), gt
+
+
+def test_fusion_keeps_a_part_the_background_colour_shares_where_the_cut_trims_it() -> None:
+    rng = np.random.default_rng(3)
+    img, gt = _half_lookalike_scene(rng)
+    prior = gt  # the flow warped the mask exactly
+    band = 20
+    labels = prior_labels(prior, core_px=7, band_px=band)
+    ring = cv2.dilate(gt.astype(np.uint8), np.ones((41, 41), np.uint8)) > 0
+    fg = sample_pixels(img, gt, 1500, rng)
+    bg = sample_pixels(img, ring & ~gt, 1500, rng)
+    models = fit_models(fg, bg)
+    assert models is not None
+    cut = anchored_cut(img, labels, fg, bg, target_px=0, models=models)
+    assert cut is not None
+    fused = fuse_prior(
+        img, labels, prior, cut, models, tau_px=0.33 * band, colour_weight=0.5, radius_px=4, eps=1e-3
+    )
+    right = gt & (np.mgrid[0:200, 0:260][1] >= 136)
+    n_right = np.count_nonzero(right)
+    assert np.count_nonzero(cut & right) < 0.85 * n_right  # colour and edges alone trim the half
+    assert np.count_nonzero(fused & right) > 0.9 * n_right
+    assert iou(fused, gt) > iou(cut, gt) + 0.05
+    assert np.count_nonzero(fused & right) > 0.9 * np.count_nonzero(right)
+    assert iou(fused, gt) > 0.9
+    assert not np.any(fused & ~(cut | prior))  # nothing that neither cue holds
+
+
+def test_with_prior_fusion_the_memory_follows_an_object_that_grows() -> None:
+    # A disc grows 12 % in area per frame: the remembered area must follow it (the area-ratio gate
+    # freezes the memory once the mask outgrows it by a third, and never lets it catch up: 0.26x).
+    rng = np.random.default_rng(5)
+    h, w = 240, 320
+    back = _texture(rng, h, w, (60, 110, 70), 14)
+    obj = _texture(rng, h, w, (200, 50, 40), 14)
+    tr = ClassicalTracker(config=ClassicalTrackerConfig(prior_fusion=True, target_px=110, workers=1))
+    r = 20.0
+    for k in range(14):
+        gt = _disc(h, w, 160, 120, r)
+        img = np.where(gt[..., None], obj, back)
+        if k == 0:
+            tr.add_object(1, mask=gt)
+        out = tr.step(np.ascontiguousarray(img))
+        r *= np.sqrt(1.12)
+    area = float(np.count_nonzero(gt))
+    assert iou(out.masks[0], gt) > 0.9
+    assert tr._tracks[1].memory.area > 0.6 * area
