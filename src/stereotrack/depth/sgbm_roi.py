@@ -39,7 +39,7 @@ import numpy as np
 
 from stereotrack.camera import StereoCamera
 from stereotrack.config import Range
-from stereotrack.depth.confidence import disparity_confidence, right_disparity
+from stereotrack.depth.roi_confidence import confident_crop
 from stereotrack.depth.roi_regions import ObjectTrack, Region, merge_regions, predict, region_of, widen
 from stereotrack.depth.sgbm import SGBMConfig, SGBMDepth
 from stereotrack.frame import FrameResult, StereoFrame
@@ -68,6 +68,9 @@ class SGBMRoiConfig:
     """With ``sgbm.confidence`` on, the boxes run full-frame SGBM's confidence checks too (a right-view
     pass per box: depth inside the masks then matches full-frame's, cup-dark 2.9 mm closer; 720p, 3
     objects: depth CPU 22 -> 61 ms); false matches each box once and keeps every unchecked match."""
+    right_band_margin_px: Annotated[float, Range(ge=0, le=1000)] = 4.0
+    """The confidence pass's right view searches the box's valid left disparities widened by this (px),
+    not the whole band (``depth/roi_confidence.py``: 720p, 3 objects, its CPU about halves)."""
     background_reach_px: Annotated[float, Range(ge=0, le=1000)] = 16.0
     """The band's low end reaches down (by at most this, px) to the disparities the box's background had
     in the last full pass, so the background around an object keeps full-frame SGBM's depth (the
@@ -245,38 +248,6 @@ class SGBMRoiDepth:
             self._strict[count] = m
         return self._strict[count]
 
-    def _confident(
-        self,
-        gl: np.ndarray,
-        gr: np.ndarray,
-        ya: int,
-        yb: int,
-        xa: int,
-        xb: int,
-        lo: int,
-        n: int,
-        rel: np.ndarray,
-    ) -> np.ndarray:
-        """Full-frame SGBM's confidence (``depth/confidence.py``) on one crop: bool like ``rel`` (the
-        crop's left disparities minus ``lo``, NaN invalid).
-
-        The right-view pass matches the same crop over the same band, widened on the right by the band
-        and the context (right pixels up to the crop's end then see their whole band in real image,
-        mirrored only at the image's edge as full-frame's pass is); the search-limit test uses the
-        full-frame range (the band's own edges are dropped by ``match_region``), texture reads real
-        context, and the connected-support test runs on the whole crop, context included.
-        """
-        assert self.full._conf is not None
-        cfg = self.full._conf[1]
-        ctx = self.config.context_px
-        xe = min(gl.shape[1], xb + n + ctx)
-        left = np.ascontiguousarray(gl[ya:yb, xa:xe])
-        right = np.ascontiguousarray(gr[ya:yb, xa - lo : xe - lo])
-        d_right = right_disparity(self._strict_matcher(n), left, right, 0, n)[:, : xb - xa]
-        # (the crop's first n columns have no left match: texture's border there changes nothing)
-        search = (self.full.min_disparity - lo, self.full.num_disparities)
-        return disparity_confidence(rel, d_right, np.ascontiguousarray(gl[ya:yb, xa:xb]), search, cfg)
-
     def match_region(
         self, gl: np.ndarray, gr: np.ndarray, pad: int, region: Region
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -312,7 +283,10 @@ class SGBMRoiDepth:
             d_all = full_crop.astype(np.float32) / 16.0 + np.float32(lo)
             d_all[full_crop < 0] = np.nan
             rel_all = self.full.finish(d_all, xa - pad) - np.float32(lo)
-            sure = self._confident(gl, gr, ya, yb, xa, xb, lo, n, rel_all)[region.y0 - ya : region.y1 - ya]
+            search = (self.full.min_disparity - lo, self.full.num_disparities)
+            sure = confident_crop(self._strict_matcher, gl, gr, (ya, yb), (xa, xb), lo, n, rel_all, search,
+                                  ctx, self.full._conf[1], self.config.right_band_margin_px)  # fmt: skip
+            sure = sure[region.y0 - ya : region.y1 - ya]
             drop[:, start:] |= ~sure[:, cols]
         disp[drop] = np.nan
         return disp, low_edge, high_edge
