@@ -10,8 +10,10 @@ object, with SGBM depth and GT masks (the 3-D stage alone, not the segmenter), w
   |v| rest: median |v_est| (objects at rest; claim <= 1 cm/s);
 - hidden max / med: |predicted - true position| while the object is wholly hidden (claim <= 3 cm),
   resumed: the same track took the first measurement after it reappeared (no restart);
-- size err: median relative error of the box (length, width, height) vs the GT extents (claim <= 10 %
-  for box, cup, bottle), bottom: median height of the box bottom above the true table (claim <= 5 mm);
+- size err: median relative error of the box fused over the track (``box3d_fused``: what a user of a
+  rigid object's box gets; claim <= 10 % for box, cup, bottle) in length, width, height vs the GT
+  extents, bottom: median height of its bottom above the true table (claim <= 5 mm); "frame": the same
+  for the per-frame box (``box3d``, what one view shows);
 - lat pred / raw: at each frame, |predict(t + 0.2 s) - p_gt(t + 0.2 s)| vs |measured(t) - p_gt(t + 0.2 s)|
   (a 200 ms-old frame: where the track says the object is now vs its raw centre then); "vs meas": the
   same against the measurement at t + 0.2 s, which shares the box centre's steady offset from the GT
@@ -57,11 +59,11 @@ def main() -> None:
     )
     head = (
         f"{'scenario':10s} {'object':15s} {'|v|gt':>6s} {'vel err':>7s} {'|v|rest':>7s} {'hid max':>7s} "
-        f"{'hid med':>7s} {'resumed':>7s} {'size err L/W/H %':>17s} {'bottom':>6s} {'lat pred':>8s} {'lat raw':>7s} {'vs meas':>11s}"
+        f"{'hid med':>7s} {'resumed':>7s} {'size err L/W/H %':>17s} {'bottom':>6s} {'frame L/W/H':>12s} {'lat pred':>8s} {'lat raw':>7s} {'vs meas':>11s}"
     )
     print(head)
     print(
-        f"{'':10s} {'':15s} {'cm/s':>6s} {'cm/s':>7s} {'cm/s':>7s} {'cm':>7s} {'cm':>7s} {'':>7s} {'':>17s} {'mm':>6s} {'cm':>8s} {'cm':>7s} {'pred/raw cm':>11s}"
+        f"{'':10s} {'':15s} {'cm/s':>6s} {'cm/s':>7s} {'cm/s':>7s} {'cm':>7s} {'cm':>7s} {'':>7s} {'':>17s} {'mm':>6s} {'%':>12s} {'cm':>8s} {'cm':>7s} {'pred/raw cm':>11s}"
     )
     moving_lat = []
     for name in args.scenarios:
@@ -69,11 +71,12 @@ def main() -> None:
         run = run_synthetic(name, frames=args.frames, resolution=(w, h), config=cfg, seed=args.seed)
         for r in summarize(run):
             size = "/".join(_f(v, 100, 0) for v in r["size_rel_err"])
+            frame = "/".join(_f(v, 100, 0) for v in r["size_rel_err_frame"])
             resumed = "-" if r["resumed"] is None else ("yes" if r["resumed"] else "NO")
             print(
                 f"{name:10s} {r['label']:15s} {_f(r['speed_gt_mps'], 100)} {_f(r['velocity_err_mps'], 100, 2):>7s} "
                 f"{_f(r['speed_at_rest_mps'], 100, 2):>7s} {_f(r['hidden_err_max_m'], 100):>7s} "
-                f"{_f(r['hidden_err_median_m'], 100):>7s} {resumed:>7s} {size:>17s} {_f(r['bottom_m'], 1000):>6s} "
+                f"{_f(r['hidden_err_median_m'], 100):>7s} {resumed:>7s} {size:>17s} {_f(r['bottom_m'], 1000):>6s} {frame:>12s} "
                 f"{_f(r['latency_pred_err_m'], 100, 2):>8s} {_f(r['latency_raw_err_m'], 100, 2):>7s} "
                 f"{_f(r['latency_pred_vs_meas_m'], 100, 2) + '/' + _f(r['latency_raw_vs_meas_m'], 100, 2):>11s}"
             )

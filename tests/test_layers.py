@@ -32,6 +32,7 @@ ROOT_LAYERS = {
     "hub": BOTTOM,
     "formats": BOTTOM,
     "box3d": BOTTOM,
+    "box_fusion": BOTTOM,
     "grasp": BOTTOM,
     "track3d": BOTTOM,
     "scene_flow": BOTTOM,

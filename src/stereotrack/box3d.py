@@ -37,6 +37,9 @@ class Box3D:
     """(3, 3) right-handed; columns are the box axes (on a plane the third is the plane normal, up)."""
     on_plane: bool
     """True when built upright on a support plane (bottom on it), False for the PCA fallback."""
+    seen_size_m: np.ndarray | None = None
+    """(3,) on a plane, the extents along the same axes before the far side a round object hides was added
+    (``support_box``'s ``hidden_back``): what this view shows, a lower bound of the object's size."""
 
     def corners(self) -> np.ndarray:
         """(8, 3) corner points."""
@@ -60,7 +63,8 @@ class Box3D:
     def transformed(self, T: np.ndarray) -> Box3D:
         """The same box in another frame (``T`` maps camera to that frame, e.g. T_world_cam)."""
         R, t = T[:3, :3], T[:3, 3]
-        return Box3D(R @ self.center_m + t, self.size_m.copy(), R @ self.rotation, self.on_plane)
+        seen = None if self.seen_size_m is None else self.seen_size_m.copy()
+        return Box3D(R @ self.center_m + t, self.size_m.copy(), R @ self.rotation, self.on_plane, seen)
 
     def to_dict(self, decimals: int = 4) -> dict[str, object]:
         """JSON form: centre, size, rotation (row-major 3x3), on_plane."""
@@ -92,6 +96,7 @@ def support_box(
     hidden_back: bool = True,
     top_fraction: float = 0.9,
     gap_m: float = 0.015,
+    principal_tolerance: float = 0.12,
 ) -> Box3D | None:
     """Box upright on the plane ``normal . x + d = 0`` (camera frame) from an object's (N, 3) points.
 
@@ -108,6 +113,13 @@ def support_box(
         height) are dropped first: a glossy or clear object's highlights match wrongly and put a cluster
         of points well above its top (a lying PET bottle: 13 % of its points at 15 cm, its top at 6.6),
         while a real object's visible surface rises without a break from its front to its top.
+
+        ``principal_tolerance``: a footprint that is not a rectangle (a cup: a disc and its handle) has
+        its least-area rectangle at an angle to the object's own axes (a complete 8 cm cup with its 11 cm
+        handle: 10 x 8 cm, 32 deg off the handle), so no view, however complete, gives its length. When
+        the footprint's principal axis (clearly longer than the other) gives an area within this
+        fraction of the least one, that axis is the yaw (a rectangle's principal axis is its long side,
+        so a box keeps its least-area yaw); 0 turns it off.
 
         ``hidden_back``: a round object (a lying bottle, a fruit) shows its front and top but hides the
         lower back, so its visible footprint stops short on the far side (a cylinder seen from 40 deg
@@ -142,11 +154,10 @@ def support_box(
     for ang in (np.deg2rad(np.arange(0.0, 90.0, 5.0)), None):
         if ang is None:
             ang = best + np.deg2rad(np.arange(-4.5, 5.0, 0.5))
-        c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
-        x = c * sub[None, :, 0] + s * sub[None, :, 1]
-        y = c * sub[None, :, 1] - s * sub[None, :, 0]
-        px, py = _spans(x, percentile), _spans(y, percentile)
-        best = float(ang[np.argmin((px[1] - px[0]) * (py[1] - py[0]))])
+        areas = _areas(sub, ang, percentile)
+        best = float(ang[np.argmin(areas)])
+    if principal_tolerance > 0:
+        best = _principal_yaw(sub, best, percentile, principal_tolerance)
     u = np.cos(best) * e1 + np.sin(best) * e2
     v = np.cross(n, u)
     local = np.stack([p @ u, p @ v], axis=1)
@@ -156,6 +167,7 @@ def support_box(
     spans = np.minimum((lo_hi[1] - lo_hi[0]) / frac, full)
     mids = (lo_hi[1] + lo_hi[0]) / 2
     height = float(np.percentile(h, height_percentile))
+    seen = np.array([spans[0], spans[1], height])
     if hidden_back:
         spans, mids = _hidden_back(local, h, height, spans, mids, percentile, top_fraction)
     center = mids[0] * u + mids[1] * v + (height / 2 - d) * n
@@ -163,8 +175,9 @@ def support_box(
     rot = np.stack([u, v, n], axis=1)
     if size[1] > size[0]:  # length first; keep the frame right-handed
         size[[0, 1]] = size[[1, 0]]
+        seen[[0, 1]] = seen[[1, 0]]
         rot = np.stack([v, -u, n], axis=1)
-    return Box3D(center, size, rot, True)
+    return Box3D(center, size, rot, True, seen)
 
 
 def object_box(
@@ -279,6 +292,32 @@ def _hidden_back(
             spans[a] += weight * (full - spans[a])
             mids[a] = near + sign * spans[a] / 2
     return spans, mids
+
+
+PRINCIPAL_RATIO = 1.3
+"""Variance ratio of the footprint's principal axes above which it has a direction (a disc or a square has
+none: any axis is as good, so the least-area yaw stays)."""
+
+
+def _areas(sub: np.ndarray, ang: np.ndarray, percentile: float) -> np.ndarray:
+    """(len(ang),) areas of the robust-span rectangles of the (N, 2) footprint at yaws ``ang`` (rad)."""
+    c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
+    x = c * sub[None, :, 0] + s * sub[None, :, 1]
+    y = c * sub[None, :, 1] - s * sub[None, :, 0]
+    px, py = _spans(x, percentile), _spans(y, percentile)
+    return np.asarray((px[1] - px[0]) * (py[1] - py[0]))
+
+
+def _principal_yaw(sub: np.ndarray, best: float, percentile: float, tolerance: float) -> float:
+    """The footprint's principal axis when it has one and its rectangle's area is within ``tolerance`` of
+    the least one at ``best`` (see ``support_box``), else ``best``."""
+    cov = np.cov(sub.T)
+    vals, vecs = np.linalg.eigh(cov)
+    if not vals[1] > PRINCIPAL_RATIO * max(vals[0], 0.0):
+        return best
+    axis = float(np.arctan2(vecs[1, 1], vecs[0, 1]))
+    a_axis, a_best = _areas(sub, np.array([axis, best]), percentile)
+    return axis if a_axis <= (1.0 + tolerance) * a_best else best
 
 
 def _finite_rows(p: np.ndarray) -> np.ndarray:

@@ -24,6 +24,7 @@ from typing import Annotated, Any
 import numpy as np
 
 from stereotrack.box3d import Box3D, _bbox, object_box, plane_in_camera, trim_occlusion_edges
+from stereotrack.box_fusion import BoxFusion, BoxFusionConfig
 from stereotrack.camera import StereoCamera
 from stereotrack.config import Range
 from stereotrack.geometry import robust_centroid
@@ -61,6 +62,8 @@ class Objects3DConfig:
     """The Kalman tracks' noise model, gate and absence handling."""
     flow: SceneFlowConfig = field(default_factory=SceneFlowConfig)
     """Velocity measurements from the visible surface's motion (needs the left images)."""
+    box_fusion: BoxFusionConfig = field(default_factory=BoxFusionConfig)
+    """Box size fused over each track (``box3d_fused``): what one view hides, an earlier one showed."""
 
     def __post_init__(self) -> None:
         if self.plane not in PLANES:
@@ -89,6 +92,8 @@ class Frame3D:
     """(N, 3) the point fed to each track this frame (box centre, or centroid without a plane), NaN none."""
     T_world_cam: np.ndarray | None = None
     """The frame's camera pose when known (for world-frame yaw)."""
+    fused_boxes: list[Box3D | None] | None = None
+    """Per object, the frame's box with its size fused over the track (``box_fusion``); None when off."""
 
     def record(self, row: int) -> dict[str, Any]:
         """The results.jsonl fields of one object (README "Run folder"); NaN -> None, rounded."""
@@ -106,6 +111,9 @@ class Frame3D:
             out["box3d"] = box.to_dict()
             if self.T_world_cam is not None and box.on_plane:
                 out["box3d"]["yaw_world_rad"] = round(box.transformed(self.T_world_cam).yaw_about(_UP), 5)
+        fused = None if self.fused_boxes is None else self.fused_boxes[row]
+        if fused is not None:
+            out["box3d_fused"] = fused.to_dict()
         if st.position_world_m is not None and st.velocity_world_mps is not None:
             out["position_world_m"] = _json(st.position_world_m[row])
             out["velocity_world_mps"] = _json(st.velocity_world_mps[row])
@@ -144,6 +152,7 @@ class Objects3DStage:
         self.camera = camera
         self.config = config or Objects3DConfig()
         self.tracker = Tracker3D(camera, self.config.track)
+        self.fusion = BoxFusion(self.config.box_fusion)
         self._plane: Any = None  # classical.plane.Plane of the last frame (RANSAC seed)
         self._rng = np.random.default_rng(0)
         self._prev: tuple[float, np.ndarray, np.ndarray, dict[int, np.ndarray], np.ndarray | None] | None = (
@@ -206,7 +215,12 @@ class Objects3DStage:
         vel, vcov = self._flow_velocities(t, ids, used, present, depth, T_world_cam, left)
         states = self.tracker.update(t, ids, measured, present, T_world_cam, npts, sizes, normal, vel, vcov)
         pose = None if T_world_cam is None else np.asarray(T_world_cam, dtype=np.float64)
-        return Frame3D(ids, boxes, grasps, states, plane, measured, pose)
+        fused = None
+        if cfg.box_fusion.enabled:
+            tracks = self.tracker.tracks
+            fused = [self.fusion.update(int(k), b, tracks.get(int(k)), not p)
+                     for k, b, p in zip(ids, boxes, states.predicted, strict=True)]  # fmt: skip
+        return Frame3D(ids, boxes, grasps, states, plane, measured, pose, fused)
 
     def _flow_velocities(
         self,
@@ -280,9 +294,11 @@ class Objects3DStage:
 
     def remove(self, obj_id: int) -> None:
         self.tracker.remove(obj_id)
+        self.fusion.remove(obj_id)
 
     def reset(self) -> None:
         self.tracker.reset()
+        self.fusion.reset()
         self._plane = None
         self._prev = None
 

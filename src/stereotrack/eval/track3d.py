@@ -46,6 +46,8 @@ class Record:
     measured: np.ndarray
     box_size: np.ndarray | None
     box_bottom_m: float
+    fused_size: np.ndarray | None
+    fused_bottom_m: float
     latency_position: np.ndarray
     gt_latency_position: np.ndarray
     track_updates: int
@@ -145,6 +147,12 @@ def score_inputs(inputs: Inputs, config: Objects3DConfig | None = None, latency_
                 size = box.size_m.copy()
                 if box.on_plane:
                     bottom = float(bw.center_m[2] - box.size_m[2] / 2)
+            fused = None if out.fused_boxes is None else out.fused_boxes[row]
+            fused_size, fused_bottom = None, np.nan
+            if fused is not None:
+                fused_size = fused.size_m.copy()
+                if fused.on_plane:
+                    fused_bottom = float(fused.transformed(pose).center_m[2] - fused.size_m[2] / 2)
             track = stage.tracker.tracks.get(int(obj_id))
             lat = np.full(3, np.nan)
             if track is not None:
@@ -163,6 +171,8 @@ def score_inputs(inputs: Inputs, config: Objects3DConfig | None = None, latency_
                     measured=R @ out.measured_m[row] + t,
                     box_size=size,
                     box_bottom_m=bottom,
+                    fused_size=fused_size,
+                    fused_bottom_m=fused_bottom,
                     latency_position=lat,
                     gt_latency_position=gp + gv * latency_s,
                     track_updates=0 if track is None else track.updates,
@@ -191,10 +201,13 @@ def summarize(run: Run, warmup_s: float = 0.33) -> list[dict[str, Any]]:
             after = [r for r in recs if r.frame > last_hidden and not r.predicted]
             # the track went on (its update count kept growing) rather than restarting at 1
             resumed = bool(after) and after[0].track_updates > before
-        sized = [r for r in recs if r.box_size is not None and r.gt_pixels > 0]
         gt_size = run.gt_sizes[obj_id]
-        rel = np.array([r.box_size / gt_size - 1 for r in sized]) if sized else np.full((1, 3), np.nan)
-        bottoms = [abs(r.box_bottom_m) for r in sized if np.isfinite(r.box_bottom_m)]
+        rel, bottoms = _size_errors(
+            [(r.fused_size, r.fused_bottom_m) for r in recs if r.gt_pixels > 0], gt_size
+        )
+        rel_frame, bottoms_frame = _size_errors(
+            [(r.box_size, r.box_bottom_m) for r in recs if r.gt_pixels > 0], gt_size
+        )
         lat = [r for r in late if np.isfinite(r.latency_position).all() and np.isfinite(r.measured).all()]
         by_frame = {r.frame: r for r in recs}
         ahead = round(run.latency_s * run.fps)
@@ -225,6 +238,8 @@ def summarize(run: Run, warmup_s: float = 0.33) -> list[dict[str, Any]]:
                 "size_rel_err": np.median(rel, axis=0),
                 "size_rel_err_max": np.max(np.abs(rel), axis=0),
                 "bottom_m": float(np.median(bottoms)) if bottoms else np.nan,
+                "size_rel_err_frame": np.median(rel_frame, axis=0),
+                "bottom_frame_m": float(np.median(bottoms_frame)) if bottoms_frame else np.nan,
                 "latency_pred_err_m": float(
                     np.median([np.linalg.norm(r.latency_position - r.gt_latency_position) for r in lat])
                 )
@@ -241,6 +256,15 @@ def summarize(run: Run, warmup_s: float = 0.33) -> list[dict[str, Any]]:
             }
         )
     return rows
+
+
+def _size_errors(
+    boxes: list[tuple[np.ndarray | None, float]], gt_size: np.ndarray
+) -> tuple[np.ndarray, list[float]]:
+    """(frames, 3) relative size errors and |bottom heights| of the frames with a box."""
+    sized = [(s, b) for s, b in boxes if s is not None]
+    rel = np.array([s / gt_size - 1 for s, _ in sized]) if sized else np.full((1, 3), np.nan)
+    return rel, [abs(b) for _, b in sized if np.isfinite(b)]
 
 
 def _median(values: list[Any]) -> float:

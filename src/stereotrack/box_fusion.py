@@ -1,0 +1,110 @@
+"""Box size fused over a 3-D track's history: a rigid object's size does not change with the view.
+
+One view shows an object's top and the sides facing the camera; whatever is behind it (a cup's handle
+turned away, a lying bottle's thin cap end) is missing from that frame's box. Each frame's extents are
+therefore a lower bound of the object's size, not a noisy reading of it: the fused size per axis
+(length, width, height) is a high ``quantile`` of the last ``window`` seen extents the track accepted
+(``Box3D.seen_size_m``), so a part seen on a share of the frames is kept on the frames that hide it,
+while the upper tail of the seen extents does not set it: a thin side's seen width grows with every
+degree of yaw error (a 14 x 6 cm box: +0.5 cm per 2 deg), and a mask can leak onto a neighbour. A
+round object's box also adds the far side no view shows (``box3d``'s hidden back): that estimate errs
+both ways (a cup's handle pointing at the camera is read as a round front: +10-18 % length on 14 of
+60 orbit frames), so it enters as the median of the window; the fused extent is the larger of the two. The fused box takes the frame's yaw and
+near faces and grows the missing size away from the camera (what a view hides lies behind it), its
+bottom on the plane. The history restarts with the track (a restarted Kalman track is another object,
+or the same one moved by a hand). Geometry only: the 3-D track itself is fed the per-frame box.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Annotated
+
+import numpy as np
+
+from stereotrack.box3d import Box3D
+from stereotrack.config import Range
+
+__all__ = ["BoxFusion", "BoxFusionConfig"]
+
+
+@dataclass(frozen=True)
+class BoxFusionConfig:
+    """Size of each object's box fused over its track (``Frame3D.fused_boxes``, results' ``box3d_fused``)."""
+
+    enabled: bool = True
+    """Fuse the box size over each track's history; false leaves ``box3d_fused`` out."""
+    window: Annotated[int, Range(ge=1, le=100_000)] = 90
+    """Accepted per-frame boxes kept per track (3 s at 30 fps): a part seen within that long is kept."""
+    quantile: Annotated[float, Range(ge=0.5, le=1)] = 0.75
+    """Quantile of the window's seen extents taken as the size: 1 is the largest ever seen (every yaw
+    error and leaking mask kept), 0.5 the median (a part hidden on most frames lost)."""
+
+    def __post_init__(self) -> None:
+        if self.window < 1 or not 0.5 <= self.quantile <= 1:
+            raise ValueError(
+                f"BoxFusionConfig: need window >= 1 and 0.5 <= quantile <= 1, got {self.window}, {self.quantile}"
+            )
+
+
+@dataclass(eq=False)
+class _History:
+    track: object
+    """The Kalman track this history belongs to (a restart replaces it: the history restarts)."""
+    seen: deque[np.ndarray] = field(default_factory=deque)
+    """Seen extents (lower bounds)."""
+    sizes: deque[np.ndarray] = field(default_factory=deque)
+    """Extents with the hidden back added (estimates)."""
+
+
+@dataclass(eq=False)
+class BoxFusion:
+    """Per-object box size histories; ``update`` once per frame and object."""
+
+    config: BoxFusionConfig = field(default_factory=BoxFusionConfig)
+    _hist: dict[int, _History] = field(default_factory=dict)
+
+    def update(self, obj_id: int, box: Box3D | None, track: object | None, accepted: bool) -> Box3D | None:
+        """The fused box of ``obj_id`` this frame: ``box`` (the frame's, None without one) with the fused
+        size. ``track``: the object's 3-D track object (its identity marks a restart); ``accepted``: the
+        track took this frame's measurement (a gated-out box is not added). A PCA box (no plane) is
+        returned as it is."""
+        h = self._hist.get(int(obj_id))
+        if h is None or h.track is not track:
+            w = self.config.window
+            h = self._hist[int(obj_id)] = _History(track, deque(maxlen=w), deque(maxlen=w))
+        if box is None or not box.on_plane:
+            return box
+        seen_now = box.size_m if box.seen_size_m is None else box.seen_size_m
+        if accepted and np.isfinite(box.size_m).all() and np.isfinite(seen_now).all():
+            h.seen.append(np.asarray(seen_now, dtype=np.float64).copy())
+            h.sizes.append(np.asarray(box.size_m, dtype=np.float64).copy())
+        if not h.sizes:
+            return box
+        seen = np.quantile(np.stack(h.seen), self.config.quantile, axis=0)
+        fused = np.maximum(seen, np.median(np.stack(h.sizes), axis=0))
+        return _grown(box, np.maximum(fused, seen_now))  # never smaller than what this frame shows
+
+    def remove(self, obj_id: int) -> None:
+        self._hist.pop(int(obj_id), None)
+
+    def reset(self) -> None:
+        self._hist.clear()
+
+
+def _grown(box: Box3D, size: np.ndarray) -> Box3D:
+    """``box`` with ``size``: the bottom stays on the plane, and each horizontal axis grows away from the
+    camera (at the origin) in proportion to how much it points away (an axis across the view grows on
+    both sides)."""
+    rot = box.rotation
+    up = rot[:, 2]
+    c = np.asarray(box.center_m, dtype=np.float64)
+    away = c - (c @ up) * up
+    norm = float(np.linalg.norm(away))
+    away = away / norm if norm > 0 else np.zeros(3)
+    grow = size - box.size_m
+    center = c + grow[2] / 2 * up
+    for a in range(2):
+        center = center + grow[a] / 2 * float(rot[:, a] @ away) * rot[:, a]
+    return Box3D(center, np.asarray(size, dtype=np.float64), rot.copy(), box.on_plane)
