@@ -126,3 +126,28 @@ def test_fused_size_restarts_with_the_track_and_skips_rejected_boxes() -> None:
     out = fusion.update(3, small, object(), accepted=True)
     assert out is not None
     np.testing.assert_allclose(out.size_m, small.size_m)
+
+
+def test_yaw_jitter_does_not_widen_a_thin_box() -> None:
+    # A 14 x 6 cm box whose per-frame yaw is off by 3 deg rms, a 10 deg slip on one frame in six: the
+    # rectangle around the box at that yaw is L sin d + W cos d wide (+2.4 cm at 10 deg). Only the
+    # frames near the track's mean yaw give the seen extents, so the fused width stays within 10 %;
+    # taking every frame does not.
+    L, W, H = 0.14, 0.06, 0.18
+    rng = np.random.default_rng(3)
+    errors = np.deg2rad(rng.normal(0, 3, 60) + np.where(np.arange(60) % 6 == 0, 10.0, 0.0))
+
+    def fused_width(config: BoxFusionConfig) -> float:
+        fusion, track, out = BoxFusion(config), object(), None
+        for d in errors:
+            size = np.array([L * np.cos(d) + W * abs(np.sin(d)), L * abs(np.sin(d)) + W * np.cos(d), H])
+            c, s = np.cos(0.3 + d), np.sin(0.3 + d)
+            rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+            out = fusion.update(
+                1, Box3D(np.array([0.0, 0.0, 0.6]), size, rot, True, size.copy()), track, True
+            )
+        assert out is not None
+        return float(out.size_m[1])
+
+    assert fused_width(BoxFusionConfig()) <= 1.10 * W  # the claim
+    assert fused_width(BoxFusionConfig(yaw_gate_deg=90)) > 1.1 * W

@@ -218,7 +218,7 @@ class Objects3DStage:
         fused = None
         if cfg.box_fusion.enabled:
             tracks = self.tracker.tracks
-            fused = [self.fusion.update(int(k), b, tracks.get(int(k)), not p)
+            fused = [self.fusion.update(int(k), b, tracks.get(int(k)), not p, pose)
                      for k, b, p in zip(ids, boxes, states.predicted, strict=True)]  # fmt: skip
         return Frame3D(ids, boxes, grasps, states, plane, measured, pose, fused)
 

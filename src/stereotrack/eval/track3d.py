@@ -10,7 +10,9 @@ frame by frame and records, per frame and object, the estimate beside the truth 
 - ``hidden_err_m``: max and median |p_est - p_gt| over the frames the object is wholly hidden, and
   ``resumed``: the same track took the first measurement after it came back (no restart);
 - box ``size_rel_err``: median relative error per axis (length, width, height vs the GT extents sorted
-  the same way) and ``bottom_m``: median |height of the box bottom above the table|;
+  the same way) and ``bottom_m``: median |height of the box bottom above the table|, of the box fused
+  over the track (``Frame3D.fused_boxes``: the one a user of a rigid object's size reads); the same for
+  the per-frame box (what one view shows) in ``size_rel_err_frame`` / ``bottom_frame_m``;
 - latency: median |predict(t + latency) - p_gt(t + latency)| against |raw measurement(t) - p_gt(t +
   latency)| (what a planner would use without prediction); and the same two against the measurement
   taken at t + latency instead of the truth (``latency_*_vs_meas_m``, frames whose measurements the
