@@ -119,10 +119,9 @@ def test_boxes_from_the_orbit_viewpoints() -> None:
     rows = _rows("orbit", 8, (640, 360))
     box = rows["box"]
     assert np.all(np.abs(box["size_rel_err"]) <= 0.10), box  # length, width, height within 10 %
+    # the box fused over the track: the cup's length includes its handle (the least-area yaw of its
+    # footprint gave 10 of 11 cm: -8 % here before), the bottle its thin cap end (-11 % per frame)
     cup = np.abs(rows["cup"]["size_rel_err"])
-    assert cup[1] <= 0.10 and cup[2] <= 0.10, rows["cup"]  # width and height within 10 %
-    # Short of the claim (README numbers): the cup's length includes its thin, partly hidden handle, and
-    # the translucent bottle loses its tapered neck and shows the table through its body.
-    assert cup[0] <= 0.20, rows["cup"]
-    assert np.all(np.abs(rows["plastic bottle"]["size_rel_err"]) <= 0.20), rows["plastic bottle"]
+    assert np.all(cup <= 0.10), rows["cup"]
+    assert np.all(np.abs(rows["plastic bottle"]["size_rel_err"]) <= 0.10), rows["plastic bottle"]
     assert all(r["bottom_m"] <= 0.005 for r in rows.values()), rows
