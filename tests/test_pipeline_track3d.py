@@ -55,6 +55,9 @@ def test_results_carry_tracks_boxes_grasps_and_predict(tmp_path: Path) -> None:
     # the square slides right 2 px per frame at 0.4 m, 30 fps: 0.24 m/s along x
     np.testing.assert_allclose(obj["velocity_mps"], [0.24, 0, 0], atol=0.03)
     assert obj["box3d"]["on_plane"] and obj["box3d"]["size"][2] == pytest.approx(0.1, abs=0.005)
+    fused = obj["box3d_fused"]  # the size fused over the track: the same 10 cm tall box, same rotation
+    assert fused["on_plane"] and fused["size"][2] == pytest.approx(0.1, abs=0.005)
+    assert fused["rotation"] == obj["box3d"]["rotation"]
     assert obj["grasp"]["approach"] == pytest.approx([0, 0, 1], abs=1e-3) and not obj["predicted"]
     assert len(obj["covariance"]) == 3 and "position_world_m" not in obj  # no poses
     np.testing.assert_allclose(last["plane"], [0, 0, -1, 0.5], atol=1e-3)
