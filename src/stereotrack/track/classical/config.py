@@ -142,6 +142,11 @@ class ClassicalTrackerConfig:
     prior_tau_frac: Annotated[float, Range(gt=0, le=10)] = 0.33
     """Prior fusion: the prior's log-odds grow by one per this fraction of the band (px) inside the
     warped mask's edge (and fall as fast outside): the band is how far the flow may be off."""
+    prior_flow_dev_frac: Annotated[float, Range(ge=0, le=10)] = 0.1
+    """Prior fusion: the warped mask is a prior only where the flow departs from the object's median
+    motion by at most this fraction of sqrt(area) + 1 px (``coherent.py``): a leak on the background
+    or an occluder sweeping past moves otherwise (0: the whole warped mask; DAVIS dev, seeds 0-2: 0.1
+    scored box 0.63-0.67 and mask 0.74-0.75, 0.2 box 0.60-0.62 and mask 0.74-0.75)."""
     fusion_radius_px: Annotated[int, Range(ge=1, le=64)] = 4
     """Prior fusion: guided-filter radius (working px) that snaps the posterior's 0.5 level to edges."""
     fusion_eps: Annotated[float, Range(gt=0, le=1)] = 1e-3

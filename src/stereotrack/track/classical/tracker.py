@@ -39,6 +39,7 @@ from stereotrack.track.classical.appearance import (
     similarity,
 )
 from stereotrack.track.classical.box_init import segment_box_contexts
+from stereotrack.track.classical.coherent import coherent_pixels
 from stereotrack.track.classical.config import ClassicalTrackerConfig
 from stereotrack.track.classical.fuse import fuse_prior
 from stereotrack.track.classical.plane import Plane, fit_plane, point_map
@@ -126,6 +127,9 @@ class _Track:
     estimates the camera's own motion, which moves a hidden object in the camera frame too."""
     trusted: Trusted | None = None
     """Last confident mask and image velocity: the 2-D motion prediction of recovery (``recover.py``)."""
+    vouched: np.ndarray | None = None
+    """Prior fusion: this frame's warped mask where the flow moves with the object (``coherent.py``),
+    the pixels the fusion may defend; None: all of it."""
     probation: int = 0
     """Frames a re-found object still has to agree with that prediction before memory follows it."""
 
@@ -369,7 +373,7 @@ class ClassicalTracker:
                 here = self._current_position(t, core, frame)
                 band = self._band_px(prior, t.memory.expected_area(None if here is None else float(here[2])))
                 far = self._far(frame, here, t.memory.radius_m, prior, 3 * band + 2)
-                found[t.id] = self._anchored(t, prior, others, far, here, frame)
+                found[t.id] = self._anchored(t, prior, others, far, here, frame, t.vouched)
                 continue
             seed = (self._steps * 1_000_003 + t.id * 7919) % 2**31
             if inline is not None:
@@ -505,8 +509,12 @@ class ClassicalTracker:
         out = np.zeros_like(t.mask)
         out[y0:y1, x0:x1] = m > 0.5
         inside = out[y0:y1, x0:x1]
+        t.vouched = None
         if not inside.any():
             return out
+        if cfg.prior_fusion and cfg.prior_flow_dev_frac > 0:
+            t.vouched = np.zeros_like(t.mask)
+            t.vouched[y0:y1, x0:x1] = coherent_pixels(flow, inside, cfg.prior_flow_dev_frac * a + 1.0)
         # The object's own image motion (flow maps this frame to the previous one) ...
         shift = np.array([-flow[..., 0][inside].mean(), -flow[..., 1][inside].mean()], np.float32)
         dev = float(np.hypot(*(shift - t.velocity_px)))
@@ -515,6 +523,7 @@ class ClassicalTracker:
             # occluder's or the background's (a biker passing behind a tree). Coast: move the last
             # mask rigidly by the model and let the cut keep what is visible.
             t.shift = (float(t.velocity_px[0]), float(t.velocity_px[1]))
+            t.vouched = None  # coasting rigidly: the whole mask moves with the model
             mat = np.array([[1, 0, t.velocity_px[0]], [0, 1, t.velocity_px[1]]], np.float32)
             return cv2.warpAffine(t.mask.astype(np.uint8), mat, (w, h), flags=cv2.INTER_NEAREST) > 0
         t.shift = (float(shift[0]), float(shift[1]))
@@ -587,8 +596,10 @@ class ClassicalTracker:
         far: np.ndarray | None,
         here: np.ndarray | None,
         frame: _Frame,
+        vouched: np.ndarray | None = None,
     ) -> np.ndarray:
-        """One frozen-model graph cut around the warped mask (see ``propagate.py``)."""
+        """One frozen-model graph cut around the warped mask (see ``propagate.py``); the prior fusion
+        defends only the ``vouched`` pixels of it (all when None)."""
         cfg = self.config
         assert t.memory.colour is not None
         a = np.sqrt(np.count_nonzero(prior))
@@ -621,7 +632,7 @@ class ClassicalTracker:
             fused = fuse_prior(
                 frame.image,
                 labels,
-                prior,
+                prior if vouched is None else prior & vouched,
                 cut,
                 models,
                 tau_px=cfg.prior_tau_frac * band,
