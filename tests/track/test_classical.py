@@ -8,6 +8,7 @@ import os
 import numpy as np
 import pytest
 
+from image_helpers import texture as _texture
 from stereotrack import registry
 from stereotrack.eval import iou
 from stereotrack.track.base import Tracker, TrackOutput
@@ -15,14 +16,6 @@ from stereotrack.track.classical import ClassicalTracker, ClassicalTrackerConfig
 
 
 # ---- small numpy scenes -------------------------------------------------------------------------------
-def _texture(rng: np.random.Generator, h: int, w: int, base: tuple[int, int, int], amp: float) -> np.ndarray:
-    import cv2
-
-    noise = cv2.GaussianBlur(rng.normal(0, 1, (h, w, 3)).astype(np.float32), (0, 0), 2.0)
-    img = np.asarray(base, np.float32) + amp * noise / (noise.std() + 1e-6)
-    return np.clip(img, 0, 255).astype(np.uint8)
-
-
 def _disc_scene(
     frames: int = 8,
     size: tuple[int, int] = (320, 240),

@@ -8,21 +8,13 @@ import cv2
 import numpy as np
 from scipy.stats import multivariate_normal
 
+from image_helpers import disc as _disc
+from image_helpers import texture as _texture
 from stereotrack.eval import iou
 from stereotrack.track.classical import ClassicalTracker, ClassicalTrackerConfig
 from stereotrack.track.classical.fuse import fuse_prior, gmm_log_likelihood, signed_distance
 from stereotrack.track.classical.propagate import anchored_cut, fit_models, sample_pixels
 from stereotrack.track.classical.segment import prior_labels
-
-
-def _texture(rng: np.random.Generator, h: int, w: int, base: tuple[int, int, int], amp: float) -> np.ndarray:
-    noise = cv2.GaussianBlur(rng.normal(0, 1, (h, w, 3)).astype(np.float32), (0, 0), 2.0)
-    return np.clip(np.asarray(base, np.float32) + amp * noise / (noise.std() + 1e-6), 0, 255).astype(np.uint8)
-
-
-def _disc(h: int, w: int, cx: float, cy: float, r: float) -> np.ndarray:
-    yy, xx = np.mgrid[0:h, 0:w]
-    return (xx - cx) ** 2 + (yy - cy) ** 2 <= r * r
 
 
 def test_gmm_log_likelihood_matches_the_mixture_density() -> None:

@@ -6,22 +6,14 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from image_helpers import disc as _disc
+from image_helpers import texture as _texture
 from stereotrack.camera import StereoCamera
 from stereotrack.eval import iou
 from stereotrack.track.classical import ClassicalTracker, ClassicalTrackerConfig
 from stereotrack.track.classical.appearance import back_project, bin_index, colour_histogram, ratio_table
 from stereotrack.track.classical.propagate import anchored_cut, fit_models, sample_pixels
 from stereotrack.track.classical.segment import prior_labels
-
-
-def _texture(rng: np.random.Generator, h: int, w: int, base: tuple[int, int, int], amp: float) -> np.ndarray:
-    noise = cv2.GaussianBlur(rng.normal(0, 1, (h, w, 3)).astype(np.float32), (0, 0), 2.0)
-    return np.clip(np.asarray(base, np.float32) + amp * noise / (noise.std() + 1e-6), 0, 255).astype(np.uint8)
-
-
-def _disc(h: int, w: int, cx: float, cy: float, r: float) -> np.ndarray:
-    yy, xx = np.mgrid[0:h, 0:w]
-    return (xx - cx) ** 2 + (yy - cy) ** 2 <= r * r
 
 
 def test_fit_models_returns_grabcut_gmms_that_separate_the_colours() -> None:
