@@ -36,6 +36,7 @@ ROOT_LAYERS = {
     "grasp": BOTTOM,
     "track3d": BOTTOM,
     "scene_flow": BOTTOM,
+    "motion_gate": BOTTOM,
     "objects3d": PIPELINE,
     "pipeline": PIPELINE,
     "capture": PIPELINE,

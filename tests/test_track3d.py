@@ -208,7 +208,7 @@ def test_poses_arriving_late_switch_the_tracks_to_the_world_frame() -> None:
 def test_motion_gate_waits_for_a_known_motion_and_steps_aside_while_rejecting() -> None:
     """A track gates re-identification only once its motion is measured: a new object rolling in fast
     (fruit-3's apple: 12 cm per frame) is not searched for where a zero-velocity guess puts it."""
-    from stereotrack.track3d import MotionGate
+    from stereotrack.motion_gate import MotionGate
 
     tr = Tracker3D(CAM)
     p0 = np.array([[0.10, 0.0, 0.6]])

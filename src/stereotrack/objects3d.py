@@ -29,8 +29,9 @@ from stereotrack.camera import StereoCamera
 from stereotrack.config import Range
 from stereotrack.geometry import robust_centroid
 from stereotrack.grasp import DEFAULT_STROKE_M, Grasp, grasp_from_box
+from stereotrack.motion_gate import MotionGate
 from stereotrack.scene_flow import SceneFlowConfig, object_velocity
-from stereotrack.track3d import MotionGate, Prediction, Track3DConfig, Track3DStates, Tracker3D
+from stereotrack.track3d import Prediction, Track3DConfig, Track3DStates, Tracker3D
 
 __all__ = ["PLANES", "Frame3D", "Objects3DConfig", "Objects3DStage"]
 

@@ -7,8 +7,9 @@ import numpy as np
 
 from stereotrack.camera import StereoCamera
 from stereotrack.eval import iou
+from stereotrack.motion_gate import MotionGate
 from stereotrack.track.classical import ClassicalTracker
-from stereotrack.track3d import MotionGate, Tracker3D
+from stereotrack.track3d import Tracker3D
 
 W, H, R_PX = 320, 240, 20
 CAM = StereoCamera(320.0, 320.0, (W - 1) / 2, (H - 1) / 2, 0.06, W, H)

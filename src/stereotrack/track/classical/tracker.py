@@ -28,6 +28,7 @@ import cv2
 import numpy as np
 
 from stereotrack.camera import StereoCamera
+from stereotrack.motion_gate import MotionGate
 from stereotrack.prompt import Prompt
 from stereotrack.track.base import TrackOutput
 from stereotrack.track.classical.appearance import (
@@ -66,7 +67,6 @@ from stereotrack.track.classical.segment import (
     refine_mask,
     run_grabcut,
 )
-from stereotrack.track3d import MotionGate
 
 _FLOW_PRESETS = {
     "ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
