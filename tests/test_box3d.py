@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stereotrack.box3d import Box3D, object_box, plane_in_camera, support_box, trim_occlusion_edges
+from stereotrack.box3d import Box3D, _spans, object_box, plane_in_camera, support_box, trim_occlusion_edges
 from stereotrack.geometry import pca_box
 from stereotrack.grasp import Grasp, grasp_from_box
 
@@ -179,3 +179,13 @@ def test_grasp_without_plane_approaches_along_the_ray() -> None:
     assert g.width_m == pytest.approx(0.05)
     with pytest.raises(ValueError, match="stroke_m"):
         grasp_from_box(box, stroke_m=0)
+
+
+@pytest.mark.parametrize("n", [1, 2, 11, 100, 1024])
+@pytest.mark.parametrize("percentile", [0.0, 1.0, 5.0, 50.0])
+def test_spans_are_the_order_statistics(n: int, percentile: float) -> None:
+    rng = np.random.default_rng(n)
+    a = np.round(rng.normal(size=(4, n)), 1)  # with ties
+    lo = round(percentile / 100 * (n - 1))
+    ordered = np.sort(a, axis=1)
+    assert np.array_equal(_spans(a, percentile), np.stack([ordered[:, lo], ordered[:, n - 1 - lo]]))

@@ -8,6 +8,7 @@ import pytest
 from stereotrack.camera import StereoCamera
 from stereotrack.frame import FrameResult
 from stereotrack.geometry import (
+    column_median,
     dominant_normal,
     mask_indices,
     pca_box,
@@ -188,3 +189,14 @@ def test_frame_summaries_match_full_resolution_objects() -> None:
     inst[book], inst[tile & ~book] = 1, 2
     from_map = frame_summaries(depth, inst, CAM)  # instance map input: same numbers
     np.testing.assert_allclose(from_map.centroids_m, fast.centroids_m[:2])
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 64, 4095, 4096])
+def test_column_median_equals_numpy_median(n: int) -> None:
+    rng = np.random.default_rng(n)
+    for dtype in (np.float64, np.float32):
+        p = rng.normal(size=(n, 3)).astype(dtype)
+        p[::3] = np.round(p[::3])  # ties, as depth quantisation gives
+        assert np.array_equal(column_median(p), np.median(p, axis=0))
+    p[n // 2, 1] = np.nan  # non-finite input: numpy's NaN rule
+    assert np.array_equal(column_median(p), np.median(p, axis=0), equal_nan=True)

@@ -102,3 +102,17 @@ def test_unrelated_images_give_no_measurement() -> None:
     noise = rng.integers(0, 256, b[0].shape).astype(np.uint8)
     assert object_velocity(a[0], noise, a[1], b[1], a[2], b[2], CAM, DT) is None
     assert object_velocity(a[0], b[0], a[1], b[1], a[2], b[2], CAM, DT) is not None
+
+
+def test_given_boxes_give_the_same_measurement() -> None:
+    """The caller's mask boxes (objects3d has them) set the same window as the masks themselves."""
+    a, b = _frame(100), _frame(106)
+
+    def box(m: np.ndarray) -> tuple[int, int, int, int]:
+        rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
+        return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+
+    plain = object_velocity(a[0], b[0], a[1], b[1], a[2], b[2], CAM, DT)
+    boxed = object_velocity(a[0], b[0], a[1], b[1], a[2], b[2], CAM, DT, boxes=(box(a[2]), box(b[2])))
+    assert plain is not None and boxed is not None
+    assert np.array_equal(plain[0], boxed[0]) and np.array_equal(plain[1], boxed[1])

@@ -204,7 +204,10 @@ def object_box(
 
 
 def trim_occlusion_edges(
-    masks: np.ndarray, radius_px: int = 3, depths: np.ndarray | None = None
+    masks: np.ndarray,
+    radius_px: int = 3,
+    depths: np.ndarray | None = None,
+    boxes: list[tuple[int, int, int, int] | None] | None = None,
 ) -> np.ndarray:
     """(N, H, W) bool masks without the pixels within ``radius_px`` of a nearer object's mask.
 
@@ -213,6 +216,7 @@ def trim_occlusion_edges(
     dragged towards the occluder. Only the farther object is trimmed: ``depths`` (N,) (e.g. median depth
     per object) says which is nearer; without it every object is trimmed at every shared boundary. Edges
     against the table need no trimming (those pixels have table depth, below ``min_height_m``).
+    ``boxes``: each mask's ``_bbox`` when the caller has them (saves a pass over every frame-sized mask).
     """
     import cv2
 
@@ -220,7 +224,7 @@ def trim_occlusion_edges(
     if m.ndim != 3 or len(m) < 2 or radius_px <= 0:
         return m.copy()
     h, w = m.shape[1:]
-    boxes = [_bbox(x) for x in m]
+    boxes = [_bbox(x) for x in m] if boxes is None else boxes
     kernel = _disc(radius_px)
     out = m.copy()
     z = None if depths is None else np.asarray(depths, dtype=np.float64)
@@ -336,13 +340,18 @@ def _below_gap(h: np.ndarray, gap_m: float) -> float:
 
 
 def _spans(a: np.ndarray, percentile: float) -> np.ndarray:
-    """(2, rows) the ``percentile`` and ``100 - percentile`` order statistics of each row of (rows, N):
-    one partition, no interpolation (np.percentile costs 5x more here and the sample is dense)."""
+    """(2, rows) the ``percentile`` and ``100 - percentile`` order statistics of each row of (rows, N),
+    no interpolation (np.percentile costs 5x more here and the sample is dense). Two single-kth
+    partitions, the second on the first's lower part: numpy's partition with two kth at once was ~10x
+    slower (the boxes' yaw search spent most of its time there); the values are the same."""
     n = a.shape[1]
     lo = round(percentile / 100 * (n - 1))
     hi = n - 1 - lo
-    part = np.partition(a, [lo, hi], axis=1)
-    return np.stack([part[:, lo], part[:, hi]])
+    first, last = min(lo, hi), max(lo, hi)  # (lo > hi only for a percentile near 50)
+    part = np.partition(a, last, axis=1)
+    below = part[:, first] if first == last else np.partition(part[:, :last], first, axis=1)[:, first]
+    values = {first: below, last: part[:, last]}
+    return np.stack([values[lo], values[hi]])
 
 
 @lru_cache(maxsize=8)

@@ -110,10 +110,25 @@ def robust_inliers(points: np.ndarray, k: float = 4.0, min_scale_m: float = 0.00
     p = check_points(points)
     if len(p) == 0:
         return np.zeros(0, dtype=bool)
-    med = np.median(p, axis=0)
+    med = column_median(p)
     dev = np.abs(p - med)
-    scale = np.maximum(1.4826 * np.median(dev, axis=0), min_scale_m)
+    scale = np.maximum(1.4826 * column_median(dev), min_scale_m)
     return np.asarray(np.all(dev <= k * scale, axis=1))
+
+
+def column_median(p: np.ndarray) -> np.ndarray:
+    """``np.median(p, axis=0)`` of an (N, k) array, the same values ~5x faster: one single-kth partition
+    of each column made contiguous (numpy partitions the strided axis with two kth for even N), the
+    lower middle as the max below it. Non-finite input goes to np.median (its NaN rule)."""
+    n = len(p)
+    if n == 0 or not np.isfinite(p).all():
+        return np.asarray(np.median(p, axis=0))
+    half = n // 2
+    part = np.partition(np.ascontiguousarray(p.T), half, axis=1)
+    upper = part[:, half]
+    if n % 2:
+        return np.asarray(upper)
+    return np.asarray((part[:, :half].max(axis=1) + upper) / 2)
 
 
 def robust_centroid(points: np.ndarray, k: float = 4.0, min_scale_m: float = 0.002) -> np.ndarray:

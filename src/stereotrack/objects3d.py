@@ -138,6 +138,15 @@ def _changed(trimmed: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, in
     return bool((trimmed[r0:r1, c0:c1] != mask[r0:r1, c0:c1]).any())
 
 
+def _box_within(mask: np.ndarray, box: tuple[int, int, int, int] | None) -> tuple[int, int, int, int] | None:
+    """``_bbox(mask)`` of a mask that lies inside ``box`` (looked for there only)."""
+    if box is None:
+        return None
+    r0, r1, c0, c1 = box
+    inner = _bbox(mask[r0:r1, c0:c1])
+    return None if inner is None else (inner[0] + r0, inner[1] + r0, inner[2] + c0, inner[3] + c0)
+
+
 def _json(a: np.ndarray, decimals: int = 5) -> Any:
     """Nested lists with NaN as None (strict JSON)."""
     arr = np.round(np.asarray(a, dtype=np.float64), decimals)
@@ -156,10 +165,10 @@ class Objects3DStage:
         self.fusion = BoxFusion(self.config.box_fusion)
         self._plane: Any = None  # classical.plane.Plane of the last frame (RANSAC seed)
         self._rng = np.random.default_rng(0)
-        self._prev: tuple[float, np.ndarray, np.ndarray, dict[int, np.ndarray], np.ndarray | None] | None = (
-            None
-        )
-        """(t, left image, depth, trimmed mask by id, pose) of the last frame, for the scene flow."""
+        self._prev: (
+            tuple[float, np.ndarray, np.ndarray, dict[int, tuple[np.ndarray, Any]], np.ndarray | None] | None
+        ) = None
+        """(t, left image, depth, (trimmed mask, its box) by id, pose) of the last frame, for the scene flow."""
 
     def step(
         self,
@@ -187,15 +196,18 @@ class Objects3DStage:
         plane = self._support_plane(depth, masks, T_world_cam)
         radius = round(cfg.trim_occlusion * self.camera.width)
         boxes_px = [_bbox(m) for m in masks]
-        used = masks
+        used, used_boxes = masks, boxes_px
         clouds = [self._points(depth, m, b) for m, b in zip(masks, boxes_px, strict=True)]
         if n > 1 and radius > 0:  # who hides whom: median depth of each mask, then trim the hidden one
             order = np.array([np.median(p[:, 2]) if len(p) else np.inf for p, _ in clouds])
-            trimmed = trim_occlusion_edges(masks, radius, order)
+            trimmed = trim_occlusion_edges(masks, radius, order, boxes_px)
             used = trimmed
             # trimming only removes pixels: the mask's box still holds the trimmed mask (same points)
-            clouds = [self._points(depth, t, b) if _changed(t, m, b) else c
-                      for t, m, b, c in zip(trimmed, masks, boxes_px, clouds, strict=True)]  # fmt: skip
+            changed = [_changed(t, m, b) for t, m, b in zip(trimmed, masks, boxes_px, strict=True)]
+            clouds = [self._points(depth, t, b) if ch else c
+                      for t, b, c, ch in zip(trimmed, boxes_px, clouds, changed, strict=True)]  # fmt: skip
+            used_boxes = [_box_within(t, b) if ch else b
+                          for t, b, ch in zip(trimmed, boxes_px, changed, strict=True)]  # fmt: skip
         boxes: list[Box3D | None] = []
         grasps: list[Grasp | None] = []
         measured = np.full((n, 3), np.nan)
@@ -213,7 +225,7 @@ class Objects3DStage:
             measured[i] = box.center_m if box.on_plane else robust_centroid(pts)
             sizes[i] = float(np.max(box.size_m))
         normal = None if plane is None else plane[0]
-        vel, vcov = self._flow_velocities(t, ids, used, present, depth, T_world_cam, left)
+        vel, vcov = self._flow_velocities(t, ids, used, used_boxes, present, depth, T_world_cam, left)
         states = self.tracker.update(t, ids, measured, present, T_world_cam, npts, sizes, normal, vel, vcov)
         pose = None if T_world_cam is None else np.asarray(T_world_cam, dtype=np.float64)
         fused = None
@@ -228,12 +240,14 @@ class Objects3DStage:
         t: float,
         ids: np.ndarray,
         masks: np.ndarray,
+        boxes: list[tuple[int, int, int, int] | None],
         present: np.ndarray | None,
         depth: np.ndarray,
         pose: np.ndarray | None,
         left: np.ndarray | None,
     ) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """Scene-flow velocity per object from the last frame to this one (None without images)."""
+        """Scene-flow velocity per object from the last frame to this one (None without images);
+        ``boxes``: the masks' ``_bbox``."""
         if left is None or not self.config.flow.enabled:
             self._prev = None
             return None, None
@@ -247,15 +261,15 @@ class Objects3DStage:
                 m0 = masks0.get(int(obj_id))
                 if m0 is None or not seen[i]:
                     continue
-                got = object_velocity(img0, left, depth0, depth, m0, masks[i], self.camera, t - t0, pose0,
-                                      pose, self.config.flow)  # fmt: skip
+                got = object_velocity(img0, left, depth0, depth, m0[0], masks[i], self.camera, t - t0, pose0,
+                                      pose, self.config.flow, (m0[1], boxes[i]))  # fmt: skip
                 if got is not None:
                     vel[i], cov[i] = got
         self._prev = (
             float(t),
             np.asarray(left),
             np.asarray(depth),
-            {int(k): masks[i] for i, k in enumerate(ids) if seen[i]},
+            {int(k): (masks[i], boxes[i]) for i, k in enumerate(ids) if seen[i]},
             None if pose is None else np.asarray(pose, dtype=np.float64),
         )
         return vel, cov

@@ -25,6 +25,7 @@ import numpy as np
 
 from stereotrack.camera import StereoCamera
 from stereotrack.config import Range
+from stereotrack.geometry import column_median
 
 __all__ = ["SceneFlowConfig", "object_velocity"]
 
@@ -61,6 +62,24 @@ class SceneFlowConfig:
     they are seen and the flow carries the velocity while they are not (0.5 cm/s)."""
 
 
+Box = tuple[int, int, int, int]
+"""(row0, row1, col0, col1), ends exclusive: a mask's tight box (``box3d._bbox``)."""
+
+
+def _union_box(m0: np.ndarray, m1: np.ndarray) -> Box | None:
+    both = m0 | m1
+    rows, cols = np.flatnonzero(both.any(axis=1)), np.flatnonzero(both.any(axis=0))
+    if not len(rows):
+        return None
+    return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+
+
+def _join(a: Box | None, b: Box | None) -> Box | None:
+    if a is None or b is None:
+        return a if b is None else b
+    return min(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), max(a[3], b[3])
+
+
 def _gray(image: np.ndarray) -> np.ndarray:
     import cv2
 
@@ -82,13 +101,15 @@ def object_velocity(
     T_prev: np.ndarray | None = None,
     T_now: np.ndarray | None = None,
     config: SceneFlowConfig | None = None,
+    boxes: tuple[Box | None, Box | None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """(velocity (3,) m/s, covariance (3, 3)) of one object in this frame's left camera axes, or None.
 
     ``prev_*`` / unprimed: the previous and this frame's left image (RGB or gray), metric depth and the
     object's mask; ``T_prev`` / ``T_now``: the camera poses (both or neither), so the camera's own motion
     is removed. None when the masks do not overlap enough, ``dt`` is not positive, or too few points
-    match.
+    match. ``boxes``: the two masks' tight boxes (row0, row1, col0, col1), None for an empty mask, when
+    the caller has them: the window then costs nothing at the frame's size (the same window).
     """
     import cv2
 
@@ -96,14 +117,13 @@ def object_velocity(
     if not dt > 0:
         return None
     m0, m1 = np.asarray(prev_mask, dtype=bool), np.asarray(mask, dtype=bool)
-    both = m0 | m1
-    rows, cols = np.flatnonzero(both.any(axis=1)), np.flatnonzero(both.any(axis=0))
-    if not len(rows):
+    union = _union_box(m0, m1) if boxes is None else _join(*boxes)
+    if union is None:
         return None
     h, w = m0.shape
     pad = 16  # the window: both masks' box and a margin (the flow needs some context around the object)
-    r0, r1 = max(int(rows[0]) - pad, 0), min(int(rows[-1]) + 1 + pad, h)
-    c0, c1 = max(int(cols[0]) - pad, 0), min(int(cols[-1]) + 1 + pad, w)
+    r0, r1 = max(union[0] - pad, 0), min(union[1] + pad, h)
+    c0, c1 = max(union[2] - pad, 0), min(union[3] + pad, w)
     if r1 - r0 < 16 or c1 - c0 < 16:
         return None
     m0, m1 = m0[r0:r1, c0:c1], m1[r0:r1, c0:c1]
@@ -166,8 +186,8 @@ def object_velocity(
         rel = np.linalg.solve(B, A)
         p0 = p0 @ rel[:3, :3].T + rel[:3, 3]
     d = p1 - p0
-    med = np.median(d, axis=0)
-    mad = np.median(np.abs(d - med), axis=0) * 1.4826
+    med = column_median(d)  # np.median(d, axis=0), faster
+    mad = column_median(np.abs(d - med)) * 1.4826
     n_eff = max(len(d) / cfg.block_px, 1.0)
     sigma = np.maximum(mad / np.sqrt(n_eff), cfg.min_sigma_m)
     return med / dt, np.diag((sigma / dt) ** 2)
