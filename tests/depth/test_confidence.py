@@ -49,6 +49,31 @@ def test_left_right_check_against_hand_made_maps() -> None:
     assert out.tolist() == [[False, False, False, False, False, True, False, False]]
 
 
+def test_left_right_check_equals_a_per_pixel_loop() -> None:
+    """Random maps (NaN, +-inf, half-pixel disparities that round either way, targets outside the
+    image) against the check written out pixel by pixel."""
+    rng = np.random.default_rng(3)
+    h, w = 23, 41
+    dl = (rng.integers(-40, 50 * 16, (h, w)) / 16).astype(np.float32)
+    dr = (rng.integers(-40, 50 * 16, (h, w)) / 16).astype(np.float32)
+    dl[rng.random((h, w)) < 0.2] = np.nan
+    dr[rng.random((h, w)) < 0.2] = np.nan
+    dl[0, :3], dl[1, :2] = (np.inf, -np.inf, 2.5), (0.5, 1.5)
+    dr[:, ::3] = np.round(dl[:, ::3])  # plenty of consistent pairs
+    expected = np.zeros((h, w), bool)
+    for y in range(h):
+        for x in range(w):
+            d = float(dl[y, x])
+            if not np.isfinite(d):
+                continue
+            xr = int(np.round(np.float32(x) - np.float32(d)))
+            if 0 <= xr < w and np.isfinite(dr[y, xr]):
+                expected[y, x] = abs(float(dr[y, xr]) - d) <= 1.0
+    out = left_right_consistent(dl, dr, 1.0)
+    assert expected.sum() > 20
+    np.testing.assert_array_equal(out, expected)
+
+
 def test_texture_and_support_helpers() -> None:
     g = np.zeros((20, 20), np.uint8)
     g[:, 10:] = 200  # one vertical edge

@@ -88,3 +88,19 @@ def test_estimate_and_errors() -> None:
         SGBMDepth(cam).disparity(left[:60, :100], right)
     with pytest.raises(ValueError, match="z_min_m"):
         SGBMDepth(cam, z_min_m=2.0, z_max_m=1.0)
+
+
+def test_grey_pair_of_some_rows_equals_those_rows_of_the_whole_pair() -> None:
+    rng = np.random.default_rng(4)
+    cam = StereoCamera.from_fov(200, 120, 100.0, 0.1)
+    left, right = (rng.integers(0, 256, (120, 200, 3), dtype=np.uint8) for _ in range(2))
+    sgbm = SGBMDepth(cam)
+    gl, gr, pad = sgbm.grey_pair(left, right)
+    assert pad == sgbm.min_disparity + sgbm.num_disparities
+    for rows in ((0, 120), (17, 64), (100, 120)):
+        rl, rr, rpad = sgbm.grey_pair(left, right, rows)
+        assert rpad == pad
+        np.testing.assert_array_equal(rl, gl[rows[0] : rows[1]])
+        np.testing.assert_array_equal(rr, gr[rows[0] : rows[1]])
+    with pytest.raises(ValueError, match="camera is 200x120"):
+        sgbm.grey_pair(left[:, :100], right, (0, 10))

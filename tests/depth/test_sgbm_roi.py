@@ -327,3 +327,45 @@ def test_boxes_keep_full_frame_confident_pixels() -> None:
             # 1 px of full-frame's 1st percentile of the box
             assert band[0] <= low + 1.0, (k, obj_id, band, low)
     assert partial >= 4
+
+
+def _apart_masks(cam: StereoCamera) -> np.ndarray:
+    """Three box-shaped masks far enough apart that each gets its own region."""
+    masks = np.zeros((3, cam.height, cam.width), bool)
+    for k, (x, y) in enumerate(((40, 40), (cam.width // 2 - 20, cam.height - 100), (cam.width - 100, 60))):
+        masks[k, y : y + 40, x : x + 50] = True
+    return masks
+
+
+@pytest.mark.slow
+def test_regions_side_by_side_equal_one_after_another_and_each_alone(fruit_frames: list[StereoFrame]) -> None:
+    """Regions on worker threads give the same depth as one after another, bit for bit (NaN where
+    NaN), and each region's pixels as when its object is the only one (the regions are independent)."""
+    cam = fruit_frames[0].camera
+    masks = _apart_masks(cam)
+    ids = [1, 2, 3]
+    runs: dict[str, SGBMRoiDepth] = {
+        "seq": SGBMRoiDepth(cam, config=SGBMRoiConfig(workers=1)),
+        "par": SGBMRoiDepth(cam, config=SGBMRoiConfig(workers=3)),
+        **{f"alone{i}": SGBMRoiDepth(cam, config=SGBMRoiConfig(workers=1)) for i in range(3)},
+    }
+    for frame in fruit_frames:
+        z = {}
+        for name, roi in runs.items():
+            z[name] = roi.estimate(frame)
+            sel = [int(name[-1])] if name.startswith("alone") else [0, 1, 2]
+            roi.observe(_result(frame.index, [ids[i] for i in sel], masks[sel]))
+        seq, par = runs["seq"], runs["par"]
+        np.testing.assert_array_equal(z["par"], z["seq"])  # (assert_array_equal: NaN positions equal)
+        np.testing.assert_array_equal(par.computed, seq.computed)
+        assert par.stats.regions == seq.stats.regions and par.stats.retries == seq.stats.retries
+        if frame.index == 0:
+            continue
+        assert len(seq.stats.regions) == 3
+        assert np.isfinite(z["seq"][masks.any(axis=0)]).mean() > 0.5
+        for i in range(3):
+            alone = runs[f"alone{i}"]
+            (region,) = alone.stats.regions
+            assert region in seq.stats.regions
+            sl = np.s_[region.y0 : region.y1, region.x0 : region.x1]
+            np.testing.assert_array_equal(z["seq"][sl], z[f"alone{i}"][sl])

@@ -64,11 +64,15 @@ def left_right_consistent(disp_left: np.ndarray, disp_right: np.ndarray, max_dif
     ``disp_right`` is indexed by right-image pixels (x_left = x_right + d); NaN is invalid on both.
     """
     h, w = disp_left.shape
-    valid = np.isfinite(disp_left)
-    xr = np.round(np.arange(w, dtype=np.float32)[None, :] - np.where(valid, disp_left, 0)).astype(np.int64)
-    inside = valid & (xr >= 0) & (xr < w)
-    back = disp_right[np.arange(h)[:, None], np.clip(xr, 0, w - 1)]
     with np.errstate(invalid="ignore"):
+        xr = np.round(np.arange(w, dtype=np.float32)[None, :] - disp_left)  # NaN where invalid
+        inside = (xr >= 0) & (xr < w)  # (False at NaN and +-inf)
+        # clamped in float (fmax/fmin turn NaN into the bound) and gathered flat: a third of the CPU of
+        # a clipped 2-D fancy index; the pixels outside read column 0 and fail anyway
+        np.fmin(np.fmax(xr, 0, out=xr), w - 1, out=xr)
+        idx = xr.astype(np.intp)
+        idx += np.arange(0, h * w, w, dtype=np.intp)[:, None]
+        back = np.ascontiguousarray(disp_right).ravel().take(idx)
         return inside & (np.abs(back - disp_left) <= max_diff_px)
 
 

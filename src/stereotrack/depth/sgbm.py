@@ -127,20 +127,26 @@ class SGBMDepth(DisparityDepth):
             strict.setUniquenessRatio(conf_cfg.uniqueness_ratio)
             self._conf = (strict, conf_cfg)
 
-    def _grey(self, img: np.ndarray, name: str) -> np.ndarray:
+    def _grey(self, img: np.ndarray, name: str, rows: tuple[int, int] | None = None) -> np.ndarray:
         h, w = self.camera.height, self.camera.width
         if img.shape[:2] != (h, w):
             raise ValueError(
                 f"SGBM: {name} image is {img.shape[1]}x{img.shape[0]}, the camera is {w}x{h}; "
                 "use camera.resized() for other resolutions"
             )
+        if rows is not None:
+            img = img[rows[0] : rows[1]]
         if img.ndim == 2:
             return np.ascontiguousarray(img, dtype=np.uint8)
         return cv2.cvtColor(np.ascontiguousarray(img, dtype=np.uint8), cv2.COLOR_RGB2GRAY)
 
-    def grey_pair(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-        """Grey left/right as the matcher sees them (mirror-padded on the left) and the pad width."""
-        gl, gr = self._grey(left, "left"), self._grey(right, "right")
+    def grey_pair(
+        self, left: np.ndarray, right: np.ndarray, rows: tuple[int, int] | None = None
+    ) -> tuple[np.ndarray, np.ndarray, int]:
+        """Grey left/right as the matcher sees them (mirror-padded on the left) and the pad width;
+        ``rows`` (y0, y1): only those rows (the conversion and the padding are per pixel and per row,
+        so they equal the full pair's rows y0..y1)."""
+        gl, gr = self._grey(left, "left", rows), self._grey(right, "right", rows)
         pad = self.min_disparity + self.num_disparities if self.config.pad_left else 0
         if pad:
             # Mirrored padding: replicated or black columns attract false matches (13-21 % bad vs 2 %).

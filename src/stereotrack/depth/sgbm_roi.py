@@ -26,11 +26,15 @@ the boxes are still matched at full resolution). Depth outside the computed boxe
 
 The pipeline tells it where objects are with :meth:`SGBMRoiDepth.observe` after each frame and may
 call :meth:`SGBMRoiDepth.complete` after tracking so that every pixel of the final masks has depth.
+Planning lives in :mod:`stereotrack.depth.roi_regions`, one region's SGBM passes in
+:mod:`stereotrack.depth.roi_match`; the regions of a frame are matched side by side on ``workers``
+threads (the same depth for any count) and only the rows they read are converted to grey.
 """
 
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import Annotated
 
@@ -39,7 +43,7 @@ import numpy as np
 
 from stereotrack.camera import StereoCamera
 from stereotrack.config import Range
-from stereotrack.depth.roi_confidence import confident_crop
+from stereotrack.depth.roi_match import GreyRows, RoiMatcher, grey_rows
 from stereotrack.depth.roi_regions import ObjectTrack, Region, merge_regions, predict, region_of, widen
 from stereotrack.depth.sgbm import SGBMConfig, SGBMDepth
 from stereotrack.frame import FrameResult, StereoFrame
@@ -93,6 +97,9 @@ class SGBMRoiConfig:
     frame and frames whose set of objects changed always get a full-resolution pass."""
     max_area_fraction: Annotated[float, Range(gt=0, le=1)] = 0.5
     """When the boxes cover more than this fraction of the frame, one full-frame pass is cheaper."""
+    workers: Annotated[int, Range(ge=1, le=32)] = 2
+    """Regions of one frame matched at once (threads; OpenCV's matching releases the GIL), each with
+    its left pass, right view and retries; 1 = one after another. The depth is the same for any count."""
 
 
 @dataclass
@@ -144,8 +151,8 @@ class SGBMRoiDepth:
                 "or --depth sgbm"
             )
         self.camera = camera
-        self._matchers: dict[int, cv2.StereoSGBM] = {}
-        self._strict: dict[int, cv2.StereoSGBM] = {}
+        self._roi = RoiMatcher(self.full, cfg.context_px, cfg.confidence, cfg.right_band_margin_px)
+        self._pool: ThreadPoolExecutor | None = None
         self._objects: dict[int, ObjectTrack] = {}
         self._masks: dict[int, np.ndarray] = {}
         self._force_full: str | None = "first"
@@ -233,64 +240,6 @@ class SGBMRoiDepth:
         size = (self.camera.width, self.camera.height)
         return region_of(box, band, (obj_id,), size, self.full.min_disparity, self._d_max())
 
-    # ---- matching -----------------------------------------------------------------------------
-    def _matcher(self, count: int) -> cv2.StereoSGBM:
-        if count not in self._matchers:
-            self._matchers[count] = self.full.matcher(0, count)
-        return self._matchers[count]
-
-    def _strict_matcher(self, count: int) -> cv2.StereoSGBM:
-        """The confidence pass's right-view matcher over ``count`` disparities (strict uniqueness)."""
-        assert self.full._conf is not None
-        if count not in self._strict:
-            m = self.full.matcher(0, count)
-            m.setUniquenessRatio(self.full._conf[1].uniqueness_ratio)
-            self._strict[count] = m
-        return self._strict[count]
-
-    def match_region(
-        self, gl: np.ndarray, gr: np.ndarray, pad: int, region: Region
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Disparity of one region from the padded grey pair: (h, w) float32, NaN where invalid or on
-        the band's edge (the true match may lie outside the band), and the (h, w) bool maps of
-        matches on the band's low and high edge."""
-        H, Wp = gl.shape
-        ctx, n, lo = self.config.context_px, region.count, region.low
-        ya, yb = max(0, region.y0 - ctx), min(H, region.y1 + ctx)
-        # Left crop: context plus n columns the matcher leaves empty; right crop shifted by `lo` so
-        # the band becomes 0..n-1 (padded column c of the right image pairs with left column c + lo).
-        xa = max(0, region.x0 + pad - ctx - n, lo)
-        xb = min(Wp, region.x1 + pad + ctx)
-        left = np.ascontiguousarray(gl[ya:yb, xa:xb])
-        right = np.ascontiguousarray(gr[ya:yb, xa - lo : xb - lo])
-        full_crop = self._matcher(n).compute(left, right)
-        crop = full_crop[region.y0 - ya : region.y1 - ya]
-        # Columns left of the crop (no padding and a band beyond x) have no match: invalid (-16).
-        raw = np.full((region.y1 - region.y0, region.x1 - region.x0), -16, np.int16)
-        start = max(0, xa - (region.x0 + pad))
-        cols = np.s_[region.x0 + pad + start - xa : region.x1 + pad - xa]
-        raw[:, start:] = crop[:, cols]
-        rel = raw.astype(np.float32) / 16.0  # 0..n-1 in band coordinates; -1 marks invalid
-        # band edges from the raw matches: a match the true disparity drags to the edge is what
-        # widening looks for, whether or not it passes the confidence checks
-        low_edge = (rel >= 0) & (rel < 1.0)
-        high_edge = rel > n - 2
-        disp = rel + np.float32(lo)
-        drop = (rel < 0) | low_edge | high_edge
-        if self.full._conf is not None and self.config.confidence:  # full-frame's checks, on the crop
-            # as full-frame checks them: after ``finish`` (working range, a match inside the right image),
-            # mirrored padding columns outside the image
-            d_all = full_crop.astype(np.float32) / 16.0 + np.float32(lo)
-            d_all[full_crop < 0] = np.nan
-            rel_all = self.full.finish(d_all, xa - pad) - np.float32(lo)
-            search = (self.full.min_disparity - lo, self.full.num_disparities)
-            sure = confident_crop(self._strict_matcher, gl, gr, (ya, yb), (xa, xb), lo, n, rel_all, search,
-                                  ctx, self.full._conf[1], self.config.right_band_margin_px)  # fmt: skip
-            sure = sure[region.y0 - ya : region.y1 - ya]
-            drop[:, start:] |= ~sure[:, cols]
-        disp[drop] = np.nan
-        return disp, low_edge, high_edge
-
     def _full_reason(self) -> str | None:
         cfg = self.config
         if self._force_full:
@@ -371,31 +320,46 @@ class SGBMRoiDepth:
 
     def _match_regions(self, frame: StereoFrame, regions: list[Region]) -> tuple[np.ndarray, np.ndarray, int]:
         H, W = self.camera.height, self.camera.width
-        gl, gr, pad = self.full.grey_pair(frame.left, frame.right)
         disp = np.full((H, W), np.nan, np.float32)
         depth = np.full((H, W), np.nan, np.float32)
         computed = np.zeros((H, W), bool)
         retries = 0
         done: list[Region] = []
-        for region in regions:
-            for attempt in range(self.config.retries + 2):
-                d, low_edge, high_edge = self.match_region(gl, gr, pad, region)
-                side = self._clipped_side(region, d, low_edge, high_edge)
-                if side == 0 or region.count >= self.full.num_disparities:
-                    break
-                retries += 1
-                region = widen(
-                    region, side, attempt >= self.config.retries, self.full.min_disparity, self._d_max()
-                )
-            sl = np.s_[region.y0 : region.y1, region.x0 : region.x1]
-            d = self.full.finish(d, region.x0)
-            disp[sl] = d
-            depth[sl] = self.camera.depth_from_disparity(d)
-            computed[sl] = True
-            done.append(region)
+        if regions:
+            grey = grey_rows(self.full, frame, (min(r.y0 for r in regions), max(r.y1 for r in regions)),
+                             self.config.context_px)  # fmt: skip
+            workers = min(self.config.workers, len(regions))
+            if workers > 1:  # independent regions side by side, assembled in region order below
+                if self._pool is None:
+                    self._pool = ThreadPoolExecutor(self.config.workers, thread_name_prefix="sgbm-roi")
+                matched = list(self._pool.map(lambda r: self._match_one(grey, r), regions))
+            else:
+                matched = [self._match_one(grey, r) for r in regions]
+            for region, d, tries in matched:
+                sl = np.s_[region.y0 : region.y1, region.x0 : region.x1]
+                disp[sl] = d
+                depth[sl] = self.camera.depth_from_disparity(d)
+                computed[sl] = True
+                done.append(region)
+                retries += tries
         self.computed = computed
         self._last_regions = done
         return disp, depth, retries
+
+    def _match_one(self, grey: GreyRows, region: Region) -> tuple[Region, np.ndarray, int]:
+        """One region's finished disparities, its band widened while the objects' pixels clip it: the
+        region as matched last, its (h, w) disparity and the widenings."""
+        retries = 0
+        for attempt in range(self.config.retries + 2):
+            d, low_edge, high_edge = self._roi.match(grey, region)
+            side = self._clipped_side(region, d, low_edge, high_edge)
+            if side == 0 or region.count >= self.full.num_disparities:
+                break
+            retries += 1
+            region = widen(
+                region, side, attempt >= self.config.retries, self.full.min_disparity, self._d_max()
+            )
+        return region, self.full.finish(d, region.x0), retries
 
     def _clipped_side(
         self, region: Region, disp: np.ndarray, low_edge: np.ndarray, high_edge: np.ndarray
@@ -431,7 +395,8 @@ class SGBMRoiDepth:
         missing = np.any(masks, axis=0) & ~self.computed
         if not missing.any():
             return depth
-        gl, gr, pad = self.full.grey_pair(frame.left, frame.right)
+        ys = np.nonzero(missing.any(axis=1))[0]  # every mask's missing rows lie in these
+        grey = grey_rows(self.full, frame, (int(ys[0]), int(ys[-1]) + 1), self.config.context_px)
         for m in masks:
             miss = m & ~self.computed
             if not miss.any():
@@ -439,7 +404,7 @@ class SGBMRoiDepth:
             ys, xs = np.nonzero(miss.any(axis=1))[0], np.nonzero(miss.any(axis=0))[0]
             x, y, x1, y1 = int(xs[0]), int(ys[0]), int(xs[-1]) + 1, int(ys[-1]) + 1
             region = Region(x, y, x1, y1, self.full.min_disparity, self.full.num_disparities)
-            d = self.full.finish(self.match_region(gl, gr, pad, region)[0], x)
+            d = self.full.finish(self._roi.match(grey, region)[0], x)
             sl = np.s_[y:y1, x:x1]
             fill = ~self.computed[sl]
             depth[sl][fill] = self.camera.depth_from_disparity(d)[fill]
