@@ -39,6 +39,7 @@ ROOT_LAYERS = {
     "motion_gate": BOTTOM,
     "objects3d": PIPELINE,
     "pipeline": PIPELINE,
+    "pipeline_overlap": PIPELINE,
     "capture": PIPELINE,
     "pipeline_config": PIPELINE,
     "cli": TOP,

@@ -54,12 +54,20 @@ def test_recording_every_frame_in_order_with_outputs(tmp_path: Path) -> None:
     assert run["complete"] and run["summary"]["frames"] == 8 and "track" in run["summary"]["stage_ms"]
 
 
-def test_runtime_commands(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("overlap", "expected"),
+    [
+        (False, [[], [], [1], [1], [], [7]]),  # before the next frame
+        # the next frame was tracked while the caller held this result: from the one after it
+        (True, [[], [], [], [1], [1], [7]]),
+    ],
+)
+def test_runtime_commands(tmp_path: Path, overlap: bool, expected: list[list[int]]) -> None:
     frames = [textured_frame(i) for i in range(6)]
     tracker = ReplayTracker(frames)
     seen: list[list[int]] = []
     pipe = Pipeline(
-        PipelineConfig(),
+        PipelineConfig(overlap=overlap),
         source=RecordingSource(write_recording(tmp_path / "r", 6)),
         tracker=tracker,
         depth=GroundTruthDepth(),
@@ -72,7 +80,7 @@ def test_runtime_commands(tmp_path: Path) -> None:
             pipe.reset()
         if r.index == 4:
             pipe.add_prompt(7, points=[[60, 50]])
-    assert seen == [[], [], [1], [1], [], [7]]
+    assert seen == expected
     assert tracker.prompts[1][1]["labels"].tolist() == [1]
 
 

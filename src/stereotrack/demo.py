@@ -36,6 +36,8 @@ class ScenePrompter:
     A :class:`stereotrack.prompt.Prompter`: the demo passes it as ``Pipeline(prompter=...)``.
     """
 
+    reads_2d_only = True  # previous is not read at all (the pipeline need not wait for its 3-D stage)
+
     def __init__(self) -> None:
         self.prompted: set[int] = set()
 

@@ -3,6 +3,7 @@ for a lost object, and whether a candidate is where its motion model puts it).""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,11 +29,16 @@ class MotionGate:
     """The frame's timestamp, s."""
     T_world_cam: np.ndarray | None = None
     """The frame's camera pose (None: the tracks' latest, or the camera frame without poses)."""
+    ready: Callable[[], None] | None = None
+    """Blocks until ``tracks`` hold the frame before (the pipeline's overlapped iteration: its 3-D step
+    may still run); called before every read, so a frame without a lost object never waits."""
 
     def prediction(self, obj_id: int) -> Prediction | None:
         """Where the object's track puts it at ``t`` in this frame's camera frame; None without a live
         track (never seen, or absent longer than ``max_predict_s``) or one not yet trusted to gate
         (``gate_min_updates``)."""
+        if self.ready is not None:
+            self.ready()
         track = self.tracks.tracks.get(int(obj_id))
         cfg = self.tracks.config
         if track is None or self.t - track.last_seen > cfg.max_predict_s:

@@ -1,14 +1,16 @@
 """The real-time pipeline: source -> (depth beside tracking) -> refinement -> 3-D objects -> sinks.
 
 Threads: a capture thread reads the source into a bounded queue (live sources keep only the newest
-frame and count drops; recordings block, so every frame is processed); depth runs in a worker thread
-while the tracker runs on the calling thread (OpenCV and torch release the GIL), or before it when the
-tracker reads depth, unless that tracker takes depth later (``depth_later``: the classical tracker
-starts its flow and colour work, then waits for the depth); the run-folder recorder writes frame k on a sink thread while frame k+1 is
-processed (other sinks run after each frame). An object-focused depth backend (one with ``observe``,
-``sgbm-roi``) learns where the objects are from each result, and the prompts of a frame are known
-before its depth so that a frame that brings a new object gets a full pass. Runtime commands (reset, prompts, refinement toggle, pause, stop) are queued from any thread
-and applied between frames.
+frame and count drops; recordings block, so every frame is processed); depth runs on a worker beside
+tracking on the calling thread (OpenCV and torch release the GIL), or before it when the tracker reads
+depth, unless that tracker takes depth later (``depth_later``: the classical tracker starts its flow and
+colour work, then waits for the depth). While iterating with ``overlap``, frame t's 3-D stage runs on the
+3-D worker beside frame t+1's depth and tracking (``pipeline_overlap``). The run-folder recorder writes
+frame k on a sink thread while frame k+1 is processed (other sinks run after each frame). An
+object-focused depth backend (``observe``: sgbm-roi) learns where the objects are from each 2-D result,
+and a frame's prompts are known before its depth, so a frame that brings a new object gets a full pass.
+Runtime commands (reset, prompts, refinement toggle, pause, stop) are queued from any thread and
+applied between frames.
 """
 
 from __future__ import annotations
@@ -21,17 +23,19 @@ import queue
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, wait
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from stereotrack import registry
-from stereotrack.capture import END, Capture
+from stereotrack.capture import Capture
 from stereotrack.config import to_dict
 from stereotrack.frame import FrameResult, StereoFrame
 from stereotrack.objects3d import Objects3DStage
 from stereotrack.pipeline_config import PipelineConfig
+from stereotrack.pipeline_overlap import Behind, Front, frames
 from stereotrack.prompt import Prompt, Prompter
 from stereotrack.sinks.base import Sink
 from stereotrack.sources.base import Source, capture_stats
@@ -100,6 +104,9 @@ class Pipeline:
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="stereotrack-depth")
         self._sink_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="stereotrack-sinks")
         self._sink_job: Any = None
+        self._back_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="stereotrack-3d")
+        self._lock = threading.RLock()  # the 3-D tracks: the back stage's step against predict()
+        self._last_out = time.perf_counter()
         self._closed = False
         self._previous: FrameResult | None = None
         self.stop_reason: str | None = None
@@ -202,7 +209,8 @@ class Pipeline:
         Prediction``: position_m, velocity_mps, covariance, predicted). Latency compensation: pass *now*."""
         if self.objects3d is None:
             raise RuntimeError("3-D tracks are off (objects3d.enabled=false)")
-        return self.objects3d.predict(obj_id, t)
+        with self._lock:
+            return self.objects3d.predict(obj_id, t)
 
     def set_refinement(self, method: str) -> None:
         """Switch depth refinement at runtime: none, thesis, plane, quadric, auto."""
@@ -242,12 +250,20 @@ class Pipeline:
 
     def process(self, frame: StereoFrame, capture_ms: float = 0.0) -> FrameResult:
         """Run every stage on one frame (also usable without the capture thread)."""
+        return self._back(self._front(frame, capture_ms))
+
+    def _front(self, frame: StereoFrame, capture_ms: float = 0.0, behind: Behind | None = None) -> Front:
+        """The frame's 2-D stages: prompts, depth, tracking, refinement, sgbm-roi's next regions.
+
+        ``behind``: the previous frame's back stage, still running on the 3-D worker (overlapped
+        iteration): what reads its state (the motion gate, a prompter that reads 3-D fields) waits for it
+        first, so the result is the one ``process`` gives."""
         timings: dict[str, float] = {"capture": capture_ms}
         t_frame = time.perf_counter()
         needs_depth = bool(getattr(self.tracker, "uses_depth", False))
         focused = hasattr(self.depth, "observe")  # object-focused depth: this frame's prompts come first
         if focused:
-            self._detect(frame, timings)
+            self._detect(frame, timings, behind)
         depth_future = None
         depth: np.ndarray | None = None
         later = needs_depth and bool(getattr(self.tracker, "depth_later", False))
@@ -259,7 +275,7 @@ class Pipeline:
             depth_future = self._pool.submit(_timed, self.depth.estimate, frame)
 
         if not focused:
-            self._detect(frame, timings)
+            self._detect(frame, timings, behind)
 
         waited = [0.0]
 
@@ -271,8 +287,10 @@ class Pipeline:
             return value
 
         if self.objects3d is not None and hasattr(self.tracker, "motion_gate"):
-            # re-identification searches where the 3-D tracks (up to the last frame) put the lost objects
-            self.tracker.motion_gate = self.objects3d.motion_gate(frame.timestamp, frame.pose)
+            # re-identification searches where the 3-D tracks (up to the last frame) put the lost objects;
+            # lazily: only a lost object's search waits for the previous frame's 3-D step
+            gate = self.objects3d.motion_gate(frame.timestamp, frame.pose)
+            self.tracker.motion_gate = gate if behind is None else replace(gate, ready=behind.waiter())
         t = time.perf_counter()
         step: Callable[..., TrackOutput] = self.tracker.step  # depth_later: takes a callable too
         out = step(frame.left, depth_now if later else depth)
@@ -297,67 +315,71 @@ class Pipeline:
         timings["refine"] = (time.perf_counter() - t) * 1e3
 
         t = time.perf_counter()
-        fields3d: dict[str, Any] = {}
-        if len(out):  # batched per-object summaries: the fast path (on a worker beside the 3-D stage
-            # it was slower: both are many small numpy calls that queue for the GIL)
-            from stereotrack.summaries import frame_summaries
-
-            fields3d = frame_summaries(depth, masks, self.camera).as_fields()
-        ids = np.asarray(out.ids, dtype=np.int64)
-        present = np.asarray(out.present, dtype=bool)
-        objects3d = None
-        if self.objects3d is not None:
-            objects3d = self.objects3d.step(
-                frame.timestamp, ids, masks, present, depth, frame.pose, frame.left
-            )
-        result = FrameResult(  # validated: every per-object field has one row per id
+        result = FrameResult(  # the 2-D result; the back stage adds the 3-D fields
             index=frame.index,
             timestamp=frame.timestamp,
-            ids=ids,
+            ids=np.asarray(out.ids, dtype=np.int64),
             labels=[self.labels.get(int(i), "") for i in out.ids],
             masks=masks,
             scores=np.asarray(out.scores, dtype=np.float64),
-            present=present,
+            present=np.asarray(out.present, dtype=bool),
             depth=depth,
             frame=frame,
             timings_ms=timings,
-            **fields3d,
         )
-        result.objects3d = objects3d
         if len(out) and getattr(getattr(self.source, "config", None), "custom_objects", False):
             result.zed_objects = self.source.ingest_custom_masks(result.ids, masks, result.scores)  # type: ignore[attr-defined]  # only the ZED source has it (checked via custom_objects)
         timings["3d"] = (time.perf_counter() - t) * 1e3
         if focused:
             t = time.perf_counter()
-            self.depth.observe(result)  # where each object is: the next frame's regions
+            self.depth.observe(result)  # where each object is (ids, masks, present): the next frame's regions
             timings["depth"] += (time.perf_counter() - t) * 1e3
-        timings["total"] = (time.perf_counter() - t_frame) * 1e3
+        return Front(result, (time.perf_counter() - t_frame) * 1e3)
+
+    def _back(self, front: Front) -> FrameResult:
+        """The frame's 3-D stage: per-object summaries, boxes and tracks (``objects3d``)."""
+        t = time.perf_counter()
+        base = front.result
+        fields3d: dict[str, Any] = {}
+        if len(base):  # batched per-object summaries: the fast path (on a worker beside the 3-D stage
+            # it was slower: both are many small numpy calls that queue for the GIL)
+            from stereotrack.summaries import frame_summaries
+
+            assert base.masks is not None and base.depth is not None
+            fields3d = frame_summaries(base.depth, base.masks, self.camera).as_fields()
+        result = replace(base, **fields3d)  # validated again: every per-object field has one row per id
+        if self.objects3d is not None:
+            assert base.frame is not None and base.masks is not None and base.depth is not None
+            frame = base.frame
+            with self._lock:  # predict() from another thread sees the tracks before or after, never during
+                result.objects3d = self.objects3d.step(
+                    frame.timestamp,
+                    result.ids,
+                    base.masks,
+                    result.present,
+                    base.depth,
+                    frame.pose,
+                    frame.left,
+                )
+        timings = result.timings_ms
+        back_ms = (time.perf_counter() - t) * 1e3
+        timings["3d"] += back_ms
+        timings["total"] = front.ms + back_ms  # the frame's own work (overlapped: spread over two threads)
         return result
 
-    def _detect(self, frame: StereoFrame, timings: dict[str, float]) -> None:
+    def _detect(self, frame: StereoFrame, timings: dict[str, float], behind: Behind | None = None) -> None:
         t = time.perf_counter()
         if self.prompter is not None:
-            for prompt in self.prompter.prompts(frame, self._previous):
+            previous = self._previous
+            if behind is not None:  # the frame before is still in its 3-D stage
+                if getattr(self.prompter, "reads_2d_only", False):
+                    previous = behind.result  # its 2-D result: all such a prompter reads
+                else:
+                    wait([behind.job])  # its error, if any, surfaces where the pipeline collects it
+                    previous = None if behind.job.exception() else behind.job.result()
+            for prompt in self.prompter.prompts(frame, previous):
                 self._apply_prompt(prompt.validate(frame.camera.width, frame.camera.height))
         timings["detect"] = (time.perf_counter() - t) * 1e3
-
-    def _emit(self, result: FrameResult) -> None:
-        # Sinks that record results see every stage's time except their own; 'sinks' is the time the
-        # non-recording sinks (video, viewer, callbacks) took, measured before the recorder writes.
-        # Recorders write on the sink thread, one frame behind: PNG/JSON encoding beside the next frame.
-        # The previous frame's write is awaited before this frame goes out anywhere (video, viewer, the
-        # caller): a kill then loses at most the frame in flight, never an earlier one.
-        from stereotrack.sinks.recorder import RunRecorder
-
-        self._wait_sinks()
-        t = time.perf_counter()
-        recorders = [s for s in self.sinks if isinstance(s, RunRecorder)]
-        for sink in self.sinks:
-            if not isinstance(sink, RunRecorder):
-                sink.write(result)
-        result.timings_ms["sinks"] = (time.perf_counter() - t) * 1e3
-        if recorders:
-            self._sink_job = self._sink_pool.submit(self._write_all, recorders, result)
 
     @staticmethod
     def _write_all(sinks: Sequence[Sink], result: FrameResult) -> None:
@@ -376,39 +398,8 @@ class Pipeline:
         if self._capture is None:
             self._capture = threading.Thread(target=self._reader.run, name="stereotrack-capture", daemon=True)
             self._capture.start()
-        limit = self.config.max_frames
         try:
-            while not self._stop.is_set() and (limit is None or self.frames_done < limit):
-                while self._paused.is_set() and not self._stop.is_set():
-                    time.sleep(0.02)
-                    self._apply_commands()
-                try:
-                    item = self._queue.get(timeout=0.1)
-                except queue.Empty:
-                    self._apply_commands()
-                    continue
-                if item is END:
-                    self.stop_reason = "source ended"
-                    break
-                if isinstance(item, Exception):
-                    self.stop_reason = f"source failed: {item}"
-                    if self.on_status:
-                        self.on_status(f"source stopped: {item}; every processed frame is saved")
-                    break
-                frame, capture_ms = item
-                self._apply_commands()
-                try:
-                    result = self.process(frame, capture_ms)
-                except Exception as err:
-                    raise PipelineError(f"frame {frame.index}: {type(err).__name__}: {err}") from err
-                self._emit(result)
-                self._previous = result
-                self.frames_done += 1
-                yield result
-            else:
-                self.stop_reason = self.stop_reason or (
-                    "stopped" if self._stop.is_set() else "max_frames reached"
-                )
+            yield from frames(self, self.config.overlap)
         except GeneratorExit:  # the caller stopped iterating
             self.stop_reason = self.stop_reason or "stopped"
             raise
@@ -442,6 +433,7 @@ class Pipeline:
                     self._queue.get_nowait()
                 self._capture.join(timeout=0.05)
         self._pool.shutdown(wait=True)
+        self._back_pool.shutdown(wait=True)
         errors = []
         try:
             self._wait_sinks()

@@ -54,6 +54,10 @@ class PipelineConfig:
     """Stop after this many frames (None = until the source ends)."""
     queue_size: Annotated[int, Range(ge=1, le=1000)] = 2
     """Capture queue length for recordings (live sources always keep only the newest frame)."""
+    overlap: bool = True
+    """While iterating, run a frame's 3-D stage (summaries, boxes, tracks) on a worker beside the next
+    frame's depth and tracking: same results, more frames per second on 2+ cores; a result then comes
+    out after the next frame's tracking, and commands apply from the first frame not yet started."""
     sgbm: SGBMConfig = field(default_factory=SGBMConfig)
     """SGBM matcher settings and working depth range (depth=sgbm)."""
     classical: ClassicalTrackerConfig = field(default_factory=ClassicalTrackerConfig)

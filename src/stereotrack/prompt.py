@@ -173,6 +173,9 @@ class Prompter(Protocol):
     ``prompts`` sees the frame about to be tracked and the previous result; the pipeline validates
     every prompt against the image and passes it to the tracker. ``remove_object`` is called when the
     user removes an object (so it is not brought back), ``reset`` when the pipeline is reset.
+    A prompter whose class sets ``reads_2d_only = True`` reads only the previous result's ids, labels,
+    masks, scores, present and depth: the overlapped pipeline then hands it that before the previous
+    frame's 3-D stage is done (any other prompter waits for it).
     """
 
     def prompts(self, frame: StereoFrame, previous: FrameResult | None) -> Sequence[Prompt]: ...

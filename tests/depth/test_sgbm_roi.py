@@ -220,7 +220,12 @@ def _run(
 
     items = list(boxes.items())
     first = items if late is None else items[:-1]
-    cfg = PipelineConfig(source="memory", depth=depth, prompts=tuple(Prompt.make(i, box=b) for i, b in first))
+    cfg = PipelineConfig(  # no overlap: the late prompt applies to the next frame, stats are this frame's
+        source="memory",
+        depth=depth,
+        prompts=tuple(Prompt.make(i, box=b) for i, b in first),
+        overlap=False,
+    )
     out = []
     with Pipeline(cfg, source=Memory()) as pipe:  # type: ignore[arg-type]
         for k, result in enumerate(pipe):

@@ -101,6 +101,8 @@ class TextPrompter:
     Implements the :class:`stereotrack.prompt.Prompter` protocol; ``Pipeline(prompter=...)`` takes it.
     """
 
+    reads_2d_only = True  # previous: ids, masks, present (the pipeline need not wait for its 3-D stage)
+
     def __init__(
         self, detector: Detector, text: str | Sequence[str], config: PrompterConfig | None = None
     ) -> None:
