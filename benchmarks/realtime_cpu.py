@@ -22,6 +22,12 @@ Variants: ``sgbm`` (today: full-frame SGBM), ``sgbm-roi`` (object-focused; full 
 when objects change or one is lost, every 30 frames), ``gt`` (the camera's own depth as a ZED or
 RealSense would give it; here the synthetic GT depth, so depth costs nothing). ``VARIANT:N`` runs it
 with ``classical.workers=N`` (1: flow and GrabCuts on the calling thread), to A/B the tracker's threads.
+``VARIANT/seq`` runs it without ``overlap`` (each frame's 3-D stage after its tracking, on the calling
+thread), to A/B the overlapped frame loop (frame t's 3-D stage beside frame t+1's depth and tracking);
+``--overlap both`` adds the /seq twin of every variant. With overlap, nothing of a pipeline runs between
+two ``next`` calls (its 3-D stage starts inside the call and is joined before it returns), so the
+interleaved variants do not run on each other's time. Stage ms: ``3d_wait`` is the part of the 3-D stage
+the calling thread waited for (all of it without overlap), ``interval`` the time between two results.
 
 Accuracy table (``--accuracy``): every demo scenario (``stereotrack demo``'s prompting: each object
 gets its GT box when it comes into view) at 640x360, 20 frames, full-frame SGBM vs sgbm-roi: mean IoU
@@ -140,6 +146,7 @@ def _pipeline(
     prompts: Sequence[tuple[int, tuple[float, float, float, float]]] = (),
     prompter: Any = None,
     workers: int | None = None,
+    overlap: bool = True,
 ) -> Any:
     from stereotrack.pipeline import Pipeline, PipelineConfig, PromptSpec
     from stereotrack.sinks.recorder import RunRecorder
@@ -150,6 +157,7 @@ def _pipeline(
         tracker="classical",
         prompts=tuple(PromptSpec(obj_id=i, box=b) for i, b in prompts),
         classical=ClassicalTrackerConfig() if workers is None else ClassicalTrackerConfig(workers=workers),
+        overlap=overlap,
     )
     sinks: list[Any] = [RunRecorder(out, {"benchmark": "realtime_cpu"}, overwrite=True)]
     return Pipeline(cfg, source=MemorySource(frames), depth=depth, sinks=sinks, prompter=prompter)
@@ -197,10 +205,17 @@ def speed_cell(
 
     prompts = prompt_boxes(frames[0], objects)
     ids = [i for i, _ in prompts]
-    depths = {v: make_depth(v.partition(":")[0], frames[0].camera) for v in variants}
+    depths = {v: make_depth(_backend(v), frames[0].camera) for v in variants}
+    # each frame's depth stats (with overlap the backend's own are already the next frame's)
+    stats = {v: _log_stats(d) for v, d in depths.items()}
     pipes = {
         v: _pipeline(
-            frames, depths[v], tmp / f"{v.replace(':', '-w')}-{objects}", prompts, workers=_workers(v)
+            frames,
+            depths[v],
+            tmp / f"{v.replace(':', '-w').replace('/', '-')}-{objects}",
+            prompts,
+            workers=_workers(v),
+            overlap=not v.endswith("/seq"),
         )
         for v in variants
     }
@@ -208,9 +223,9 @@ def speed_cell(
 
     def on_result(name: str, result: FrameResult, wall: float, cpu: tuple[float, float]) -> None:
         tallies[name].add(result, wall, cpu, ids)
-        stats = getattr(depths[name], "stats", None)
-        tallies[name].full_passes += int(bool(stats and stats.full))
-        tallies[name].computed.append(stats.computed_fraction if stats is not None else 1.0)
+        st = stats[name].get(result.index)
+        tallies[name].full_passes += int(bool(st and st.full))
+        tallies[name].computed.append(st.computed_fraction if st is not None else 1.0)
 
     interleave(pipes, warmup, on_result)
     w, h = frames[0].camera.size
@@ -253,9 +268,30 @@ def accuracy_rows(
     return rows
 
 
+def _log_stats(depth: Any) -> dict[int, Any]:
+    """frame index -> the depth backend's ``stats`` right after its ``estimate`` of that frame."""
+    log: dict[int, Any] = {}
+    if not hasattr(depth, "stats"):
+        return log
+    estimate = depth.estimate
+
+    def logged(frame: StereoFrame) -> np.ndarray:
+        out = estimate(frame)
+        log[frame.index] = depth.stats
+        return out
+
+    depth.estimate = logged
+    return log
+
+
+def _backend(variant: str) -> str:
+    """The depth backend of a ``BACKEND[:N][/seq]`` variant name."""
+    return variant.removesuffix("/seq").partition(":")[0]
+
+
 def _workers(variant: str) -> int | None:
     """N of a ``VARIANT:N`` name (the classical tracker's workers), None without one."""
-    _, _, n = variant.partition(":")
+    _, _, n = variant.removesuffix("/seq").partition(":")
     return int(n) if n else None
 
 
@@ -267,13 +303,14 @@ def _fmt(v: Any, digits: int = 1) -> str:
 
 def speed_markdown(rows: Sequence[dict[str, Any]]) -> str:
     head = (
-        "| resolution | objects | depth | FPS | frame ms | depth / track / 3d / sinks ms | cores | "
+        "| resolution | objects | depth | FPS | frame ms | depth / track / 3d (waited) / sinks ms | cores | "
         "CPU ms (main thread) | IoU | depth err mm (density) | px computed | full passes |"
     )
     lines = [head, "|" + "|".join(["---"] * 12) + "|"]
     for r in rows:
         ms = r["stage_ms"]
-        stages = " / ".join(_fmt(ms.get(k), 0) for k in ("depth", "track", "3d", "sinks"))
+        stages = " / ".join(_fmt(ms.get(k), 0) for k in ("depth", "track"))
+        stages += f" / {_fmt(ms.get('3d'), 0)} ({_fmt(ms.get('3d_wait'), 0)}) / {_fmt(ms.get('sinks'), 0)}"
         err = f"{_fmt(r['depth_err_mm'], 2)} ({_fmt(r['density'], 3)})"
         lines.append(
             f"| {r['resolution']} | {r['objects']} | {r['variant']} | {_fmt(r['fps'])} | {_fmt(r['frame_ms'], 0)} | "
@@ -333,6 +370,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--resolutions", type=_sizes, default=[(1280, 720), (640, 360)])
     p.add_argument("--objects", type=_ints, default=[1, 3])
     p.add_argument("--variants", default="sgbm,sgbm-roi,gt", help="depth variants, comma-separated")
+    p.add_argument(
+        "--overlap",
+        choices=("on", "off", "both"),
+        default="on",
+        help="the overlapped frame loop: on, off (every variant /seq), both (each variant and its /seq twin)",
+    )
     p.add_argument("--frames", type=int, default=40, help="timed frames per cell")
     p.add_argument("--warmup", type=int, default=2, help="frames run before timing (start-up segmentation)")
     p.add_argument("--scenario", default="fruit-1")
@@ -343,16 +386,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
     variants = [v.strip() for v in args.variants.split(",")]
+    if args.overlap != "on":
+        seq = [v if v.endswith("/seq") else f"{v}/seq" for v in variants]
+        variants = (
+            seq if args.overlap == "off" else [x for pair in zip(variants, seq, strict=True) for x in pair]
+        )
+    variants = list(dict.fromkeys(variants))
     bad = [
         v
         for v in variants
-        if v.partition(":")[0] not in ("sgbm", "sgbm-roi", "gt")
-        or (":" in v and not (v.partition(":")[2].isdigit() and 1 <= int(v.partition(":")[2]) <= 16))
+        if _backend(v) not in ("sgbm", "sgbm-roi", "gt")
+        or (
+            ":" in v and not ((n := v.removesuffix("/seq").partition(":")[2]).isdigit() and 1 <= int(n) <= 16)
+        )
     ]
     if bad or args.frames < 1 or args.warmup < 0:
         print(
             f"realtime_cpu: variants must be sgbm, sgbm-roi, gt, each optionally :N with N tracker workers "
-            f"1-16 (got {bad}); frames >= 1, warmup >= 0"
+            f"1-16 and /seq without overlap (got {bad}); frames >= 1, warmup >= 0"
         )
         return 2
     import cv2

@@ -40,3 +40,19 @@ def test_unknown_variant_is_one_line(capsys: pytest.CaptureFixture[str]) -> None
     assert _load().main(["--variants", "gt:0"]) == 2  # tracker workers are 1-16
     out = capsys.readouterr().out.strip()
     assert "\n" not in out and "gt:0" in out and "workers" in out
+
+
+@pytest.mark.slow
+def test_overlap_both_runs_each_variant_with_and_without_the_overlapped_loop(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    argv = ["--resolutions", "320x180", "--objects", "2", "--frames", "5", "--variants", "sgbm-roi"]
+    assert _load().main([*argv, "--overlap", "both", "--json"]) == 0
+    rows = {r["variant"]: r for r in json.loads(capsys.readouterr().out)}
+    assert set(rows) == {"sgbm-roi", "sgbm-roi/seq"}
+    a, b = rows["sgbm-roi"], rows["sgbm-roi/seq"]
+    # the same results either way: only the timings differ
+    for key in ("frames", "iou", "depth_err_mm", "density", "computed", "full_passes"):
+        assert a[key] == b[key], key
+    assert {"3d_wait", "interval"} <= set(a["stage_ms"])
+    assert b["stage_ms"]["3d_wait"] == b["stage_ms"]["3d"]  # without overlap all of it is waited for
