@@ -231,3 +231,25 @@ def test_stop_and_max_frames_lose_no_frame(tmp_path: Path) -> None:
     with Pipeline(capped, tracker=ReplayTracker(frames), sinks=[RunRecorder(tmp_path / "b")], **kw) as p:
         assert [r.index for r in p] == [0, 1, 2]
     assert _recorded(tmp_path / "b") == [0, 1, 2] and p.stop_reason == "max_frames reached"
+
+
+def test_ctrl_c_while_tracking_still_records_the_frame_before(tmp_path: Path) -> None:
+    frames = [textured_frame(i) for i in range(6)]
+
+    class Interrupted(ReplayTracker):
+        def step(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> Any:
+            out = super().step(rgb, depth)
+            if self.steps[-1] == 3:
+                raise KeyboardInterrupt
+            return out
+
+    cfg = PipelineConfig(prompts=(Prompt(1, box=(50, 40, 80, 70)),))
+    kw: dict[str, Any] = {"source": ListSource(frames), "depth": GroundTruthDepth()}
+    pipe = Pipeline(cfg, tracker=Interrupted(frames), sinks=[RunRecorder(tmp_path)], **kw)
+    got = []
+    with pytest.raises(KeyboardInterrupt):
+        for r in pipe:
+            got.append(r.index)
+    # frame 2's 3-D stage ran beside frame 3's tracking: recorded, though never handed to the caller
+    assert got == [0, 1] and _recorded(tmp_path) == [0, 1, 2]
+    assert pipe.stop_reason == "interrupted (Ctrl-C)"

@@ -14,6 +14,7 @@ the first frame not yet started, one later than without overlap while iterating.
 
 from __future__ import annotations
 
+import contextlib
 import queue
 import time
 from collections.abc import Callable, Iterator
@@ -68,25 +69,30 @@ def frames(pipe: Pipeline, overlap: bool) -> Iterator[FrameResult]:
     held: Front | None = None  # front done, back not started
     pipe._last_out = time.perf_counter()
     while True:
-        job = pipe._back_pool.submit(pipe._back, held) if held is not None else None
+        behind = None if held is None else Behind(held.result, pipe._back_pool.submit(pipe._back, held))
         item: Any = None  # commands apply between frames, after the held frame's back stage
-        if job is None or not pipe._commands:
-            item = _next_item(pipe, job, pipe.frames_done + (held is not None))
+        if behind is None or not pipe._commands:
+            item = _next_item(
+                pipe, None if behind is None else behind.job, pipe.frames_done + (held is not None)
+            )
         front: Front | None = None
         error: PipelineError | None = None
         if isinstance(item, tuple):
             frame, capture_ms = item
-            if job is None:
+            if behind is None:
                 pipe._apply_commands()
-            behind = Behind(held.result, job) if job is not None and held is not None else None
             try:
                 front = pipe._front(frame, capture_ms, behind)
             except Exception as err:
                 error = PipelineError(f"frame {frame.index}: {type(err).__name__}: {err}")
                 error.__cause__ = err
-        if job is not None:
-            assert held is not None
-            yield _finish(pipe, _collect(job, held.result.index))
+            except BaseException:  # Ctrl-C: the frame before is done or nearly; its result still goes out
+                if behind is not None:
+                    with contextlib.suppress(Exception):
+                        _finish(pipe, _collect(behind))
+                raise
+        if behind is not None:
+            yield _finish(pipe, _collect(behind))
         if error is not None:
             raise error
         if front is not None and not overlap:  # the back stage on this thread, as process() runs it
@@ -102,14 +108,14 @@ def frames(pipe: Pipeline, overlap: bool) -> Iterator[FrameResult]:
             return
 
 
-def _collect(job: Future[FrameResult], index: int) -> FrameResult:
+def _collect(behind: Behind) -> FrameResult:
     from stereotrack.pipeline import PipelineError
 
     t = time.perf_counter()
     try:
-        result = job.result()
+        result = behind.job.result()
     except Exception as err:
-        raise PipelineError(f"frame {index}: {type(err).__name__}: {err}") from err
+        raise PipelineError(f"frame {behind.result.index}: {type(err).__name__}: {err}") from err
     result.timings_ms["3d_wait"] = (time.perf_counter() - t) * 1e3  # the 3-D stage not hidden
     return result
 
