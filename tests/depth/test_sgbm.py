@@ -104,3 +104,23 @@ def test_grey_pair_of_some_rows_equals_those_rows_of_the_whole_pair() -> None:
         np.testing.assert_array_equal(rr, gr[rows[0] : rows[1]])
     with pytest.raises(ValueError, match="camera is 200x120"):
         sgbm.grey_pair(left[:, :100], right, (0, 10))
+
+
+@pytest.mark.parametrize("post_filter", ["none", "wls"])
+def test_right_pass_beside_the_left_gives_the_same_disparities(post_filter: str) -> None:
+    cv2 = pytest.importorskip("cv2")
+    if post_filter == "wls" and not hasattr(cv2, "ximgproc"):
+        pytest.skip("WLS needs opencv-contrib")
+    rng = np.random.default_rng(5)
+    cam = StereoCamera.from_fov(240, 160, 120.0, 0.1)
+    tex = cv2.GaussianBlur(rng.integers(0, 256, (160, 300), dtype=np.uint8), (3, 3), 0)
+    left = np.dstack([tex[:, 30:270]] * 3)
+    right = np.dstack([tex[:, 50:290]] * 3)  # a plane at 20 px: right(x) = left(x + 20)
+    out = {}
+    for side in (True, False):
+        sgbm = SGBMDepth(cam, post_filter=post_filter, side_by_side=side)
+        out[side] = [sgbm.disparity(left, right) for _ in range(2)]
+    for a, b in zip(out[True], out[False], strict=True):
+        np.testing.assert_array_equal(a, b)  # NaN where NaN
+    d = out[True][0]
+    assert np.mean(np.abs(d[np.isfinite(d)] - 20) <= 1) > 0.9 and np.isfinite(d).mean() > 0.5

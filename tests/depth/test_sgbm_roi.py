@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -147,6 +148,25 @@ def test_periodic_pass_is_coarse_outside_the_boxes_and_full_resolution_inside() 
             assert np.mean(np.abs(d[outside] - 12) <= 1.0) > 0.8  # the half-resolution pass
         roi.observe(_result(i, [1], mask))
     assert reasons == ["first", "none", "none", "periodic", "none", "none"]
+
+
+def test_coarse_pass_beside_the_boxes_gives_the_same_depth() -> None:
+    cam = StereoCamera.from_fov(320, 200, 100.0, 0.1)
+    box = (150, 60, 230, 140)
+    mask = np.zeros((1, cam.height, cam.width), bool)
+    mask[0, box[1] : box[3], box[0] : box[2]] = True
+    cfg = SGBMRoiConfig(full_every=2, max_area_fraction=1.0)
+    rois = [SGBMRoiDepth(cam, config=replace(cfg, workers=w)) for w in (1, 2)]
+    reasons = []
+    for i in range(4):
+        frame = _plane_frame(cam, 20, i, box)
+        z = [roi.estimate(frame) for roi in rois]
+        np.testing.assert_array_equal(z[0], z[1])
+        np.testing.assert_array_equal(rois[0]._scene_disp, rois[1]._scene_disp)
+        reasons.append(rois[1].stats.reason)
+        for roi in rois:
+            roi.observe(_result(i, [1], mask))
+    assert reasons == ["first", "none", "none", "periodic"]
 
 
 def test_complete_fills_mask_pixels_outside_the_boxes(fruit_frames: list[StereoFrame]) -> None:

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import threading
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Annotated, Literal
 
@@ -62,6 +65,23 @@ class SGBMConfig:
     strict-uniqueness pass, texture, not at the search limits): where stereo has no signal (identical
     images, beyond the range, flat walls) depth is NaN rather than bogus. Costs a second SGBM pass.
     Not with ``post_filter='wls'``, which fills holes on purpose (its own ``wls_min_confidence`` applies)."""
+    side_by_side: bool = True
+    """The right-view pass (the confidence checks', or WLS's) matches on a second thread while the left
+    pass runs: it does not depend on the left result and OpenCV's matching releases the GIL. The same
+    disparities; false runs the two one after the other."""
+
+
+_SIDE: ThreadPoolExecutor | None = None
+_SIDE_LOCK = threading.Lock()
+
+
+def _side_pool() -> ThreadPoolExecutor:
+    """The process's threads for right-view passes beside a left pass (created on first use)."""
+    global _SIDE
+    with _SIDE_LOCK:
+        if _SIDE is None:
+            _SIDE = ThreadPoolExecutor(max_workers=2, thread_name_prefix="sgbm-right")
+        return _SIDE
 
 
 def disparity_range(camera: StereoCamera, z_min_m: float, z_max_m: float) -> tuple[int, int]:
@@ -185,11 +205,18 @@ class SGBMDepth(DisparityDepth):
     def disparity(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
         """(H, W) float32 disparity in px, NaN where invalid or outside the working range."""
         gl, gr, pad = self.grey_pair(left, right)
+        right_pass: Future[np.ndarray] | None = None
+        g_left, g_right = np.ascontiguousarray(gl[:, pad:]), np.ascontiguousarray(gr[:, pad:])
+        if self._conf is not None:
+            args = (self._conf[0], g_left, g_right, self.min_disparity, pad)
+            right_pass = self._beside(right_disparity, *args)
+        elif self._wls is not None:
+            right_pass = self._beside(self._right_matcher.compute, gr, gl)
         raw = self._matcher.compute(gl, gr)  # int16, 16 x disparity; minDisparity-1 marks invalid
         invalid = raw < self.min_disparity * 16
         if self._wls is not None:
-            raw_right = self._right_matcher.compute(gr, gl)
-            filtered = self._wls.filter(raw, gl, disparity_map_right=raw_right)
+            assert right_pass is not None
+            filtered = self._wls.filter(raw, gl, disparity_map_right=right_pass.result())
             invalid = filtered < self.min_disparity * 16
             if self.config.wls_min_confidence > 0:
                 invalid |= self._wls.getConfidenceMap() < self.config.wls_min_confidence
@@ -199,9 +226,16 @@ class SGBMDepth(DisparityDepth):
         disp[invalid] = np.nan
         disp = self.finish(disp)
         if self._conf is not None:
-            strict, conf_cfg = self._conf
-            g_left, g_right = np.ascontiguousarray(gl[:, pad:]), np.ascontiguousarray(gr[:, pad:])
-            d_right = right_disparity(strict, g_left, g_right, self.min_disparity, pad)
+            assert right_pass is not None
             search = (self.min_disparity, self.num_disparities)
-            disp[~disparity_confidence(disp, d_right, g_left, search, conf_cfg)] = np.nan
+            ok = disparity_confidence(disp, right_pass.result(), g_left, search, self._conf[1])
+            disp[~ok] = np.nan
         return disp
+
+    def _beside(self, fn: Callable[..., np.ndarray], *args: object) -> Future[np.ndarray]:
+        """``fn(*args)`` on the side thread (``side_by_side``), else here and now, as a future."""
+        if self.config.side_by_side:
+            return _side_pool().submit(fn, *args)
+        done: Future[np.ndarray] = Future()
+        done.set_result(fn(*args))
+        return done

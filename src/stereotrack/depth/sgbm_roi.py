@@ -34,7 +34,7 @@ threads (the same depth for any count) and only the rows they read are converted
 from __future__ import annotations
 
 import math
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import Annotated
 
@@ -99,7 +99,8 @@ class SGBMRoiConfig:
     """When the boxes cover more than this fraction of the frame, one full-frame pass is cheaper."""
     workers: Annotated[int, Range(ge=1, le=32)] = 2
     """Regions of one frame matched at once (threads; OpenCV's matching releases the GIL), each with
-    its left pass, right view and retries; 1 = one after another. The depth is the same for any count."""
+    its left pass, right view and retries, and a coarse full pass beside the boxes; 1 = one after
+    another. The depth is the same for any count."""
 
 
 @dataclass
@@ -277,11 +278,13 @@ class SGBMRoiDepth:
             self.computed = np.ones((H, W), bool)
             self.stats = RoiStats(full=True, reason=reason, computed_fraction=1.0)
         else:
+            scene: Future[np.ndarray] | None = None
             if coarse:
                 regions = merge_regions([self._plan(i, o) for i, o in self._objects.items()], 0)
+                scene = self._coarse_pass(frame)  # (beside the boxes: it does not read them)
             disp, depth, retries = self._match_regions(frame, regions)
-            if coarse:
-                self._fill_coarse(frame, disp, depth)
+            if scene is not None:
+                self._fill_coarse(scene.result(), disp, depth)
             self.stats = RoiStats(
                 full=coarse,
                 reason=reason or "none",
@@ -298,8 +301,9 @@ class SGBMRoiDepth:
         self._last_disp = disp
         return depth
 
-    def _fill_coarse(self, frame: StereoFrame, disp: np.ndarray, depth: np.ndarray) -> None:
-        """Fill the pixels outside the boxes from a reduced-resolution full-frame pass."""
+    def _coarse_pass(self, frame: StereoFrame) -> Future[np.ndarray]:
+        """The reduced-resolution full-frame disparity, scaled up to full size (on a worker thread
+        when ``workers`` > 1)."""
         H, W = self.camera.height, self.camera.width
         sc = self.config.coarse_scale
         size = (max(16, round(W * sc)), max(16, round(H * sc)))
@@ -308,15 +312,32 @@ class SGBMRoiDepth:
             self._coarse = SGBMDepth(
                 self.camera.resized(*size), z_min_m=sg.z_min_m, z_max_m=sg.z_max_m, config=sg
             )
-        small = [cv2.resize(im, size, interpolation=cv2.INTER_AREA) for im in (frame.left, frame.right)]
-        d_small = self._coarse.disparity(small[0], small[1])
-        d_full = cv2.resize(d_small, (W, H), interpolation=cv2.INTER_NEAREST) * np.float32(W / size[0])
+        coarse = self._coarse
+
+        def run() -> np.ndarray:
+            small = [cv2.resize(im, size, interpolation=cv2.INTER_AREA) for im in (frame.left, frame.right)]
+            d_small = coarse.disparity(small[0], small[1])
+            return cv2.resize(d_small, (W, H), interpolation=cv2.INTER_NEAREST) * np.float32(W / size[0])
+
+        if self.config.workers > 1:
+            return self._workers().submit(run)
+        done: Future[np.ndarray] = Future()
+        done.set_result(run())
+        return done
+
+    def _fill_coarse(self, d_full: np.ndarray, disp: np.ndarray, depth: np.ndarray) -> None:
+        """Fill the pixels outside the boxes from the reduced-resolution pass ``d_full``."""
         outside = ~self.computed
         disp[outside] = d_full[outside]
         depth[outside] = self.camera.depth_from_disparity(d_full)[outside]
         self.computed[:] = True
         # the scene as a full pass sees it, the boxes' background beyond their bands included
         self._scene_disp = np.where(np.isfinite(disp), disp, d_full)
+
+    def _workers(self) -> ThreadPoolExecutor:
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self.config.workers, thread_name_prefix="sgbm-roi")
+        return self._pool
 
     def _match_regions(self, frame: StereoFrame, regions: list[Region]) -> tuple[np.ndarray, np.ndarray, int]:
         H, W = self.camera.height, self.camera.width
@@ -330,9 +351,7 @@ class SGBMRoiDepth:
                              self.config.context_px)  # fmt: skip
             workers = min(self.config.workers, len(regions))
             if workers > 1:  # independent regions side by side, assembled in region order below
-                if self._pool is None:
-                    self._pool = ThreadPoolExecutor(self.config.workers, thread_name_prefix="sgbm-roi")
-                matched = list(self._pool.map(lambda r: self._match_one(grey, r), regions))
+                matched = list(self._workers().map(lambda r: self._match_one(grey, r), regions))
             else:
                 matched = [self._match_one(grey, r) for r in regions]
             for region, d, tries in matched:
