@@ -253,3 +253,48 @@ def test_ctrl_c_while_tracking_still_records_the_frame_before(tmp_path: Path) ->
     # frame 2's 3-D stage ran beside frame 3's tracking: recorded, though never handed to the caller
     assert got == [0, 1] and _recorded(tmp_path) == [0, 1, 2]
     assert pipe.stop_reason == "interrupted (Ctrl-C)"
+
+
+@pytest.mark.slow
+def test_text_prompts_give_the_same_run_with_and_without_overlap(tmp_path: Path) -> None:
+    """The text prompter re-detects against the previous result (its 2-D fields, handed over before the
+    3-D stage is done): the same objects, masks and 3-D fields either way."""
+    from stereotrack.detect import make_detector
+    from stereotrack.detect.prompter import TextPrompter
+    from stereotrack.sources.synthetic.source import SyntheticSource
+
+    with SyntheticSource.from_spec("fruit-2", frames=12, resolution=(320, 180)) as src:
+        frames = [src[i] for i in range(12)]
+        text = ". ".join(sorted(set(src.labels.values()))) + "."
+    runs = []
+    for overlap in (False, True):
+        cfg = PipelineConfig(source="memory", tracker="classical", depth="gt", overlap=overlap)
+        prompter = TextPrompter(make_detector("oracle"), text)
+        with Pipeline(cfg, source=ListSource(frames), prompter=prompter) as pipe:  # type: ignore[arg-type]
+            runs.append(list(pipe))
+    assert len(runs[0][-1]) >= 2  # the detector brought the objects in
+    for a, b in zip(*runs, strict=True):
+        _same(a, b)
+
+
+def test_a_prompter_that_reads_3d_fields_gets_the_finished_previous_result() -> None:
+    frames = [textured_frame(i) for i in range(5)]
+    seen: list[bool] = []
+
+    class Reads3D:  # no reads_2d_only: the pipeline waits for the frame before's 3-D stage
+        def prompts(self, frame: StereoFrame, previous: FrameResult | None) -> list[Prompt]:
+            if previous is None:
+                return [Prompt(1, box=(50, 40, 80, 70))]
+            seen.append(previous.centroids_m is not None and previous.objects3d is not None)
+            return []
+
+        def reset(self) -> None:
+            pass
+
+        def remove_object(self, obj_id: int) -> None:
+            pass
+
+    kw: dict[str, Any] = {"source": ListSource(frames), "depth": GroundTruthDepth()}
+    with Pipeline(PipelineConfig(), tracker=ReplayTracker(frames), prompter=Reads3D(), **kw) as pipe:
+        assert [r.index for r in pipe] == list(range(5))
+    assert seen == [True] * 4
