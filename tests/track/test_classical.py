@@ -323,3 +323,23 @@ def test_bin_index_is_the_joint_colour_bin() -> None:
         got = bin_index(img, bins)
         assert got.dtype == np.int32 and np.array_equal(got, expected)
         assert got[0, 0] == 0 and got[0, 1] == bins**3 - 1
+
+
+@pytest.mark.parametrize("factor", [2, 4])
+def test_upsampled_masks_equal_the_full_frame_upsampling(factor: int) -> None:
+    """At a power-of-two working scale the output is upsampled on each mask's box: it must equal the
+    whole-frame linear upsampling of the working mask (the reference), a disc at the border included."""
+    import cv2
+
+    images, masks = _disc_scene(frames=4, start=(40, 120), velocity=(-8, 0))  # slides off the left edge
+    big = [cv2.resize(im, (320 * factor, 240 * factor), interpolation=cv2.INTER_NEAREST) for im in images]
+    tr = ClassicalTracker(config=ClassicalTrackerConfig(work_long_side=320))
+    tr.add_object(1, box=_box(masks[0]) * factor)
+    for img in big:
+        out = tr.step(img)
+        work = tr._tracks[1].mask
+        assert work.shape == (240, 320) and work.any()
+        ref = cv2.resize(
+            work.astype(np.uint8) * 255, (320 * factor, 240 * factor), interpolation=cv2.INTER_LINEAR
+        )
+        assert np.array_equal(out.masks[0], ref > 127)

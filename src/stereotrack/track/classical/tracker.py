@@ -76,6 +76,8 @@ _FLOW_PRESETS = {
 _MIN_AREA_PX = 20  # below this (working resolution) a mask carries no usable appearance
 _MIN_DEPTH_POINTS = 20  # valid depth pixels needed for a 3-D position
 _T = TypeVar("_T")
+_Distance = tuple[tuple[int, int, int, int], np.ndarray]
+"""A box (x0, y0, x1, y1) and the 3-D distance of its points to an object (``_distance``)."""
 DepthArg = np.ndarray | Callable[[], np.ndarray | None] | None
 """``step``'s depth: an array, None, or a callable that returns it (called after the flow has started,
 so that depth computed on another thread overlaps the tracker's colour-only work)."""
@@ -420,6 +422,7 @@ class ClassicalTracker:
         here = self._current_position(t, core, frame)
         band = self._band_px(prior, t.memory.expected_area(None if here is None else float(here[2])))
         pad = 3 * band + 2
+        dist = self._distance(frame, here, prior, pad)  # shared by both cues: one pass over the points
         return refine_mask(
             frame.image,
             prior,
@@ -427,8 +430,8 @@ class ClassicalTracker:
             band_px=band,
             iterations=self.config.track_iterations,
             sure_bg=others,
-            far=self._far(frame, here, t.memory.radius_m, prior, pad),
-            near=self._near(frame, here, t.memory.radius_m, prior, pad),
+            far=self._far(frame, here, t.memory.radius_m, prior, pad, dist),
+            near=self._near(frame, here, t.memory.radius_m, prior, pad, dist),
         )
 
     def _submit(self, fn: Callable[..., _T], *args: Any) -> Future[_T]:
@@ -666,22 +669,36 @@ class ClassicalTracker:
         radius_m: float,
         around: np.ndarray | None = None,
         pad: int = 0,
+        dist: _Distance | None = None,
     ) -> np.ndarray | None:
         """Pixels whose valid depth puts them outside the object's 3-D neighbourhood (soft cue).
 
         Evaluated only within ``pad`` px of the box of ``around`` (where GrabCut will look), else
-        everywhere; pixels without depth are never far.
+        everywhere; pixels without depth are never far. ``dist``: ``_distance`` of the same arguments.
         """
+        if frame.points is None or position is None:
+            return None
+        h, w = frame.gray.shape
+        dist = dist or self._distance(frame, position, around, pad)
+        assert dist is not None
+        (x0, y0, x1, y1), d = dist
+        far = np.zeros((h, w), bool)
+        with np.errstate(invalid="ignore"):
+            far[y0:y1, x0:x1] = d > 1.5 * radius_m + self.config.depth_gate_m
+        return far
+
+    @staticmethod
+    def _distance(
+        frame: _Frame, position: np.ndarray | None, around: np.ndarray | None, pad: int
+    ) -> _Distance | None:
+        """3-D distance of every point to ``position`` within ``pad`` px of the box of ``around`` (the
+        whole frame when it is empty or None), with that box; None without points or position."""
         if frame.points is None or position is None:
             return None
         h, w = frame.gray.shape
         box = None if around is None else bbox(around)
         x0, y0, x1, y1 = (0, 0, w, h) if box is None else expand_box(box, pad, w, h)
-        d = np.linalg.norm(frame.points[y0:y1, x0:x1] - position, axis=-1)
-        far = np.zeros((h, w), bool)
-        with np.errstate(invalid="ignore"):
-            far[y0:y1, x0:x1] = d > 1.5 * radius_m + self.config.depth_gate_m
-        return far
+        return (x0, y0, x1, y1), np.linalg.norm(frame.points[y0:y1, x0:x1] - position, axis=-1)
 
     def _near(
         self,
@@ -690,16 +707,18 @@ class ClassicalTracker:
         radius_m: float,
         around: np.ndarray,
         pad: int,
+        dist: _Distance | None = None,
     ) -> np.ndarray | None:
-        """Pixels clearly above the support plane and within the object's 3-D neighbourhood."""
+        """Pixels clearly above the support plane and within the object's 3-D neighbourhood (``dist``:
+        ``_distance`` of the same arguments)."""
         if not self.config.depth_grow or frame.height is None or frame.points is None or position is None:
             return None
         h, w = frame.gray.shape
-        box = bbox(around)
-        if box is None:
+        if bbox(around) is None:
             return None
-        x0, y0, x1, y1 = expand_box(box, pad, w, h)
-        d = np.linalg.norm(frame.points[y0:y1, x0:x1] - position, axis=-1)
+        dist = dist or self._distance(frame, position, around, pad)
+        assert dist is not None
+        (x0, y0, x1, y1), d = dist
         near = np.zeros((h, w), bool)
         with np.errstate(invalid="ignore"):
             near[y0:y1, x0:x1] = (d <= radius_m + 0.5 * self.config.depth_gate_m) & (
@@ -1066,8 +1085,10 @@ class ClassicalTracker:
         """Where the object is in 3-D now, for the depth cues: this frame's depth under the warped
         mask's core when it has enough valid pixels (a fast approach moves it far from last frame's
         position), else the motion model's prediction."""
-        if frame.points is not None and core.any():
-            p = frame.points[core][::4]  # a median of a quarter of the core is plenty for a cue
+        box = None if frame.points is None else bbox(core)
+        if frame.points is not None and box is not None:
+            x0, y0, x1, y1 = box  # gathered on the core's box: the same points in the same order
+            p = frame.points[y0:y1, x0:x1][core[y0:y1, x0:x1]][::4]  # a quarter of the core: plenty
             p = p[np.isfinite(p[:, 2])]
             if len(p) >= _MIN_DEPTH_POINTS:
                 return np.median(p, axis=0).astype(np.float32)
@@ -1108,12 +1129,24 @@ class ClassicalTracker:
         if not ids:
             return TrackOutput.empty(H, W)
         masks = np.zeros((len(ids), H, W), bool)
+        h, w = self._tracks[ids[0]].mask.shape
+        f = W // w
+        # A power-of-two upscale maps pixel centres to the same source positions on a crop of the frame
+        # as on the frame, so upsampling the mask's box (2 px of empty margin: the border rows the
+        # interpolation reads are empty either way) gives the frame's pixels there, at the object's cost.
+        on_box = f > 1 and (f * w, f * h) == (W, H) and f & (f - 1) == 0
         for k, i in enumerate(ids):
             m = self._tracks[i].mask
-            if not m.any():
+            box = bbox(m)
+            if box is None:
                 continue
             if s == 1.0:
                 masks[k] = m
+            elif on_box:
+                x0, y0, x1, y1 = expand_box(box, 2, w, h)
+                crop = m[y0:y1, x0:x1].view(np.uint8) * 255
+                up = cv2.resize(crop, (f * (x1 - x0), f * (y1 - y0)), interpolation=cv2.INTER_LINEAR)
+                np.greater(up, 127, out=masks[k, f * y0 : f * y1, f * x0 : f * x1])
             else:  # smooth upsampling: threshold a linearly interpolated mask, not nearest blocks
                 up = cv2.resize(m.astype(np.uint8) * 255, (W, H), interpolation=cv2.INTER_LINEAR)
                 masks[k] = up > 127
