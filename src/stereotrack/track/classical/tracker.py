@@ -28,6 +28,7 @@ import cv2
 import numpy as np
 
 from stereotrack.camera import StereoCamera
+from stereotrack.geometry import column_median
 from stereotrack.motion_gate import MotionGate
 from stereotrack.prompt import Prompt
 from stereotrack.track.base import TrackOutput
@@ -163,7 +164,7 @@ def _robust_position(points: np.ndarray | None, mask: np.ndarray) -> tuple[np.nd
     p = p[np.isfinite(p[:, 2])]
     if len(p) < _MIN_DEPTH_POINTS:
         return None, 0.0
-    c = np.median(p, axis=0)
+    c = column_median(p)  # np.median(p, axis=0), faster
     r = float(np.percentile(np.linalg.norm(p - c, axis=1), 80))
     return c.astype(np.float32), min(r, 0.5)
 
