@@ -152,7 +152,8 @@ class FrameResult:
     zed_objects: dict[int, Any] | None = None
     """The ZED SDK's own objects by our id (ZED source with ``custom_objects``), None otherwise."""
     timings_ms: dict[str, float] = field(default_factory=dict)
-    """Per-stage wall time for this frame: capture, depth, detect, track, refine, 3d, sinks."""
+    """Per-stage wall time for this frame: capture, depth, detect, track, refine, 3d, sinks; total, 3d_wait,
+    interval (``stereotrack.pipeline.STAGES``)."""
     frame: StereoFrame | None = None
     """The input frame (kept for sinks that draw on it; dropped before long-term storage)."""
 

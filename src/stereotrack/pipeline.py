@@ -44,7 +44,9 @@ from stereotrack.track.base import Tracker, TrackOutput
 __all__ = ["STAGES", "Pipeline", "PipelineConfig", "PipelineError", "Prompt", "PromptSpec", "build_tracker"]
 
 STAGES = ("capture", "depth", "detect", "track", "refine", "3d", "sinks")
-"""Per-stage timings every FrameResult carries (ms); 'total' is the frame's wall time after capture."""
+"""Per-stage timings every FrameResult carries (ms). Also: 'total' the frame's own work after capture
+(its stages' wall time), '3d_wait' how long the calling thread waited for the 3-D stage (all of it
+without overlap), 'interval' the time since the previous result (1 / FPS)."""
 
 
 PromptSpec = Prompt
