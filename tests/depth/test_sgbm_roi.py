@@ -156,7 +156,7 @@ def test_coarse_pass_beside_the_boxes_gives_the_same_depth() -> None:
     mask = np.zeros((1, cam.height, cam.width), bool)
     mask[0, box[1] : box[3], box[0] : box[2]] = True
     cfg = SGBMRoiConfig(full_every=2, max_area_fraction=1.0)
-    rois = [SGBMRoiDepth(cam, config=replace(cfg, workers=w)) for w in (1, 2)]
+    rois = [SGBMRoiDepth(cam, config=replace(cfg, workers=w)) for w in (1, 2)]  # (coarse on a worker)
     reasons = []
     for i in range(4):
         frame = _plane_frame(cam, 20, i, box)

@@ -65,10 +65,12 @@ class SGBMConfig:
     strict-uniqueness pass, texture, not at the search limits): where stereo has no signal (identical
     images, beyond the range, flat walls) depth is NaN rather than bogus. Costs a second SGBM pass.
     Not with ``post_filter='wls'``, which fills holes on purpose (its own ``wls_min_confidence`` applies)."""
-    side_by_side: bool = True
-    """The right-view pass (the confidence checks', or WLS's) matches on a second thread while the left
-    pass runs: it does not depend on the left result and OpenCV's matching releases the GIL. The same
-    disparities; false runs the two one after the other."""
+    side_by_side: bool = False
+    """Match the right-view pass (the confidence checks', or WLS's) on a second thread while the left
+    pass runs (it does not read the left result; the same disparities). Off: OpenCV's pthreads pool
+    runs one parallel job at a time and a compute that starts while another holds it runs all its
+    stripes on its own thread, so the pair uses 3 threads at best (no gain on 2 cores; 720p full
+    pass under load: CPU +4 %) and on more cores the second pass loses its pool (slower)."""
 
 
 _SIDE: ThreadPoolExecutor | None = None

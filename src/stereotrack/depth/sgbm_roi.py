@@ -27,7 +27,7 @@ the boxes are still matched at full resolution). Depth outside the computed boxe
 The pipeline tells it where objects are with :meth:`SGBMRoiDepth.observe` after each frame and may
 call :meth:`SGBMRoiDepth.complete` after tracking so that every pixel of the final masks has depth.
 Planning lives in :mod:`stereotrack.depth.roi_regions`, one region's SGBM passes in
-:mod:`stereotrack.depth.roi_match`; the regions of a frame are matched side by side on ``workers``
+:mod:`stereotrack.depth.roi_match`; the regions of a frame can be matched side by side on ``workers``
 threads (the same depth for any count) and only the rows they read are converted to grey.
 """
 
@@ -97,10 +97,12 @@ class SGBMRoiConfig:
     frame and frames whose set of objects changed always get a full-resolution pass."""
     max_area_fraction: Annotated[float, Range(gt=0, le=1)] = 0.5
     """When the boxes cover more than this fraction of the frame, one full-frame pass is cheaper."""
-    workers: Annotated[int, Range(ge=1, le=32)] = 2
+    workers: Annotated[int, Range(ge=1, le=32)] = 1
     """Regions of one frame matched at once (threads; OpenCV's matching releases the GIL), each with
-    its left pass, right view and retries, and a coarse full pass beside the boxes; 1 = one after
-    another. The depth is the same for any count."""
+    its left pass, right view and retries, and a coarse full pass beside the boxes; the depth is the
+    same for any count. 1 (one after another): each compute already splits into 4 stripes on OpenCV's
+    pool, which serves one compute at a time (see ``SGBMConfig.side_by_side``): 3 regions far apart
+    at 720p, 2 workers, under load: CPU +3 to 6 %, no wall gain measurable."""
 
 
 @dataclass
