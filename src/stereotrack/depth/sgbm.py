@@ -70,7 +70,7 @@ class SGBMConfig:
     pass runs (it does not read the left result; the same disparities). Off: OpenCV's pthreads pool
     runs one parallel job at a time and a compute that starts while another holds it runs all its
     stripes on its own thread, so the pair uses 3 threads at best (no gain on 2 cores; 720p full
-    pass under load: CPU +4 %) and on more cores the second pass loses its pool (slower)."""
+    pass under load: CPU +4-8 %) and on more cores the second pass loses its pool (slower)."""
 
 
 _SIDE: ThreadPoolExecutor | None = None

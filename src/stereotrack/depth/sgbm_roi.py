@@ -102,7 +102,7 @@ class SGBMRoiConfig:
     its left pass, right view and retries, and a coarse full pass beside the boxes; the depth is the
     same for any count. 1 (one after another): each compute already splits into 4 stripes on OpenCV's
     pool, which serves one compute at a time (see ``SGBMConfig.side_by_side``): 3 regions far apart
-    at 720p, 2 workers, under load: CPU +3 to 6 %, no wall gain measurable."""
+    at 720p, 2 workers, under load: CPU +3-6 %, no wall gain measurable."""
 
 
 @dataclass
