@@ -4,6 +4,8 @@ results of the sequential path, really overlaps, and keeps order, errors, stop a
 from __future__ import annotations
 
 import json
+import os
+import sys
 import threading
 from pathlib import Path
 from typing import Any
@@ -298,3 +300,25 @@ def test_a_prompter_that_reads_3d_fields_gets_the_finished_previous_result() -> 
     with Pipeline(PipelineConfig(), tracker=ReplayTracker(frames), prompter=Reads3D(), **kw) as pipe:
         assert [r.index for r in pipe] == list(range(5))
     assert seen == [True] * 4
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread nice is Linux's")
+@pytest.mark.parametrize("nice", [0, 5])
+def test_the_3d_worker_runs_below_the_critical_path(monkeypatch: pytest.MonkeyPatch, nice: int) -> None:
+    frames = [textured_frame(i) for i in range(3)]
+    seen: list[tuple[str, int]] = []
+    step = Objects3DStage.step
+
+    def spy(stage: Objects3DStage, *args: Any) -> Any:
+        prio = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+        seen.append((threading.current_thread().name, prio))
+        return step(stage, *args)
+
+    monkeypatch.setattr(Objects3DStage, "step", spy)
+    cfg = PipelineConfig(prompts=(Prompt(1, box=(50, 40, 80, 70)),), overlap_nice=nice)
+    kw: dict[str, Any] = {"source": ListSource(frames), "depth": GroundTruthDepth()}
+    with Pipeline(cfg, tracker=ReplayTracker(frames), **kw) as pipe:
+        list(pipe)
+    main = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+    assert [name.startswith("stereotrack-3d") for name, _ in seen] == [True] * 3
+    assert {p for _, p in seen} == {min(main + nice, 19)}

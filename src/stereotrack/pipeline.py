@@ -35,7 +35,7 @@ from stereotrack.config import to_dict
 from stereotrack.frame import FrameResult, StereoFrame
 from stereotrack.objects3d import Objects3DStage
 from stereotrack.pipeline_config import PipelineConfig
-from stereotrack.pipeline_overlap import Behind, Front, frames
+from stereotrack.pipeline_overlap import Behind, Front, frames, lower_priority
 from stereotrack.prompt import Prompt, Prompter
 from stereotrack.sinks.base import Sink
 from stereotrack.sources.base import Source, capture_stats
@@ -106,7 +106,12 @@ class Pipeline:
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="stereotrack-depth")
         self._sink_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="stereotrack-sinks")
         self._sink_job: Any = None
-        self._back_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="stereotrack-3d")
+        self._back_pool = ThreadPoolExecutor(
+            max_workers=1,
+            thread_name_prefix="stereotrack-3d",
+            initializer=lower_priority,
+            initargs=(cfg.overlap_nice,),
+        )
         self._lock = threading.RLock()  # the 3-D tracks: the back stage's step against predict()
         self._last_out = time.perf_counter()
         self._closed = False

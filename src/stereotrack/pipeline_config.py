@@ -58,6 +58,9 @@ class PipelineConfig:
     """While iterating, run a frame's 3-D stage (summaries, boxes, tracks) on a worker beside the next
     frame's depth and tracking: same results, more frames per second on 2+ cores; a result then comes
     out after the next frame's tracking, and commands apply from the first frame not yet started."""
+    overlap_nice: Annotated[int, Range(ge=0, le=19)] = 5
+    """How many nice levels below the process the 3-D worker thread runs (Linux): the cores go first to
+    depth and tracking, the critical path; 0 = the same priority."""
     sgbm: SGBMConfig = field(default_factory=SGBMConfig)
     """SGBM matcher settings and working depth range (depth=sgbm)."""
     classical: ClassicalTrackerConfig = field(default_factory=ClassicalTrackerConfig)
