@@ -160,9 +160,9 @@ def support_box(
         best = _principal_yaw(sub, best, percentile, principal_tolerance)
     u = np.cos(best) * e1 + np.sin(best) * e2
     v = np.cross(n, u)
-    local = np.stack([p @ u, p @ v], axis=1)
-    lo_hi = _spans(local.T, percentile)  # (lo, hi) x (u, v)
-    full = local.max(axis=0) - local.min(axis=0)
+    local = np.stack([p @ u, p @ v])  # (2, N): reductions along contiguous rows
+    lo_hi = _spans(local, percentile)  # (lo, hi) x (u, v)
+    full = local.max(axis=1) - local.min(axis=1)
     frac = (100.0 - 2 * percentile) / 100.0
     spans = np.minimum((lo_hi[1] - lo_hi[0]) / frac, full)
     mids = (lo_hi[1] + lo_hi[0]) / 2
@@ -269,11 +269,11 @@ def _hidden_back(
     ridge_fraction: tuple[float, float] = RIDGE_FRACTION,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Extents and middles of the footprint axes grown to the far side a round object hides (see
-    ``support_box``): ``local`` (N, 2) in-plane coordinates (the camera's foot at the origin)."""
-    top = local[h >= top_fraction * height]
-    if len(top) < 10:
+    ``support_box``): ``local`` (2, N) in-plane coordinates (the camera's foot at the origin)."""
+    top = local[:, h >= top_fraction * height]
+    if top.shape[1] < 10:
         return spans, mids
-    t_lo, t_hi = _spans(top.T, percentile)
+    t_lo, t_hi = _spans(top, percentile)
     middle = (t_lo + t_hi) / 2
     dist = float(np.hypot(*mids))
     # only what faces away from the camera is hidden: an axis across the view shows its full extent (and
