@@ -42,10 +42,14 @@ class SceneFlowConfig:
     """Pixels sampled per object (evenly)."""
     max_photo_error: Annotated[int, Range(ge=0, le=255)] = 24
     """A point is used only when its gray level at the flow's end is within this of its start (8 bit)."""
-    max_window_px: Annotated[int, Range(ge=16, le=100_000)] = 96
+    max_window_px: Annotated[int, Range(ge=16, le=100_000)] = 64
     """The flow of an object whose window (mask box + 16 px) is larger than this is computed on the window
     shrunk to this size (Farneback's cost grows with the area: 3 objects at 640x360 took 9 ms at full
-    size)."""
+    size). 96 -> 64 cut the 3-D stage's CPU by ~3 ms per frame at 1280x720 with 3 objects and did not
+    hurt the velocities (benchmarks/track3d_scenes.py, seeds 0-4 at 640x360: the occluded apple's largest
+    error while hidden 0.84/0.67/1.52/0.92/2.71 -> 0.87/0.67/1.52/0.92/2.72 cm, the sliding cup's velocity
+    error 0.42/0.57/0.86/0.46/0.49 -> 0.49/0.50/0.75/0.34/0.39 cm/s, box sizes unchanged; at 1280x720,
+    seeds 0-2: hidden 2.13/4.15/2.36 -> 2.00/2.77/1.75 cm)."""
     min_match_fraction: Annotated[float, Range(ge=0, le=1)] = 0.5
     """Fewer of the object's points matching (``max_photo_error``) than this share: the flow failed
     (random matches of unrelated images pass the gray-level test at ~20 %), no measurement."""
