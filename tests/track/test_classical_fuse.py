@@ -103,3 +103,60 @@ def test_with_prior_fusion_the_memory_follows_an_object_that_grows() -> None:
     area = float(np.count_nonzero(gt))
     assert iou(out.masks[0], gt) > 0.9
     assert tr._tracks[1].memory.area > 0.6 * area
+
+
+def test_fusion_keeps_a_fast_objects_leading_edge_beyond_a_lagging_warp() -> None:
+    # The flow lagged a fast disc by 9 px: its leading edge lies outside the warped mask, inside the
+    # band, and the background model (sampled around the lagging warp) holds some of its colour. The
+    # object colour still wins there: the fusion must keep the edge (the cut, band-limited, does).
+    rng = np.random.default_rng(11)
+    h, w = 200, 260
+    gt = _disc(h, w, 139, 100, 35)
+    img = np.where(
+        gt[..., None], _texture(rng, h, w, (200, 50, 40), 18), _texture(rng, h, w, (90, 110, 90), 18)
+    )
+    prior = _disc(h, w, 130, 100, 35)
+    band = 14
+    labels = prior_labels(prior, core_px=7, band_px=band)
+    ring = (cv2.dilate(prior.astype(np.uint8), np.ones((37, 37), np.uint8)) > 0) & ~prior
+    fg = sample_pixels(img, gt, 1500, rng)
+    bg = sample_pixels(img, ring, 1500, rng)
+    models = fit_models(fg, bg)
+    assert models is not None
+    cut = anchored_cut(img, labels, fg, bg, target_px=0, models=models)
+    assert cut is not None
+    fused = fuse_prior(
+        img, labels, prior, cut, models, tau_px=0.33 * band, colour_weight=0.5, radius_px=4, eps=1e-3
+    )
+    front = gt & ~prior  # the leading crescent, all within the band
+    assert np.all(labels[front] != 0)
+    assert np.count_nonzero(fused & front) > 0.9 * np.count_nonzero(front)
+    assert iou(fused, gt) > 0.95
+
+
+def test_a_camera_panning_with_an_object_keeps_it_through_a_trunk_passing_in_front() -> None:
+    # The camera pans with a white disc (the scene flows 10 px/frame left, the disc moves 1 px right):
+    # a brown trunk of the scene sweeps across it. The disc's visible part shrinks as the trunk covers
+    # it; its memory must not learn that sliver (recovery would start from it), so once the trunk has
+    # passed the whole disc is held again.
+    rng = np.random.default_rng(2)
+    h, w, world_w = 240, 320, 800
+    world = _texture(rng, h, world_w, (70, 120, 60), 22)
+    world[:, 180:206] = _texture(rng, h, 26, (110, 80, 50), 12)
+    trunk_cols = np.zeros(world_w, bool)
+    trunk_cols[180:206] = True
+    obj = _texture(rng, h, w, (200, 200, 200), 20)
+    tr = ClassicalTracker()  # no depth: the anchored path, prior fusion on by default
+    ious = []
+    for k in range(24):
+        img = world[:, 10 * k : 10 * k + w].copy()
+        gt = _disc(h, w, 130 + k, 120, 30)
+        img[gt] = np.roll(obj, k, axis=1)[gt]
+        trunk = trunk_cols[10 * k : 10 * k + w]
+        img[:, trunk] = world[:, 10 * k : 10 * k + w][:, trunk]  # the trunk is in front
+        visible = gt & ~trunk[None, :]
+        if k == 0:
+            tr.add_object(1, mask=visible)
+        ious.append(iou(tr.step(np.ascontiguousarray(img)).masks[0], visible))
+    passed = 10  # the trunk (x 180-205 in the scene) has left the disc (x <= 130 + k + 30) by frame 9
+    assert min(ious[:5]) > 0.9 and min(ious[passed:]) > 0.9, np.round(ious, 2)

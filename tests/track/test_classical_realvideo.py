@@ -209,8 +209,8 @@ def test_without_depth_a_look_alike_is_not_taken_for_the_lost_object() -> None:
         on_orange, back = [], []
         for k, (img, red, orange) in enumerate(frames):
             m = tr.step(img).masks[0]
-            if 3 <= k <= 7:
-                on_orange.append(iou(m, orange) > 0.5)
+            if 3 <= k <= 7:  # taken: a mask that lies on the look-alike (whole or a part of it)
+                on_orange.append(m.any() and np.count_nonzero(m & orange) > 0.5 * np.count_nonzero(m))
             if k >= 9:
                 back.append(iou(m, red))
         assert any(on_orange) == takes_look_alike, (min_sim, predict)

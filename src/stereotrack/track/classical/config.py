@@ -127,15 +127,19 @@ class ClassicalTrackerConfig:
     leak_guard: bool = True
     """Anchored: sure-foreground core pixels whose colour the prompt-frame histogram hardly shows
     (P(object | colour) < 0.25 against the surroundings) may be cut away (a leak that reached the core)."""
-    prior_fusion: bool = False
+    prior_fusion: bool = True
     """Anchored: after the cut, each uncertain pixel is decided by the colour models' log-likelihood
-    ratio plus the warped mask's signed distance as a prior, smoothed by a guided filter, within the
+    ratio plus the warped mask's inner distance as a prior, smoothed by a guided filter, within the
     union of cut and warped mask (``fuse.py``): parts the colour model finds ambiguous are kept while
-    the flow vouches for them instead of being trimmed frame after frame. Off by default: on the DAVIS
-    dev set (with ``target_px=110``) it raised mask-prompt J&F 0.70 -> 0.74 over seeds 0-2 (camel,
-    cows, goat +0.08..0.15) but lowered bmx-trees (thin wheels) and the box prompt, and it loses a
-    fast disc's leading edge (tests/track/test_classical_realvideo.py): opt in with
-    ``--set prior_fusion=true --set target_px=110``."""
+    the flow vouches for them instead of being trimmed frame after frame; where the background moves
+    apart from the object's own recent motion, only pixels moving with the object are vouched for and
+    a mask that mostly moves with the background has slid and coasts on the motion model
+    (``coherent.py``); memory follows frames whose mask agrees with its warp and has not shrunk below
+    0.75 of the remembered area. DAVIS dev, ``--depth none``, J&F over sample seeds 0 / 1 / 2: mask
+    prompt 0.709 / 0.691 / 0.702 without -> 0.791 / 0.783 / 0.773 with (bmx-trees 0.46 / 0.39 / 0.42 ->
+    0.55 / 0.56 / 0.47), box prompt 0.628 / 0.645 / 0.626 -> 0.672 / 0.677 / 0.683 (bmx-trees 0.35 /
+    0.45 / 0.36 -> 0.40 / 0.41 / 0.43); the synthetic demo runs with depth (GrabCut path), unchanged.
+    False: the cut's mask as it is (and ``target_px`` 160 scored better there)."""
     prior_colour_weight: Annotated[float, Range(gt=0, le=10)] = 0.5
     """Prior fusion: weight of the colour log-likelihood ratio (pixels' colours are not independent
     evidence: the raw GMM ratio is overconfident)."""
@@ -143,18 +147,21 @@ class ClassicalTrackerConfig:
     """Prior fusion: the prior's log-odds grow by one per this fraction of the band (px) inside the
     warped mask's edge (and fall as fast outside): the band is how far the flow may be off."""
     prior_flow_dev_frac: Annotated[float, Range(ge=0, le=10)] = 0.1
-    """Prior fusion: the warped mask is a prior only where the flow departs from the object's median
-    motion by at most this fraction of sqrt(area) + 1 px (``coherent.py``): a leak on the background
-    or an occluder sweeping past moves otherwise (0: the whole warped mask; DAVIS dev, seeds 0-2: 0.1
-    scored box 0.63-0.67 and mask 0.74-0.75, 0.2 box 0.60-0.62 and mask 0.74-0.75)."""
+    """Prior fusion: the warped mask is a prior only where the flow departs from the object's motion
+    (its median flow; its constant-velocity model where the surroundings move apart from that by more
+    than the same tolerance) by at most this fraction of sqrt(area) + 1 px (``coherent.py``): a leak
+    on the background or an occluder sweeping past moves otherwise (0: the whole warped mask and no
+    slide test; DAVIS dev, seeds 0-2, before the background test: 0.1 scored box 0.63-0.67 and mask
+    0.74-0.75, 0.2 box 0.60-0.62 and mask 0.74-0.75)."""
     fusion_radius_px: Annotated[int, Range(ge=1, le=64)] = 4
     """Prior fusion: guided-filter radius (working px) that snaps the posterior's 0.5 level to edges."""
     fusion_eps: Annotated[float, Range(gt=0, le=1)] = 1e-3
     """Prior fusion: guided-filter regulariser (colours in [0, 1]): smaller follows weaker edges."""
-    target_px: Annotated[int, Range(ge=8, le=8192)] = 160
+    target_px: Annotated[int, Range(ge=8, le=8192)] = 110
     """Anchored: an object whose sqrt(area) exceeds this (working px) is cut (and prior-fused) at a
     reduced resolution that brings it to this size: the cost per object is bounded, the mask is
-    upsampled smoothly (with ``prior_fusion`` 110 scored better and cost ~30 % less CPU)."""
+    upsampled smoothly (with ``prior_fusion`` 110 scored better than 160 and cost ~30 % less CPU;
+    without it 160 was the better)."""
     min_depth_fraction: Annotated[float, Range(ge=0, le=1)] = 0.01
     """A depth map with valid (confident) depth on at most this fraction of the frame is treated as no
     depth: the tracker runs its no-depth path instead of following a few stray pixels."""

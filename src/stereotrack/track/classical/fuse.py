@@ -8,10 +8,13 @@ log-odds add the two cues, as independent evidence does:
 
     logit = w * log(p(c | object) / p(c | background)) + d / tau
 
-with the two frozen GMMs of the cut for the colour term, ``d`` the pixel's signed distance (px,
-positive inside) to the warped mask's edge and ``tau`` a fraction of the band (how far the flow may
-be off). Deep inside the warped mask the prior outweighs a background-like colour, near its edge
-colour decides. The posterior is smoothed edge-aware by a guided filter (cost-volume filtering,
+with the two frozen GMMs of the cut for the colour term, ``d`` the pixel's distance (px) inside the
+warped mask's edge and ``tau`` a fraction of the band (how far the flow may be off). Deep inside the
+warped mask the prior outweighs a background-like colour, near its edge colour decides. Outside it the
+prior says nothing (``d`` = 0): the band is where the object may have moved beyond its warp, and a
+flow that lagged a fast object is no evidence against its leading edge (with a prior falling to -2
+outside, a fast disc's edge whose colour the lagging ring had put into the background model was
+trimmed: IoU 0.84); there colour and the cut decide, and the result stays within the cut. The posterior is smoothed edge-aware by a guided filter (cost-volume filtering,
 Rhemann et al. 2011: the filtered posterior's 0.5 level snaps to image edges like a graph cut's
 pairwise term) and thresholded. The result may only hold pixels that the cut or the warped mask
 holds: a pixel both reject stays background, so the fusion adds no leak that neither cue proposed.
@@ -26,7 +29,6 @@ from stereotrack.track.classical.segment import BGD, FGD, bbox, expand_box
 
 _COMPONENTS = 5  # OpenCV's GrabCut GMM: 5 components, model row = 5 weights, 5x3 means, 5x3x3 covariances
 _LLR_CLIP = 6.0  # colour log-likelihood ratios beyond this say nothing more (pixels are not independent)
-_OUT_CAP = 2.0  # outside the warped mask the prior's log-odds fall no lower (see fuse_prior)
 
 
 def gmm_log_likelihood(model: np.ndarray, pixels: np.ndarray) -> np.ndarray:
@@ -106,9 +108,8 @@ def fuse_prior(
     open_ = (lab != BGD) & ~core  # the pixels the fusion decides
     logit = np.where(core, np.float32(20.0), np.float32(-20.0))
     if open_.any():
-        # Outside the warped mask the prior's doubt saturates: within the band (how far the flow may
-        # be off) a clear colour match still outweighs it, so a fast object's leading edge is kept.
-        prior_logit = np.maximum(signed_distance(pri) / np.float32(max(tau_px, 1.0)), -np.float32(_OUT_CAP))
+        # Only inside the warped mask does the prior speak (see the module docstring).
+        prior_logit = np.maximum(signed_distance(pri), np.float32(0.0)) / np.float32(max(tau_px, 1.0))
         logit[open_] = prior_logit[open_]
         # Colour can flip only pixels whose prior log-odds it can outweigh: evaluate the GMMs there.
         ask = open_ & (np.abs(prior_logit) < colour_weight * _LLR_CLIP)
@@ -117,7 +118,13 @@ def fuse_prior(
         llr = np.clip(gmm_log_likelihood(fgd, px) - gmm_log_likelihood(bgd, px), -_LLR_CLIP, _LLR_CLIP)
         logit[ask] += np.float32(colour_weight) * llr.astype(np.float32)
     post = (1.0 / (1.0 + np.exp(-logit))).astype(np.float32)
-    smooth = cv2.ximgproc.guidedFilter(img, post, radius_px, eps * 255.0 * 255.0)
+    # Normalised filtering (Knutsson & Westin 1993; the guided filter is linear in its input): only
+    # the band and core vote. Sure background beyond the band is no colour evidence, only where the
+    # cut stopped looking; as zeros it pulled the posterior under 0.5 for a filter radius inside the
+    # band's outer edge and trimmed a fast object's leading edge, which the band exists to catch.
+    valid = (lab != BGD).astype(np.float32)
+    both = cv2.ximgproc.guidedFilter(img, np.dstack([post * valid, valid]), radius_px, eps * 255.0 * 255.0)
+    smooth = np.where(valid > 0, both[..., 0] / np.maximum(both[..., 1], np.float32(1e-3)), np.float32(0.0))
     if s < 1.0:
         smooth = cv2.resize(smooth, (x1 - x0, y1 - y0), interpolation=cv2.INTER_LINEAR)
     out[crop] = (smooth > 0.5) & (labels[crop] != BGD) & (cut[crop] | prior[crop])

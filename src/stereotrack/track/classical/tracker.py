@@ -41,7 +41,7 @@ from stereotrack.track.classical.appearance import (
     similarity,
 )
 from stereotrack.track.classical.box_init import segment_box_contexts
-from stereotrack.track.classical.coherent import coherent_pixels
+from stereotrack.track.classical.coherent import background_motion, coherent_pixels, slid_onto_background
 from stereotrack.track.classical.config import ClassicalTrackerConfig
 from stereotrack.track.classical.fuse import fuse_prior
 from stereotrack.track.classical.plane import Plane, fit_plane, point_map
@@ -135,6 +135,8 @@ class _Track:
     the pixels the fusion may defend; None: all of it."""
     probation: int = 0
     """Frames a re-found object still has to agree with that prediction before memory follows it."""
+    slid: int = 0
+    """Prior fusion: consecutive frames on which the mask moved with the background (``coherent.py``)."""
 
 
 @dataclass
@@ -516,13 +518,29 @@ class ClassicalTracker:
         t.vouched = None
         if not inside.any():
             return out
+        slid = False
         if cfg.prior_fusion and cfg.prior_flow_dev_frac > 0:
+            tol = cfg.prior_flow_dev_frac * a + 1.0
+            # Against a background that moves apart from the object's own recent motion, pixels moving
+            # with the background are not vouched for, and a mask that mostly does has slid onto it
+            # (``coherent.py``): coast it on the model below, as past an occluder.
+            model = -t.velocity_px if t.age >= 3 else None  # as a flow (this frame -> last): -motion
+            back = background_motion(flow, inside, model, tol)
             t.vouched = np.zeros_like(t.mask)
-            t.vouched[y0:y1, x0:x1] = coherent_pixels(flow, inside, cfg.prior_flow_dev_frac * a + 1.0)
+            t.vouched[y0:y1, x0:x1] = coherent_pixels(
+                flow, inside, tol, back, model if back is not None else None
+            )
+            fired = model is not None and back is not None and slid_onto_background(flow, inside, model, back)
+            t.slid = t.slid + 1 if fired else 0
+            if fired and model is not None and back is not None:
+                # An occluder as wide as the object (its remembered size: an occluded mask shrinks)
+                # passes it within 2 sqrt(area) / |relative motion| frames; sliding longer than that,
+                # the object itself moves with the background now: the flow is followed again.
+                slid = t.slid <= 2.0 * np.sqrt(t.memory.area) / float(np.hypot(*(back - model)))
         # The object's own image motion (flow maps this frame to the previous one) ...
         shift = np.array([-flow[..., 0][inside].mean(), -flow[..., 1][inside].mean()], np.float32)
         dev = float(np.hypot(*(shift - t.velocity_px)))
-        if cfg.max_shift_frac > 0 and t.age >= 3 and dev > cfg.max_shift_frac * a + 8.0:
+        if slid or (cfg.max_shift_frac > 0 and t.age >= 3 and dev > cfg.max_shift_frac * a + 8.0):
             # ... departing abruptly from its constant-velocity model: the flow in its region is an
             # occluder's or the background's (a biker passing behind a tree). Coast: move the last
             # mask rigidly by the model and let the cut keep what is visible.
@@ -956,9 +974,13 @@ class ClassicalTracker:
             t.position = pos
         # Memory follows confident frames only, so a gradual occlusion cannot rewrite it (nor a
         # re-found object on probation). With the prior fusion, confident means the mask agrees with
-        # the flow-warped one, not an area ratio: once a cut trims a thin part (a wheel rim) the area
-        # never returns and the memory would freeze (without the fusion the ratio scored better).
-        agrees = t.quality > 0.75 if cfg.prior_fusion and self._use_anchored(frame) else ratio > 0.75
+        # its warp and has not shrunk under 0.75 of memory; it may outgrow memory (a two-sided ratio
+        # froze the memory of a growing object for good). The shrink bound keeps a disc passing
+        # behind a trunk from handing recovery a sliver as its last confident mask.
+        if cfg.prior_fusion and self._use_anchored(frame):
+            agrees = t.quality > 0.75 and area > 0.75 * expected
+        else:
+            agrees = ratio > 0.75
         if agrees and sim > 0.7 and t.probation == 0:
             a = cfg.memory_rate
             shift = np.asarray(t.shift, np.float32)
