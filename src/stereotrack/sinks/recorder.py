@@ -44,15 +44,9 @@ from stereotrack.safe_io import (
     describe_os_error,
     make_dirs,
 )
+from stereotrack.sinks.mask_codec import instance_map, mask_to_rle
 from stereotrack.sinks.stats import RunningStat
 
-
-def mask_to_rle(mask: np.ndarray) -> dict[str, Any]:
-    """COCO RLE (column-major, counts as a UTF-8 string), as pycocotools writes it."""
-    from pycocotools import mask as mask_utils
-
-    rle = mask_utils.encode(np.asfortranarray(mask.astype(np.uint8)))
-    return {"size": [int(s) for s in rle["size"]], "counts": rle["counts"].decode("ascii")}
 
 
 def rle_to_mask(rle: dict[str, Any]) -> np.ndarray:
@@ -71,8 +65,15 @@ def _vec(v: np.ndarray) -> list[float | None]:
 
 def result_to_record(result: FrameResult) -> dict[str, Any]:
     """One results.jsonl line: NaN becomes null so every line is strict JSON."""
+    return _record(result)[0]
+
+
+def _record(result: FrameResult) -> tuple[dict[str, Any], np.ndarray]:
+    """The results line and the (N, 4) mask boxes it holds (the instance map reuses them)."""
     objects = []
+    boxes = np.full((len(result), 4), np.nan)
     for row, obj in enumerate(result.objects()):
+        boxes[row] = obj.bbox_xyxy
         objects.append(
             {
                 "id": obj.id,
@@ -80,7 +81,7 @@ def result_to_record(result: FrameResult) -> dict[str, Any]:
                 "score": _num(obj.score),
                 "present": obj.present,
                 "bbox_xyxy": _vec(obj.bbox_xyxy),
-                "mask_rle": mask_to_rle(obj.mask),
+                "mask_rle": mask_to_rle(obj.mask, obj.bbox_xyxy),
                 "depth_median_m": _num(obj.depth_median_m),
                 "centroid_m": _vec(obj.centroid_m),
                 "extent_m": _vec(obj.extent_m),
@@ -92,13 +93,14 @@ def result_to_record(result: FrameResult) -> dict[str, Any]:
         zed = (result.zed_objects or {}).get(obj.id)
         if zed is not None:
             objects[-1]["zed"] = zed.to_dict()
-    return {
+    record = {
         "index": int(result.index),
         "timestamp": _num(result.timestamp),
         "timings_ms": {k: round(float(v), 3) for k, v in result.timings_ms.items()},
         "objects": objects,
         "plane": result.objects3d.plane_record() if result.objects3d is not None else None,
     }
+    return record, boxes
 
 
 def versions() -> dict[str, str]:
@@ -184,7 +186,8 @@ class RunRecorder:
             check_object_id(obj_id, f"frame {result.index}")
         name = f"{result.index:06d}"
         written = [self.root / "masks" / f"{name}.png"]
-        atomic_imwrite(written[0], result.instance_map(), self.root)
+        record, boxes = _record(result)  # the masks' boxes, found once: the RLE and the map read only them
+        atomic_imwrite(written[0], instance_map(result.ids, result.masks, result.shape, boxes), self.root)
         if self.save_depth and result.depth is not None:
             written.append(self.root / "depth" / f"{name}.png")
             atomic_imwrite(written[-1], encode_depth(result.depth), self.root)
@@ -204,7 +207,7 @@ class RunRecorder:
                     with atomic_path(path, self.root) as tmp:
                         write_ply(tmp, points, colours)
                     written.append(path)
-        self._lines.append(result_to_record(result))
+        self._lines.append(record)
         self._durable.added(*written)  # every SYNC_EVERY frames: the files, then the lines, durable
         self.frames += 1
         now = time.perf_counter()
