@@ -72,15 +72,16 @@ def test_rle_and_instance_map_on_720p_tracker_masks() -> None:
         np.testing.assert_array_equal(got, result.instance_map())
 
 
-def test_recorder_writes_the_same_files_as_the_full_frame_encoders(tmp_path: Path) -> None:
+def test_recorder_writes_what_the_full_frame_encoders_wrote(tmp_path: Path) -> None:
     masks = _blobs(180, 320, 3, 9)
     masks[2] = False  # an object that is not seen in this frame
     result = FrameResult(index=4, timestamp=0.1, ids=np.array([2, 5, 9]), labels=["a", "b", "c"], masks=masks)
     rec = RunRecorder(tmp_path / "run")
     rec.write(result)
     rec.close()
-    ok, ref_png = cv2.imencode(".png", result.instance_map())  # the recorder's encoder settings
-    assert ok and (tmp_path / "run" / "masks" / "000004.png").read_bytes() == ref_png.tobytes()
+    png = cv2.imread(str(tmp_path / "run" / "masks" / "000004.png"), cv2.IMREAD_UNCHANGED)
+    assert png.dtype == np.uint16
+    np.testing.assert_array_equal(png, result.instance_map())
     (line,) = read_results(tmp_path / "run")
     for obj, m in zip(line["objects"], masks, strict=True):
         assert obj["mask_rle"] == {"size": [180, 320], "counts": _reference_rle(m)}

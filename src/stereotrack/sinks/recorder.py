@@ -39,14 +39,15 @@ from stereotrack.safe_io import (
     OutputError,
     atomic_imwrite,
     atomic_path,
+    atomic_write_bytes,
     atomic_write_json,
     clear_outputs,
     describe_os_error,
     make_dirs,
 )
 from stereotrack.sinks.mask_codec import instance_map, mask_to_rle
+from stereotrack.sinks.png16 import encode_png16
 from stereotrack.sinks.stats import RunningStat
-
 
 
 def rle_to_mask(rle: dict[str, Any]) -> np.ndarray:
@@ -186,8 +187,10 @@ class RunRecorder:
             check_object_id(obj_id, f"frame {result.index}")
         name = f"{result.index:06d}"
         written = [self.root / "masks" / f"{name}.png"]
-        record, boxes = _record(result)  # the masks' boxes, found once: the RLE and the map read only them
-        atomic_imwrite(written[0], instance_map(result.ids, result.masks, result.shape, boxes), self.root)
+        record, boxes = _record(result)  # the masks' boxes, found once: the RLE, map and PNG use only them
+        ids_map = instance_map(result.ids, result.masks, result.shape, boxes)
+        bands = [(int(b[1]), int(b[3])) for b in boxes if np.all(np.isfinite(b))]
+        atomic_write_bytes(written[0], encode_png16(ids_map, bands), self.root, durable=False)
         if self.save_depth and result.depth is not None:
             written.append(self.root / "depth" / f"{name}.png")
             atomic_imwrite(written[-1], encode_depth(result.depth), self.root)

@@ -1,0 +1,182 @@
+"""CPU per frame of the run-folder recorder (the sink thread's work) at 1280x720 with 3 objects: the
+full-frame encoders it used before (pycocotools' encode of a Fortran copy of each whole mask,
+``FrameResult.instance_map``) against the box-wise ones (``sinks/mask_codec.py``), interleaved in one
+process (round-robin blocks, the same frames for both), then what each part of a frame costs and the
+mask PNG's CPU / size at other zlib settings.
+
+Synthetic tracker-like masks (ellipses 180-420 px tall, ragged edges: 30 % of a 5 px band flipped) moving across the frame;
+``--depth``: a camera-like full depth map saved too (``--save-depth``). process_time of the writing
+thread, so other processes' load inflates it only through shared caches; files go to a temp folder.
+
+    python benchmarks/recorder_cpu.py [--frames 60] [--block 10] [--depth]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from pycocotools import mask as mask_utils
+
+from stereotrack.formats import encode_depth, read_uint16
+from stereotrack.frame import FrameResult
+from stereotrack.safe_io import encode_image, strict_dumps
+from stereotrack.sinks import mask_codec, png16, recorder
+from stereotrack.sinks.recorder import RunRecorder
+
+W, H = 1280, 720
+
+
+def _result(i: int, rng: np.random.Generator, depth: bool) -> FrameResult:
+    masks = np.zeros((3, H, W), dtype=np.uint8)
+    for k, (cx, cy, r) in enumerate([(300, 360, 120), (640, 400, 160), (1000, 300, 90)]):
+        cv2.ellipse(masks[k], (cx + 6 * i % 200, cy + 2 * i % 40), (r, int(r * 1.3)), 15.0 * k, 0, 360, 1, -1)
+    kernel = np.ones((5, 5), np.uint8)
+    band = np.stack([cv2.dilate(mk, kernel) ^ cv2.erode(mk, kernel) for mk in masks]).astype(bool)
+    m = masks.astype(bool) ^ (band & (rng.random((3, H, W)) < 0.3))  # ragged edges
+    d = None
+    if depth:
+        d = (0.6 + 0.3 * rng.random((H, W))).astype(np.float32)
+        d[rng.random((H, W)) < 0.05] = np.nan
+    return FrameResult(
+        index=i, timestamp=i / 30, ids=np.array([1, 2, 3]), labels=["a", "b", "c"], masks=m,
+        present=np.ones(3, bool), depth=d,
+    )  # fmt: skip
+
+
+def _full_frame_rle(mask: np.ndarray, box: Any = None) -> dict[str, Any]:
+    rle = mask_utils.encode(np.asfortranarray(mask.astype(np.uint8)))
+    return {"size": [int(s) for s in rle["size"]], "counts": rle["counts"].decode("ascii")}
+
+
+def _full_frame_map(ids: np.ndarray, masks: np.ndarray, shape: tuple[int, int], boxes: Any) -> np.ndarray:
+    out = np.zeros(shape, dtype=np.uint16)
+    for obj_id, m in zip(ids, masks, strict=True):
+        out[m] = obj_id
+    return out
+
+
+def _cv2_png(img: np.ndarray, bands: Any) -> bytes:
+    return encode_image(Path("x.png"), img)
+
+
+ENCODERS: dict[str, tuple[Callable[..., Any], Callable[..., Any], Callable[..., Any]]] = {
+    "full frame (before)": (_full_frame_rle, _full_frame_map, _cv2_png),
+    "boxes, cv2 PNG": (mask_codec.mask_to_rle, mask_codec.instance_map, _cv2_png),
+    "boxes, banded PNG (now)": (mask_codec.mask_to_rle, mask_codec.instance_map, png16.encode_png16),
+}
+
+
+def _cpu_ms(fn: Callable[[], Any], reps: int) -> float:
+    t0 = time.process_time()
+    for _ in range(reps):
+        fn()
+    return (time.process_time() - t0) / reps * 1e3
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--frames", type=int, default=60, help="frames per encoder")
+    ap.add_argument("--block", type=int, default=10, help="frames per interleaved block")
+    ap.add_argument("--depth", action="store_true", help="save a full depth map per frame as well")
+    args = ap.parse_args()
+    rng = np.random.default_rng(0)
+    results = [_result(i, rng, args.depth) for i in range(args.frames)]
+    cpu: dict[str, list[float]] = {name: [] for name in ENCODERS}
+    with tempfile.TemporaryDirectory() as tmp:
+        recs = {
+            name: RunRecorder(Path(tmp) / f"run{k}", {}, save_depth=args.depth)
+            for k, name in enumerate(ENCODERS)
+        }
+        for start in range(0, args.frames, args.block):
+            for name, (rle, imap, png) in ENCODERS.items():
+                recorder.mask_to_rle, recorder.instance_map, recorder.encode_png16 = rle, imap, png  # type: ignore[assignment]
+                for r in results[start : start + args.block]:
+                    t0 = time.process_time()
+                    recs[name].write(r)
+                    cpu[name].append((time.process_time() - t0) * 1e3)
+        for rec in recs.values():
+            rec.close()
+        runs = [Path(tmp) / f"run{k}" for k in range(len(ENCODERS))]
+        lines_same = all(
+            (r / "results.jsonl").read_bytes() == (runs[0] / "results.jsonl").read_bytes() for r in runs
+        )
+        depth_same = all(
+            (r / "depth" / f"{i:06d}.png").read_bytes() == (runs[0] / "depth" / f"{i:06d}.png").read_bytes()
+            for r in runs
+            for i in range(args.frames if args.depth else 0)
+        )
+        masks_same = all(
+            np.array_equal(
+                read_uint16(r / "masks" / f"{i:06d}.png"), read_uint16(runs[0] / "masks" / f"{i:06d}.png")
+            )
+            for r in runs
+            for i in range(args.frames)
+        )
+        sizes = {
+            name: sum(f.stat().st_size for f in (r / "masks").iterdir()) / args.frames
+            for name, r in zip(ENCODERS, runs, strict=True)
+        }
+    print(f"recorder write(), {W}x{H}, 3 objects{', depth saved' if args.depth else ''}, {args.frames} frames "
+          f"each, interleaved blocks of {args.block}; results.jsonl byte-identical: {lines_same}, mask PNGs "
+          f"decode identical: {masks_same}{f', depth PNGs byte-identical: {depth_same}' if args.depth else ''}")  # fmt: skip
+    print(f"{'encoders':24s} {'CPU ms/frame median':>20s} {'mean':>8s} {'mask PNG bytes':>15s}")
+    for name, v in cpu.items():
+        print(f"{name:24s} {statistics.median(v):20.2f} {statistics.mean(v):8.2f} {sizes[name]:15.0f}")
+
+    r = results[0]
+    boxes = r.bboxes_xyxy()
+    assert r.masks is not None
+    imap = r.instance_map()
+    reps = 20
+    parts = {
+        "boxes (FrameResult.bboxes_xyxy)": lambda: r.bboxes_xyxy(),
+        "RLE x3, full frame": lambda: [_full_frame_rle(m) for m in r.masks],  # type: ignore[union-attr]
+        "RLE x3, from boxes": lambda: [
+            mask_codec.mask_to_rle(m, b) for m, b in zip(r.masks, boxes, strict=True)
+        ],  # type: ignore[arg-type]
+        "instance map, full frame": lambda: r.instance_map(),
+        "instance map, from boxes": lambda: mask_codec.instance_map(r.ids, r.masks, r.shape, boxes),
+        "mask PNG encode (cv2 default)": lambda: cv2.imencode(".png", imap),
+        "mask PNG encode (banded)": lambda: png16.encode_png16(imap, [(int(b[1]), int(b[3])) for b in boxes]),
+        "results line (record + JSON)": lambda: strict_dumps(recorder.result_to_record(r)),
+    }
+    if r.depth is not None:
+        depth = r.depth
+        parts["encode_depth"] = lambda: encode_depth(depth)
+        parts["depth PNG encode (cv2 default)"] = lambda: cv2.imencode(".png", encode_depth(depth))
+    print(f"\n{'part of a frame':36s} {'CPU ms':>8s}")
+    for name, fn in parts.items():
+        print(f"{name:36s} {_cpu_ms(fn, reps):8.2f}")
+
+    print("\nmask PNG (uint16 instance map) at other settings; all decode to the same array")
+    print(f"{'setting':44s} {'CPU ms':>8s} {'bytes':>9s}")
+    settings: dict[str, list[int]] = {
+        "cv2 default (level 1, SUB filter, RLE)": [],
+        "level 1, no filter, default strategy": [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER,
+                                                 cv2.IMWRITE_PNG_FILTER_NONE, cv2.IMWRITE_PNG_STRATEGY,
+                                                 cv2.IMWRITE_PNG_STRATEGY_DEFAULT],
+        "level 1, UP filter, RLE": [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER,
+                                    cv2.IMWRITE_PNG_FILTER_UP, cv2.IMWRITE_PNG_STRATEGY,
+                                    cv2.IMWRITE_PNG_STRATEGY_RLE],
+        "level 1, adaptive filters": [cv2.IMWRITE_PNG_COMPRESSION, 1],
+        "level 0 (stored), no filter": [cv2.IMWRITE_PNG_COMPRESSION, 0, cv2.IMWRITE_PNG_FILTER,
+                                        cv2.IMWRITE_PNG_FILTER_NONE],
+    }  # fmt: skip
+    for name, params in settings.items():
+        ok, buf = cv2.imencode(".png", imap, params)
+        assert ok and np.array_equal(cv2.imdecode(buf, cv2.IMREAD_UNCHANGED), imap)
+        print(
+            f"{name:44s} {_cpu_ms(lambda p=params: cv2.imencode('.png', imap, p), reps):8.2f} {len(buf):9d}"
+        )  # type: ignore[misc]
+
+
+if __name__ == "__main__":
+    main()
