@@ -5,7 +5,7 @@ process (round-robin blocks, the same frames for both), then what each part of a
 mask PNG's CPU / size at other zlib settings.
 
 Synthetic tracker-like masks (ellipses 180-420 px tall, ragged edges: 30 % of a 5 px band flipped) moving across the frame;
-``--depth``: a camera-like full depth map saved too (``--save-depth``). process_time of the writing
+``--depth``: a camera-like full depth map saved too (``--save-depth``; ``encode_depth`` before / now). process_time of the writing
 thread, so other processes' load inflates it only through shared caches; files go to a temp folder.
 
     python benchmarks/recorder_cpu.py [--frames 60] [--block 10] [--depth]
@@ -43,7 +43,8 @@ def _result(i: int, rng: np.random.Generator, depth: bool) -> FrameResult:
     m = masks.astype(bool) ^ (band & (rng.random((3, H, W)) < 0.3))  # ragged edges
     d = None
     if depth:
-        d = (0.6 + 0.3 * rng.random((H, W))).astype(np.float32)
+        yy, xx = np.mgrid[0:H, 0:W]  # a tilted table with 2 mm noise, 5 % holes
+        d = (0.6 + 0.4 * yy / H + 0.05 * xx / W + 0.002 * rng.standard_normal((H, W))).astype(np.float32)
         d[rng.random((H, W)) < 0.05] = np.nan
     return FrameResult(
         index=i, timestamp=i / 30, ids=np.array([1, 2, 3]), labels=["a", "b", "c"], masks=m,
@@ -63,14 +64,25 @@ def _full_frame_map(ids: np.ndarray, masks: np.ndarray, shape: tuple[int, int], 
     return out
 
 
+def _old_encode_depth(depth: np.ndarray, depth_scale: float = 0.001) -> np.ndarray:
+    units = np.asarray(depth, dtype=np.float64) / depth_scale
+    units = np.where(np.isfinite(units) & (units > 0), np.rint(units), 0)
+    return np.clip(units, 0, 65535).astype(np.uint16)
+
+
 def _cv2_png(img: np.ndarray, bands: Any) -> bytes:
     return encode_image(Path("x.png"), img)
 
 
-ENCODERS: dict[str, tuple[Callable[..., Any], Callable[..., Any], Callable[..., Any]]] = {
-    "full frame (before)": (_full_frame_rle, _full_frame_map, _cv2_png),
-    "boxes, cv2 PNG": (mask_codec.mask_to_rle, mask_codec.instance_map, _cv2_png),
-    "boxes, banded PNG (now)": (mask_codec.mask_to_rle, mask_codec.instance_map, png16.encode_png16),
+ENCODERS: dict[str, tuple[Callable[..., Any], ...]] = {  # RLE, instance map, mask PNG, depth units
+    "full frame (before)": (_full_frame_rle, _full_frame_map, _cv2_png, _old_encode_depth),
+    "boxes, cv2 PNG": (mask_codec.mask_to_rle, mask_codec.instance_map, _cv2_png, encode_depth),
+    "boxes, banded PNG (now)": (
+        mask_codec.mask_to_rle,
+        mask_codec.instance_map,
+        png16.encode_png16,
+        encode_depth,
+    ),
 }
 
 
@@ -96,8 +108,9 @@ def main() -> None:
             for k, name in enumerate(ENCODERS)
         }
         for start in range(0, args.frames, args.block):
-            for name, (rle, imap, png) in ENCODERS.items():
-                recorder.mask_to_rle, recorder.instance_map, recorder.encode_png16 = rle, imap, png  # type: ignore[assignment]
+            for name, (rle, imap, png, units) in ENCODERS.items():
+                recorder.mask_to_rle, recorder.instance_map = rle, imap  # type: ignore[assignment]
+                recorder.encode_png16, recorder.encode_depth = png, units  # type: ignore[assignment]
                 for r in results[start : start + args.block]:
                     t0 = time.process_time()
                     recs[name].write(r)
@@ -150,7 +163,8 @@ def main() -> None:
     }
     if r.depth is not None:
         depth = r.depth
-        parts["encode_depth"] = lambda: encode_depth(depth)
+        parts["encode_depth (before)"] = lambda: _old_encode_depth(depth)
+        parts["encode_depth (now)"] = lambda: encode_depth(depth)
         parts["depth PNG encode (cv2 default)"] = lambda: cv2.imencode(".png", encode_depth(depth))
     print(f"\n{'part of a frame':36s} {'CPU ms':>8s}")
     for name, fn in parts.items():
