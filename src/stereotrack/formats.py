@@ -54,7 +54,9 @@ def check_object_id(value: Any, source: str) -> int:
 
 def encode_depth(depth: np.ndarray, depth_scale: float = DEFAULT_DEPTH_SCALE) -> np.ndarray:
     """Metric depth (m, NaN unknown) -> uint16 in depth_scale units, 0 = unknown (saturates at 65535)."""
-    units: np.ndarray = np.divide(np.asarray(depth), depth_scale, dtype=np.float64)  # then in place: 2x less CPU
+    units: np.ndarray = np.divide(
+        np.asarray(depth), depth_scale, dtype=np.float64
+    )  # then in place: 2x less CPU
     np.rint(units, out=units)
     units[~(units < np.inf)] = 0  # NaN and +inf: unknown (-inf and <= 0 clip to 0 below)
     np.clip(units, 0, 65535, out=units)
