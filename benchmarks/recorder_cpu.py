@@ -9,6 +9,13 @@ Synthetic tracker-like masks (ellipses 180-420 px tall, ragged edges: 30 % of a 
 thread, so other processes' load inflates it only through shared caches; files go to a temp folder.
 
     python benchmarks/recorder_cpu.py [--frames 60] [--block 10] [--depth]
+    python benchmarks/recorder_cpu.py --pipeline [--frames 40] [--reps 4] [--variant gt]
+
+``--pipeline``: end to end instead, realtime_cpu.py's pipeline (synth:fruit-1, 1280x720, 3 objects,
+classical tracker, run-folder sink on; ``--variant`` gt = camera depth, or sgbm-roi) with the
+recorder's encoders before and now, whole runs alternating (not frame by frame: a frame's write runs
+on the sink thread during the next frame, so it would land in the other run's time): FPS, process CPU
+ms per frame, and the recorder's own CPU on its sink thread (thread_time around ``write``).
 """
 
 from __future__ import annotations
@@ -86,6 +93,67 @@ ENCODERS: dict[str, tuple[Callable[..., Any], ...]] = {  # RLE, instance map, ma
 }
 
 
+class _TimedRecorder(RunRecorder):
+    """A recorder using one ENCODERS entry, noting its sink-thread CPU per frame (one pipeline at a time)."""
+
+    def __init__(self, *args: Any, encoders: str, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.encoders, self.cpu_ms = ENCODERS[encoders], []  # type: list[float]
+
+    def write(self, result: FrameResult) -> None:
+        recorder.mask_to_rle, recorder.instance_map = self.encoders[:2]  # type: ignore[assignment]
+        recorder.encode_png16, recorder.encode_depth = self.encoders[2:]  # type: ignore[assignment]
+        t0 = time.thread_time()
+        super().write(result)
+        self.cpu_ms.append((time.thread_time() - t0) * 1e3)
+
+
+def pipeline_ab(frames_n: int, variant: str, reps: int) -> None:
+    import realtime_cpu as rt  # benchmarks/ is this script's folder
+
+    from stereotrack.eval.bench import MemorySource, prompt_boxes
+    from stereotrack.pipeline import Pipeline, PipelineConfig, PromptSpec
+
+    warmup = 2
+    frames = rt.render("fruit-1", frames_n + warmup, (W, H))
+    prompts = prompt_boxes(frames[0], 3)
+    names = ["full frame (before)", "boxes, banded PNG (now)"]
+    cfg = PipelineConfig(
+        source="bench:memory",
+        tracker="classical",
+        prompts=tuple(PromptSpec(obj_id=i, box=b) for i, b in prompts),
+    )
+    fps: dict[str, list[float]] = {n: [] for n in names}
+    cpu: dict[str, list[float]] = {n: [] for n in names}
+    rec_cpu: dict[str, list[float]] = {n: [] for n in names}
+    with tempfile.TemporaryDirectory() as tmp:
+        for rep in range(reps):
+            for k, n in enumerate(names if rep % 2 == 0 else names[::-1]):
+                rec = _TimedRecorder(Path(tmp) / f"run{k}", {}, encoders=n, overwrite=True)
+                depth = rt.make_depth(variant, frames[0].camera)
+                pipe = Pipeline(cfg, source=MemorySource(frames), depth=depth, sinks=[rec])
+                it = iter(pipe)
+                for _ in range(warmup):
+                    next(it)
+                t0, c0 = time.perf_counter(), time.process_time()
+                done = sum(1 for _ in it)
+                pipe.close()  # the last frame's write included
+                fps[n].append(done / (time.perf_counter() - t0))
+                cpu[n].append((time.process_time() - c0) * 1e3 / done)
+                rec_cpu[n].extend(rec.cpu_ms[warmup:])
+    print(f"end to end, synth:fruit-1 {W}x{H}, 3 objects, classical tracker, depth {variant}, run-folder sink on "
+          f"(overlapped loop, the recorder on its sink thread); {frames_n} timed frames after {warmup}, "
+          f"{reps} runs each alternating (ABBA...), medians over runs")  # fmt: skip
+    print(
+        f"{'recorder encoders':24s} {'FPS':>6s} {'process CPU ms/frame':>21s} {'recorder CPU ms (sink thread)':>30s}"
+    )
+    for n in names:
+        print(
+            f"{n:24s} {statistics.median(fps[n]):6.1f} {statistics.median(cpu[n]):21.1f} "
+            f"{statistics.mean(rec_cpu[n]):30.2f}"
+        )
+
+
 def _cpu_ms(fn: Callable[[], Any], reps: int) -> float:
     t0 = time.process_time()
     for _ in range(reps):
@@ -98,7 +166,13 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=60, help="frames per encoder")
     ap.add_argument("--block", type=int, default=10, help="frames per interleaved block")
     ap.add_argument("--depth", action="store_true", help="save a full depth map per frame as well")
+    ap.add_argument("--pipeline", action="store_true", help="end to end through the pipeline instead")
+    ap.add_argument("--variant", default="gt", choices=("gt", "sgbm-roi"), help="--pipeline: depth")
+    ap.add_argument("--reps", type=int, default=4, help="--pipeline: runs per encoder set")
     args = ap.parse_args()
+    if args.pipeline:
+        pipeline_ab(args.frames, args.variant, args.reps)
+        return
     rng = np.random.default_rng(0)
     results = [_result(i, rng, args.depth) for i in range(args.frames)]
     cpu: dict[str, list[float]] = {name: [] for name in ENCODERS}
