@@ -24,7 +24,7 @@ import argparse
 import statistics
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -161,7 +161,7 @@ def _cpu_ms(fn: Callable[[], Any], reps: int) -> float:
     return (time.process_time() - t0) / reps * 1e3
 
 
-def main() -> None:
+def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", type=int, default=60, help="frames per encoder")
     ap.add_argument("--block", type=int, default=10, help="frames per interleaved block")
@@ -169,10 +169,10 @@ def main() -> None:
     ap.add_argument("--pipeline", action="store_true", help="end to end through the pipeline instead")
     ap.add_argument("--variant", default="gt", choices=("gt", "sgbm-roi"), help="--pipeline: depth")
     ap.add_argument("--reps", type=int, default=4, help="--pipeline: runs per encoder set")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     if args.pipeline:
         pipeline_ab(args.frames, args.variant, args.reps)
-        return
+        return 0
     rng = np.random.default_rng(0)
     results = [_result(i, rng, args.depth) for i in range(args.frames)]
     cpu: dict[str, list[float]] = {name: [] for name in ENCODERS}
@@ -264,7 +264,8 @@ def main() -> None:
         print(
             f"{name:44s} {_cpu_ms(lambda p=params: cv2.imencode('.png', imap, p), reps):8.2f} {len(buf):9d}"
         )  # type: ignore[misc]
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
