@@ -3,6 +3,7 @@
     python benchmarks/depth_stage.py                                   # fruit-1, 1280x720, 3 objects
     python benchmarks/depth_stage.py --observe apart --objects 3       # three regions far apart
     python benchmarks/depth_stage.py --full                            # full-frame SGBM (sgbm backend)
+    python benchmarks/depth_stage.py --ab right_scale=1                # defaults vs sgbm-roi.right_scale=1
 
 Each variant gets its own ``SGBMRoiDepth`` (or ``SGBMDepth`` with ``--full``) and the same in-memory
 frames of a synthetic scene; after each frame it is told where the objects are (``observe``) from the
@@ -11,9 +12,11 @@ region) or from boxes of their size spread across the frame (``--observe apart``
 Variants run frame by frame in turn, so load on a shared machine hits them alike. ``seq`` (the
 defaults): regions, their passes and the coarse full pass one after another; ``par``: regions on 2
 threads (``workers=2``), the right-view pass beside the left (``sgbm.side_by_side``), the coarse pass
-beside the boxes. Per variant and kind of frame (boxes only / coarse full pass / full pass): median
-wall ms and mean CPU ms per frame (process CPU, all threads), and whether every variant's depth was
-bit-identical to the first's on every frame.
+beside the boxes. ``--ab KEY=VALUE,...``: instead, ``default`` (today's defaults) against ``KEY=VALUE``
+(those ``SGBMRoiConfig`` fields changed), for changes that trade depth for CPU. Per variant and kind of
+frame (boxes only / coarse full pass / full pass): median wall ms and mean CPU ms per frame (process
+CPU, all threads), the median |z - z_gt| inside the GT masks of the observed objects (mm, where both
+are known) and whether every variant's depth was bit-identical to the first's on every frame.
 """
 
 from __future__ import annotations
@@ -61,9 +64,16 @@ def observations(frames: Sequence[StereoFrame], objects: int, mode: str) -> list
     return out
 
 
-def variants(camera: Any, full: bool) -> dict[str, Any]:
+def variants(camera: Any, full: bool, ab: str | None = None) -> dict[str, Any]:
     from stereotrack.depth import SGBMConfig, SGBMDepth
     from stereotrack.depth.sgbm_roi import SGBMRoiConfig, SGBMRoiDepth
+
+    if ab is not None:
+        from stereotrack.config import options, parse_assignment
+
+        pairs = dict(parse_assignment(kv, "--ab") for kv in ab.split(","))
+        changed = options(SGBMRoiConfig, pairs, "depth_stage --ab")
+        return {"default": SGBMRoiDepth(camera), ab: SGBMRoiDepth(camera, config=changed)}
 
     seq, par = SGBMConfig(side_by_side=False), SGBMConfig(side_by_side=True)
     if full:
@@ -78,6 +88,7 @@ def run(
     frames: Sequence[StereoFrame], obs: Sequence[FrameResult], depths: dict[str, Any]
 ) -> list[dict[str, Any]]:
     tally: dict[tuple[str, str], list[tuple[float, float]]] = {}
+    errors: dict[tuple[str, str], list[np.ndarray]] = {}
     same = {name: True for name in depths}
     for frame, seen in zip(frames, obs, strict=True):
         first: np.ndarray | None = None
@@ -96,6 +107,9 @@ def run(
             else:
                 same[name] &= bool(np.array_equal(z, first, equal_nan=True))
             tally.setdefault((name, kind), []).append((wall, cpu))
+            assert frame.gt is not None and frame.gt.depth is not None and seen.masks is not None
+            inside = seen.masks.any(axis=0) & np.isfinite(z) & np.isfinite(frame.gt.depth)
+            errors.setdefault((name, kind), []).append(np.abs(z - frame.gt.depth)[inside])
     rows = []
     for (name, kind), v in sorted(tally.items(), key=lambda kv: (kv[0][1], kv[0][0])):
         a = np.asarray(v)
@@ -106,6 +120,7 @@ def run(
                 "n": len(a),
                 "wall_ms": round(float(np.median(a[:, 0])), 1),
                 "cpu_ms": round(float(np.mean(a[:, 1])), 1),
+                "depth_err_mm": round(1e3 * float(np.median(np.concatenate(errors[name, kind]))), 3),
                 "same": same[name],
             }
         )
@@ -127,6 +142,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--objects", type=int, default=3)
     p.add_argument("--observe", choices=("gt", "apart"), default="gt")
     p.add_argument("--full", action="store_true", help="full-frame SGBM instead of sgbm-roi")
+    p.add_argument("--ab", default=None, help="KEY=VALUE,...: sgbm-roi defaults vs these fields changed")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
     if args.frames < 1 or args.objects < 1:
@@ -141,14 +157,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"depth_stage: {e}")
         return 2
     load0 = os.getloadavg()[0]
-    rows = run(frames, obs, variants(frames[0].camera, args.full))
+    try:
+        depths = variants(frames[0].camera, args.full, args.ab)
+    except ValueError as e:
+        print(f"depth_stage: {e}")
+        return 2
+    rows = run(frames, obs, depths)
     if args.json:
         print(json.dumps(rows, indent=1))
         return 0
-    print("| frames | variant | n | wall ms (median) | CPU ms | depth = first variant's |")
-    print("|---|---|---|---|---|---|")
+    print("| frames | variant | n | wall ms (median) | CPU ms | depth err mm | depth = first variant's |")
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['frames']} | {r['variant']} | {r['n']} | {r['wall_ms']} | {r['cpu_ms']} | {r['same']} |")
+        print(
+            f"| {r['frames']} | {r['variant']} | {r['n']} | {r['wall_ms']} | {r['cpu_ms']} | "
+            f"{r['depth_err_mm']} | {r['same']} |"
+        )
     w, h = args.resolution
     print(
         f"\nsynth:{args.scenario} {w}x{h}, {args.objects} objects observed as {args.observe}, "

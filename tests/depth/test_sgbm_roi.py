@@ -35,12 +35,18 @@ def _gt_masks(frame: StereoFrame) -> tuple[list[int], np.ndarray]:
 
 
 def test_depth_inside_masks_matches_full_frame_sgbm(fruit_frames: list[StereoFrame]) -> None:
+    """With the right view on every row (``right_row_step=1``) the crops match full-frame's depth in
+    the masks within SGBM's cropping tolerance; the default (every other row) trades a little of that
+    and keeps #16's guard: median depth error inside the GT masks within 0.5 mm of full-frame's."""
     cam = fruit_frames[0].camera
-    full, roi = SGBMDepth(cam), SGBMRoiDepth(cam)
+    full, roi = SGBMDepth(cam), SGBMRoiDepth(cam, config=SGBMRoiConfig(right_row_step=1))
+    fast = SGBMRoiDepth(cam)
+    assert fast.config.right_row_step == 2
     partial = 0
     for k, frame in enumerate(fruit_frames):
         z = roi.estimate(frame)
         zf = full.estimate(frame)
+        z2 = fast.estimate(frame)
         ids, masks = _gt_masks(frame)
         assert len(ids) >= 3
         inside = masks.any(axis=0)
@@ -64,7 +70,12 @@ def test_depth_inside_masks_matches_full_frame_sgbm(fruit_frames: list[StereoFra
             err_roi = np.nanmedian(np.abs(z - gt)[inside])
             err_full = np.nanmedian(np.abs(zf - gt)[inside])
             assert abs(err_roi - err_full) <= 0.5e-3
+            both2 = np.isfinite(z2) & np.isfinite(zf) & inside
+            assert np.median(np.abs(z2[both2] - zf[both2])) <= 0.5e-3
+            assert abs(np.nanmedian(np.abs(z2 - gt)[inside]) - err_full) <= 0.5e-3
+            assert np.mean(np.isfinite(z2[inside]) != np.isfinite(zf[inside])) <= 0.1
         roi.observe(_result(frame.index, ids, masks))
+        fast.observe(_result(frame.index, ids, masks))
     assert partial == len(fruit_frames) - 1
 
 
@@ -220,7 +231,11 @@ def test_without_left_padding_a_box_at_the_left_border(fruit_frames: list[Stereo
 
 
 def _run(
-    depth: str, frames: list[StereoFrame], boxes: dict[int, tuple[float, ...]], late: int | None = None
+    depth: str,
+    frames: list[StereoFrame],
+    boxes: dict[int, tuple[float, ...]],
+    late: int | None = None,
+    backends: dict[str, dict[str, Any]] | None = None,
 ) -> Any:
     """Classical tracker through the Pipeline on in-memory frames; the last box is prompted at ``late``."""
     from stereotrack.pipeline import Pipeline, PipelineConfig
@@ -245,6 +260,7 @@ def _run(
         depth=depth,
         prompts=tuple(Prompt.make(i, box=b) for i, b in first),
         overlap=False,
+        backends=backends or {},
     )
     out = []
     with Pipeline(cfg, source=Memory()) as pipe:  # type: ignore[arg-type]
@@ -266,7 +282,7 @@ def test_pipeline_feeds_sgbm_roi_and_depth_in_masks_matches_full_frame(
     for i, m in zip(ids[:3], masks[:3], strict=True):
         ys, xs = np.nonzero(m)
         boxes[i] = (float(xs.min()), float(ys.min()), float(xs.max() + 1), float(ys.max() + 1))
-    roi = _run("sgbm-roi", fruit_frames, boxes, late=2)
+    roi = _run("sgbm-roi", fruit_frames, boxes, late=2, backends={"sgbm-roi": {"right_row_step": 1}})
     full = _run("sgbm", fruit_frames, boxes, late=2)
     # frame 0: first pass; 1: boxes; 2: a prompt arrived before this frame's depth -> full pass; 3: boxes
     assert [s for _, s in roi] == [(True, "first"), (False, "none"), (True, "objects"), (False, "none")]
@@ -321,8 +337,8 @@ def test_idle_without_objects_until_a_prompt_requests_a_full_pass() -> None:
 
 @pytest.mark.slow
 def test_boxes_keep_full_frame_confident_pixels() -> None:
-    """The crops run full-frame SGBM's confidence checks (right-view pass, texture, full-range limits,
-    connected support), so inside the masks they keep the pixels full-frame keeps (unchecked crops
+    """The crops (right view on every row) run full-frame SGBM's confidence checks (right-view pass,
+    texture, full-range limits, connected support), so inside the masks they keep the pixels full-frame keeps (unchecked crops
     kept wrong matches that full-frame drops: up to 11 % of the mask pixels here); and each band still
     covers its box's background as the last full pass saw it (matched beyond the band that is NaN, so
     a band of only what was matched crept onto the object: 5 px here by frame 7)."""
@@ -331,7 +347,7 @@ def test_boxes_keep_full_frame_confident_pixels() -> None:
     with SyntheticSource.from_spec("fruit-1", frames=8, resolution=(640, 360)) as src:
         frames = [src[i] for i in range(8)]
     cam = frames[0].camera
-    full, roi = SGBMDepth(cam), SGBMRoiDepth(cam)
+    full, roi = SGBMDepth(cam), SGBMRoiDepth(cam, config=SGBMRoiConfig(right_row_step=1))
     partial = 0
     for k, frame in enumerate(frames):
         z, zf = roi.estimate(frame), full.estimate(frame)

@@ -9,19 +9,24 @@ cost grows with the band's width. A right pixel's best match outside the narrowe
 full band would find) cannot agree with a left match inside it either, unless the narrowed search
 now picks an in-band runner-up: the strict uniqueness ratio keeps those rare (depth inside the GT
 masks within 0.1 mm of the full band's: ``benchmarks/realtime_cpu.py --accuracy``).
+
+sgbm-roi matches that right view on every other row by default (:func:`right_reduced`,
+``SGBMRoiConfig.right_row_step``): not bit-identical to full-frame's check, a trade measured against
+#16's guards (``tests/depth/test_roi_confidence.py`` checks it still vetoes occluded and wrong matches).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import replace
 
 import cv2
 import numpy as np
 
 from stereotrack.depth.confidence import DepthConfidenceConfig, disparity_confidence, right_disparity
 
-__all__ = ["confident_crop", "right_band"]
+__all__ = ["confident_crop", "right_band", "right_reduced"]
 
 
 def right_band(rel: np.ndarray, count: int, margin_px: float) -> tuple[int, int]:
@@ -50,6 +55,8 @@ def confident_crop(
     context_px: int,
     config: DepthConfidenceConfig,
     band_margin_px: float,
+    row_step: int = 1,
+    row_lr_diff_px: float = 0.75,
 ) -> np.ndarray:
     """(h, w) bool: confident pixels of one crop's left disparities ``rel`` (band coordinates, the
     left match minus ``lo``, NaN invalid) over padded grey pair rows ``rows`` and columns ``cols``.
@@ -60,6 +67,9 @@ def confident_crop(
     the crop's end then see their whole band in real image, mirrored only at the image's edge as
     full-frame's pass is); texture reads real context, and the connected-support test runs on the
     whole crop, context included.
+
+    ``row_step`` > 1: the right view is matched on every ``row_step``-th row (:func:`right_reduced`) and
+    the left-right test allows ``row_lr_diff_px`` in place of the config's ``lr_max_diff_px``.
     """
     (ya, yb), (xa, xb) = rows, cols
     a, m = right_band(rel, n, band_margin_px)
@@ -70,6 +80,32 @@ def confident_crop(
     # Mirrored, the pass leaves its first m columns (the crop's last) unmatched: where real image covers
     # them past the context they are never read; only at the image's edge the mirrored padding is needed.
     pad = 0 if xe - (xb + a) >= m + context_px else m
-    d_right = right_disparity(matcher(m), left, right, 0, pad)[:, : xb - xa] + np.float32(a)
+    if row_step == 1:
+        d_right = right_disparity(matcher(m), left, right, 0, pad)
+    else:
+        d_right = right_reduced(matcher, left, right, m, pad > 0, row_step)
+        config = replace(config, lr_max_diff_px=row_lr_diff_px)
+    d_right = d_right[:, : xb - xa] + np.float32(a)
     # (the crop's first n columns have no left match: texture's border there changes nothing)
     return disparity_confidence(rel, d_right, np.ascontiguousarray(gl[ya:yb, xa:xb]), search, config)
+
+
+def right_reduced(
+    matcher: Callable[[int], cv2.StereoSGBM],
+    left: np.ndarray,
+    right: np.ndarray,
+    count: int,
+    mirror_pad: bool,
+    step: int,
+) -> np.ndarray:
+    """The right-view disparity of a crop pair (disparities 0..count - 1) matched on every ``step``-th
+    row (about 1 / step of the CPU), each row given the matched row above it (or its own). Columns and
+    disparities stay at full resolution: the left-right test compares columns, and an occlusion beside
+    a depth edge runs across rows. Rows are taken, not averaged: averaging pools the image noise, so the
+    strict uniqueness passes on dark low-texture surfaces that it fails at full resolution (cup-dark's
+    depth error +1.55 mm averaged, +0.74 mm taken at the same tolerance); both views at half
+    resolution (1 / 8 of the CPU) let through twice the occluded pixels beside an edge."""
+    h = left.shape[0]
+    d = right_disparity(matcher(count), np.ascontiguousarray(left[::step]), np.ascontiguousarray(right[::step]),
+                        0, count if mirror_pad else 0)  # fmt: skip
+    return d.take(np.arange(h) // step, axis=0)

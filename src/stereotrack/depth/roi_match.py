@@ -49,12 +49,20 @@ class RoiMatcher:
     """Matches regions for one :class:`SGBMDepth`'s settings (``full``); see :meth:`match`."""
 
     def __init__(
-        self, full: SGBMDepth, context_px: int, confidence: bool, right_band_margin_px: float
+        self,
+        full: SGBMDepth,
+        context_px: int,
+        confidence: bool,
+        right_band_margin_px: float,
+        right_row_step: int = 1,
+        right_row_lr_diff_px: float = 0.75,
     ) -> None:
         self.full = full
         self.context_px = context_px
         self.confidence = confidence and full._conf is not None
         self.right_band_margin_px = right_band_margin_px
+        self.right_row_step = right_row_step
+        self.right_row_lr_diff_px = right_row_lr_diff_px
         self._local = threading.local()
 
     def _cache(self, name: str) -> dict[int, cv2.StereoSGBM]:
@@ -121,7 +129,8 @@ class RoiMatcher:
             rel_all = full.finish(d_all, xa - pad) - np.float32(lo)
             search = (full.min_disparity - lo, full.num_disparities)
             sure = confident_crop(self.strict_matcher, gl, gr, (ya - y_off, yb - y_off), (xa, xb), lo, n,
-                                  rel_all, search, ctx, full._conf[1], self.right_band_margin_px)  # fmt: skip
+                                  rel_all, search, ctx, full._conf[1], self.right_band_margin_px,
+                                  self.right_row_step, self.right_row_lr_diff_px)  # fmt: skip
             sure = sure[region.y0 - ya : region.y1 - ya]
             drop[:, start:] |= ~sure[:, cols]
         disp[drop] = np.nan

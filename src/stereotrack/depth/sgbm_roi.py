@@ -15,8 +15,11 @@ Depth inside the masks then matches full-frame SGBM's within a tolerance, not bi
 path costs carry information along whole scanlines and columns, so cropping changes some pixels
 however much context is kept (apple scene, 720p: 24 px context 89 % of mask pixels bit-equal, 99.5 %
 within 1 px, median |dz| 0; 400 px 99 % bit-equal). tests/depth/test_sgbm_roi.py pins the tolerance
-against full-frame ``SGBMDepth``: >= 99 % of mask pixels within 1 px where both are valid, the valid
-sets differ on <= 4 % of them, median |dz| inside the masks <= 0.5 mm.
+against full-frame ``SGBMDepth`` (with the confidence checks' right view on every row,
+``right_row_step=1``): >= 99 % of mask pixels within 1 px where both are valid, the valid sets differ
+on <= 4 % of them, median |dz| inside the masks <= 0.5 mm. The default matches that right view on
+every other row (a fifth less depth CPU at 720p), which keeps #16's guard instead: median depth error
+inside the masks within 0.5 mm of full-frame's.
 
 A full-frame pass runs on the first frame and when the set of objects changes (full resolution), and
 while an object is lost and every ``full_every`` frames (at ``coarse_scale``, default half
@@ -71,10 +74,22 @@ class SGBMRoiConfig:
     confidence: bool = True
     """With ``sgbm.confidence`` on, the boxes run full-frame SGBM's confidence checks too (a right-view
     pass per box: depth inside the masks then matches full-frame's, cup-dark 2.9 mm closer; 720p, 3
-    objects: depth CPU 22 -> 61 ms); false matches each box once and keeps every unchecked match."""
+    objects: depth CPU 22 -> 61 ms before ``right_band_margin_px`` and ``right_row_step``); false
+    matches each box once and keeps every unchecked match."""
     right_band_margin_px: Annotated[float, Range(ge=0, le=1000)] = 4.0
     """The confidence pass's right view searches the box's valid left disparities widened by this (px),
     not the whole band (``depth/roi_confidence.py``: 720p, 3 objects, its CPU about halves)."""
+    right_row_step: Annotated[int, Range(ge=1, le=8)] = 2
+    """The confidence pass's right view is matched on every Nth row (each row reads the matched row
+    above; columns and disparities stay full resolution, ``depth/roi_confidence.py``): it only vetoes
+    left matches it disagrees with, and the left pass keeps every row. 720p fruit-1, 3 objects, box
+    frames: depth CPU 75 -> 59 ms; ``realtime_cpu.py --accuracy``: IoU within 0.002 of full-frame
+    SGBM's, depth error within 0.5 mm (cup-dark +0.43, every row -0.18). 1: every row. Both views at
+    half resolution (1 / 8 of the pass) cost controller-dark 0.04 IoU."""
+    right_row_lr_diff_px: Annotated[float, Range(ge=0, le=100)] = 0.75
+    """With ``right_row_step`` > 1, the left-right test's tolerance (px) in place of
+    ``DepthConfidenceConfig.lr_max_diff_px`` (1.0): a right disparity read from the row above agrees
+    more loosely (cup-dark's depth error at 1.0: +0.74 mm over full-frame's; at 0.75: +0.43)."""
     background_reach_px: Annotated[float, Range(ge=0, le=1000)] = 16.0
     """The band's low end reaches down (by at most this, px) to the disparities the box's background had
     in the last full pass, so the background around an object keeps full-frame SGBM's depth (the
@@ -154,7 +169,14 @@ class SGBMRoiDepth:
                 "or --depth sgbm"
             )
         self.camera = camera
-        self._roi = RoiMatcher(self.full, cfg.context_px, cfg.confidence, cfg.right_band_margin_px)
+        self._roi = RoiMatcher(
+            self.full,
+            cfg.context_px,
+            cfg.confidence,
+            cfg.right_band_margin_px,
+            cfg.right_row_step,
+            cfg.right_row_lr_diff_px,
+        )
         self._pool: ThreadPoolExecutor | None = None
         self._objects: dict[int, ObjectTrack] = {}
         self._masks: dict[int, np.ndarray] = {}
