@@ -58,15 +58,19 @@ def _half_lookalike_scene(rng: np.random.Generator) -> tuple[np.ndarray, np.ndar
     return np.where(gt[..., None], obj, bg), gt
 
 
-def test_fusion_keeps_a_part_the_background_colour_shares_where_the_cut_trims_it() -> None:
-    rng = np.random.default_rng(3)
-    img, gt = _half_lookalike_scene(rng)
-    prior = gt  # the flow warped the mask exactly
-    band = 20
+def _cut_and_fuse(
+    img: np.ndarray,
+    prior: np.ndarray,
+    fg_mask: np.ndarray,
+    bg_mask: np.ndarray,
+    band: int,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The anchored cut and its fusion with ``prior`` from colour models sampled on the two masks:
+    (labels, cut, fused)."""
     labels = prior_labels(prior, core_px=7, band_px=band)
-    ring = cv2.dilate(gt.astype(np.uint8), np.ones((41, 41), np.uint8)) > 0
-    fg = sample_pixels(img, gt, 1500, rng)
-    bg = sample_pixels(img, ring & ~gt, 1500, rng)
+    fg = sample_pixels(img, fg_mask, 1500, rng)
+    bg = sample_pixels(img, bg_mask, 1500, rng)
     models = fit_models(fg, bg)
     assert models is not None
     cut = anchored_cut(img, labels, fg, bg, target_px=0, models=models)
@@ -74,6 +78,16 @@ def test_fusion_keeps_a_part_the_background_colour_shares_where_the_cut_trims_it
     fused = fuse_prior(
         img, labels, prior, cut, models, tau_px=0.33 * band, colour_weight=0.5, radius_px=4, eps=1e-3
     )
+    return labels, cut, fused
+
+
+def test_fusion_keeps_a_part_the_background_colour_shares_where_the_cut_trims_it() -> None:
+    rng = np.random.default_rng(3)
+    img, gt = _half_lookalike_scene(rng)
+    prior = gt  # the flow warped the mask exactly
+    band = 20
+    ring = cv2.dilate(gt.astype(np.uint8), np.ones((41, 41), np.uint8)) > 0
+    _, cut, fused = _cut_and_fuse(img, prior, gt, ring & ~gt, band, rng)
     right = gt & (np.mgrid[0:200, 0:260][1] >= 136)
     n_right = np.count_nonzero(right)
     assert np.count_nonzero(cut & right) < 0.85 * n_right  # colour and edges alone trim the half
@@ -117,17 +131,8 @@ def test_fusion_keeps_a_fast_objects_leading_edge_beyond_a_lagging_warp() -> Non
     )
     prior = _disc(h, w, 130, 100, 35)
     band = 14
-    labels = prior_labels(prior, core_px=7, band_px=band)
     ring = (cv2.dilate(prior.astype(np.uint8), np.ones((37, 37), np.uint8)) > 0) & ~prior
-    fg = sample_pixels(img, gt, 1500, rng)
-    bg = sample_pixels(img, ring, 1500, rng)
-    models = fit_models(fg, bg)
-    assert models is not None
-    cut = anchored_cut(img, labels, fg, bg, target_px=0, models=models)
-    assert cut is not None
-    fused = fuse_prior(
-        img, labels, prior, cut, models, tau_px=0.33 * band, colour_weight=0.5, radius_px=4, eps=1e-3
-    )
+    labels, _, fused = _cut_and_fuse(img, prior, gt, ring, band, rng)
     front = gt & ~prior  # the leading crescent, all within the band
     assert np.all(labels[front] != 0)
     assert np.count_nonzero(fused & front) > 0.9 * np.count_nonzero(front)
