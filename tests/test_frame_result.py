@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stereotrack.frame import FrameResult, mask_box
+from stereotrack.camera import StereoCamera
+from stereotrack.frame import FrameResult, StereoFrame, mask_box
 
 
 def _result(n: int = 3) -> FrameResult:
@@ -57,3 +58,16 @@ def test_mask_box_is_pixel_edges() -> None:
     r = _result()
     for row, box in enumerate(r.bboxes_xyxy()):
         np.testing.assert_array_equal(box, mask_box(r.masks[row]))
+
+
+def test_a_pose_that_is_not_a_finite_4x4_is_refused_when_the_frame_is_built() -> None:
+    # Before, a 3x3 pose built a frame and failed frames later with an IndexError in the 3-D stage.
+    cam = StereoCamera(fx=100.0, fy=100.0, cx=16.0, cy=12.0, baseline_m=0.06, width=32, height=24)
+    img = np.zeros((24, 32, 3), np.uint8)
+    good = np.eye(4)
+    assert StereoFrame(img, img, cam, pose=good).pose is good
+    bad_nan = np.eye(4)
+    bad_nan[0, 3] = np.nan
+    for bad in (np.eye(3), np.eye(4)[:3], bad_nan, np.array([["a"] * 4] * 4)):
+        with pytest.raises(ValueError, match=r"StereoFrame 7: pose is .* expected a 4x4 T_world_cam"):
+            StereoFrame(img, img, cam, index=7, pose=bad)

@@ -61,6 +61,17 @@ class StereoFrame:
                 )
         if self.depth is not None and self.depth.shape != (h, w):
             raise ValueError(f"StereoFrame {self.index}: depth is {self.depth.shape}, expected {(h, w)}")
+        if self.pose is not None:  # checked here: a wrong shape would fail far later, in the 3-D stage
+            pose = np.asarray(self.pose)
+            if (
+                pose.shape != (4, 4)
+                or not np.issubdtype(pose.dtype, np.number)
+                or not np.isfinite(pose).all()
+            ):
+                raise ValueError(
+                    f"StereoFrame {self.index}: pose is {pose.shape} {pose.dtype}, expected a 4x4 T_world_cam "
+                    "of finite numbers (or pose=None when the camera's pose is unknown)"
+                )
 
     @property
     def size(self) -> tuple[int, int]:
