@@ -312,6 +312,34 @@ def test_box_cropped_statistics_equal_the_whole_frame_formulas() -> None:
     )
 
 
+def test_fast_statistics_equal_numpys_formulas_bit_for_bit() -> None:
+    """The tracker's faster forms of numpy's formulas give the same bits: the 3-D distance (squares
+    summed in numpy's order, float32 and float64, NaN and inf kept), the frame's bin counts (OpenCV's
+    histogram) and a mask's histogram counted on its box."""
+    import cv2
+
+    from stereotrack.track.classical.appearance import bin_index, colour_histogram
+    from stereotrack.track.classical.segment import bbox
+    from stereotrack.track.classical.tracker import _box_histogram, _frame_counts, _norm3
+
+    rng = np.random.default_rng(7)
+    for dtype in (np.float32, np.float64):
+        d = (rng.normal(0.0, 1.0, (120, 90, 3)) * rng.choice([1e-3, 1.0, 1e3], (120, 90, 1))).astype(dtype)
+        d[::7, ::5, 1], d[::11, ::3, 2] = np.nan, np.inf
+        expected = np.linalg.norm(d, axis=-1)
+        got = _norm3(d.copy())
+        assert got.dtype == expected.dtype and np.array_equal(got, expected, equal_nan=True)
+    for bins in (2, 16, 41):
+        index = bin_index(rng.integers(0, 256, (60, 80, 3), dtype=np.uint8), bins)
+        assert np.array_equal(_frame_counts(index, bins), np.bincount(index.ravel(), minlength=bins**3))
+        m = np.zeros((60, 80), np.uint8)
+        cv2.circle(m, (70, 8), 12, 1, -1)
+        mask = m > 0
+        reference = colour_histogram(index, mask, bins)
+        assert np.array_equal(_box_histogram(index, mask, bins, bbox(mask)), reference)
+        assert np.array_equal(_box_histogram(index, mask, bins, None), reference)
+
+
 def test_bin_index_is_the_joint_colour_bin() -> None:
     from stereotrack.track.classical.appearance import bin_index
 

@@ -77,7 +77,9 @@ _FLOW_PRESETS = {
 _MIN_AREA_PX = 20  # below this (working resolution) a mask carries no usable appearance
 _MIN_DEPTH_POINTS = 20  # valid depth pixels needed for a 3-D position
 _T = TypeVar("_T")
-_Distance = tuple[tuple[int, int, int, int], np.ndarray]
+Box = tuple[int, int, int, int]
+"""(x0, y0, x1, y1), inclusive-exclusive (``segment.bbox``)."""
+_Distance = tuple[Box, np.ndarray]
 """A box (x0, y0, x1, y1) and the 3-D distance of its points to an object (``_distance``)."""
 DepthArg = np.ndarray | Callable[[], np.ndarray | None] | None
 """``step``'s depth: an array, None, or a callable that returns it (called after the flow has started,
@@ -154,25 +156,37 @@ class _Frame:
     """The whole frame's colour-bin counts once computed (``_surround_histogram``)."""
 
 
-def _robust_position(points: np.ndarray | None, mask: np.ndarray) -> tuple[np.ndarray | None, float]:
-    """Median 3-D point of a mask and its radius (80th percentile distance), or (None, 0)."""
+def _norm3(d: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(d, axis=-1)`` of (..., 3) float32 offsets (consumed), bit for bit: the same
+    squares summed in the same order, without the slow reduction over a 3-long axis."""
+    np.multiply(d, d, out=d)
+    out = d[..., 0] + d[..., 1]
+    out += d[..., 2]
+    return np.sqrt(out, out=out)
+
+
+def _robust_position(
+    points: np.ndarray | None, mask: np.ndarray, box: Box | None = None
+) -> tuple[np.ndarray | None, float]:
+    """Median 3-D point of a mask and its radius (80th percentile distance), or (None, 0). ``box``:
+    ``bbox(mask)`` when the caller has it."""
     if points is None:
         return None, 0.0
-    box = bbox(mask)  # gathered on the mask's box: the same points in the same order
+    box = box or bbox(mask)  # gathered on the mask's box: the same points in the same order
     if box is None:
         return None, 0.0
     x0, y0, x1, y1 = box
-    p = points[y0:y1, x0:x1][mask[y0:y1, x0:x1]]
-    p = p[np.isfinite(p[:, 2])]
+    crop = points[y0:y1, x0:x1]
+    p = crop[mask[y0:y1, x0:x1] & np.isfinite(crop[..., 2])]  # one gather: mask pixels with depth
     if len(p) < _MIN_DEPTH_POINTS:
         return None, 0.0
     c = column_median(p)  # np.median(p, axis=0), faster
-    r = float(np.percentile(np.linalg.norm(p - c, axis=1), 80))
+    r = float(np.percentile(_norm3(p - c), 80))
     return c.astype(np.float32), min(r, 0.5)
 
 
-def _centre(m: np.ndarray) -> np.ndarray | None:
-    box = bbox(m)
+def _centre(m: np.ndarray, box: Box | None = None) -> np.ndarray | None:
+    box = box or bbox(m)
     if box is None:
         return None
     x0, y0, x1, y1 = box
@@ -180,13 +194,33 @@ def _centre(m: np.ndarray) -> np.ndarray | None:
     return np.array([xs.mean() + x0, ys.mean() + y0], np.float32)
 
 
-def _surround_histogram(index: np.ndarray, m: np.ndarray, bins: int, counts: list[np.ndarray]) -> np.ndarray:
+def _box_histogram(index: np.ndarray, m: np.ndarray, bins: int, box: Box | None) -> np.ndarray:
+    """``colour_histogram(index, m, bins)`` counted on the mask's ``box`` (``bbox(m)``): the same bins."""
+    if box is None:
+        return colour_histogram(index, m, bins)
+    x0, y0, x1, y1 = box
+    return colour_histogram(index[y0:y1, x0:x1], m[y0:y1, x0:x1], bins)
+
+
+def _frame_counts(index: np.ndarray, bins: int) -> np.ndarray:
+    """``np.bincount(index.ravel(), minlength=bins**3)``: OpenCV's histogram of the 16-bit index is ~2x
+    faster and exact (float32 counts are integers below 2^24)."""
+    if bins**3 <= 2**16 and index.size < 2**24:
+        hist = cv2.calcHist([index.astype(np.uint16)], [0], None, [bins**3], [0, bins**3])
+        return hist.ravel().astype(np.int64)
+    return np.bincount(index.ravel(), minlength=bins**3)
+
+
+def _surround_histogram(
+    index: np.ndarray, m: np.ndarray, bins: int, counts: list[np.ndarray], box: Box | None = None
+) -> np.ndarray:
     """``colour_histogram(index, ~dilate(m, 3), bins)``: the frame's bin counts (computed once, kept in
-    ``counts``) minus the dilated mask's, which are counted on its box only."""
+    ``counts``) minus the dilated mask's, which are counted on its box only (``box``: ``bbox(m)``
+    when the caller has it)."""
     if not counts:
-        counts.append(np.bincount(index.ravel(), minlength=bins**3))
+        counts.append(_frame_counts(index, bins))
     h, w = m.shape
-    box = bbox(m)
+    box = box or bbox(m)
     if box is None:
         return histogram_of_counts(counts[0], bins)
     x0, y0, x1, y1 = expand_box(box, 4, w, h)  # dilate(m, 3) changes nothing beyond radius + 1
@@ -717,7 +751,7 @@ class ClassicalTracker:
         h, w = frame.gray.shape
         box = None if around is None else bbox(around)
         x0, y0, x1, y1 = (0, 0, w, h) if box is None else expand_box(box, pad, w, h)
-        return (x0, y0, x1, y1), np.linalg.norm(frame.points[y0:y1, x0:x1] - position, axis=-1)
+        return (x0, y0, x1, y1), _norm3(frame.points[y0:y1, x0:x1] - position)
 
     def _near(
         self,
@@ -932,14 +966,19 @@ class ClassicalTracker:
     def _update_track(self, t: _Track, m: np.ndarray, warped: np.ndarray, frame: _Frame) -> None:
         cfg = self.config
         mem = t.memory
-        area = float(np.count_nonzero(m))
-        pos, radius = _robust_position(frame.points, m) if area >= _MIN_AREA_PX else (None, 0.0)
+        # Everything below is counted on the mask's box (found once): the same pixels in the same order.
+        box = bbox(m)
+        crop = (slice(0, 0), slice(0, 0)) if box is None else (slice(box[1], box[3]), slice(box[0], box[2]))
+        area = float(np.count_nonzero(m[crop]))
+        n_warped = int(np.count_nonzero(warped))
+        inter = int(np.count_nonzero(m[crop] & warped[crop]))  # |m & warped|: m is empty off its box
+        pos, radius = _robust_position(frame.points, m, box) if area >= _MIN_AREA_PX else (None, 0.0)
         ref = pos if pos is not None else t.position
         expected = mem.expected_area(None if ref is None else float(ref[2]))
         lost = area < max(cfg.lost_area_ratio * expected, _MIN_AREA_PX)
         sim = 0.0
         if not lost:
-            hist = colour_histogram(frame.index, m, cfg.hist_bins)
+            hist = _box_histogram(frame.index, m, cfg.hist_bins, box)
             sim = similarity(hist, mem.hist)
             lost = sim < cfg.lost_min_similarity
             if pos is not None and t.position is not None:
@@ -947,7 +986,7 @@ class ClassicalTracker:
                 # A jump the image vouches for (the mask holds the flow-warped one, same colours, the
                 # size its new depth predicts) is motion the model has not seen yet (a fast approach),
                 # not a switch to another object.
-                held = np.count_nonzero(m & warped) / max(int(np.count_nonzero(warped)), 1)
+                held = inter / max(n_warped, 1)
                 lost |= jump and not (held > 0.6 and sim > 0.8 and area / expected > 0.6)
         if not lost and t.probation > 0:  # re-found: must stay where the motion model puts it
             t.probation -= 1
@@ -962,9 +1001,10 @@ class ClassicalTracker:
             return
         ratio = min(area / expected, expected / area)
         t.mask, t.lost, t.frames_lost = m, False, 0
-        t.centre = _centre(m)
+        t.centre = _centre(m, box)
         t.score = float(np.clip(sim * np.sqrt(ratio), 0.0, 1.0))
-        t.quality = _iou(m, warped)
+        union = int(area) + n_warped - inter
+        t.quality = inter / union if union else float("nan")  # _iou(m, warped)
         if pos is not None:
             if t.position is not None:  # constant-velocity model: EMA of the 3-D step, its spread
                 step = pos - t.position
@@ -991,7 +1031,7 @@ class ClassicalTracker:
             t.age += 1
             mem.hist = (1 - a) * mem.hist + a * hist
             mem.bg_hist = (1 - a) * mem.bg_hist + a * _surround_histogram(
-                frame.index, m, cfg.hist_bins, frame.bin_counts
+                frame.index, m, cfg.hist_bins, frame.bin_counts, box
             )
             if mem.colour is not None and self._use_anchored(frame):
                 mem.colour.recent = sample_pixels(frame.image, m, cfg.colour_samples, self._rng)
@@ -1114,7 +1154,7 @@ class ClassicalTracker:
             p = frame.points[y0:y1, x0:x1][core[y0:y1, x0:x1]][::4]  # a quarter of the core: plenty
             p = p[np.isfinite(p[:, 2])]
             if len(p) >= _MIN_DEPTH_POINTS:
-                return np.median(p, axis=0).astype(np.float32)
+                return column_median(p).astype(np.float32)  # np.median(p, axis=0), faster
         return None if t.position is None else t.position + t.velocity
 
     def _reid_region(self, t: _Track) -> tuple[np.ndarray | None, float]:
