@@ -340,12 +340,31 @@ def test_fast_statistics_equal_numpys_formulas_bit_for_bit() -> None:
         assert np.array_equal(_box_histogram(index, mask, bins, None), reference)
 
 
+def test_point_map_back_projects_each_pixel() -> None:
+    """x = (u - cx) / fx * z, y = (v - cy) / fy * z, z, in float32 as the pinhole model computes it,
+    NaN where the depth is unknown; an empty map stays empty."""
+    from stereotrack.track.classical.plane import point_map
+
+    rng = np.random.default_rng(11)
+    z = rng.uniform(0.3, 3.0, (37, 53)).astype(np.float32)
+    z[rng.random(z.shape) < 0.2] = np.nan
+    fx, fy, cx, cy = 61.5, 63.25, 26.0, 18.5
+    got = point_map(z, fx, fy, cx, cy)
+    vv, uu = np.mgrid[:37, :53].astype(np.float32)
+    x = (uu - np.float32(cx)) / np.float32(fx) * z
+    y = (vv - np.float32(cy)) / np.float32(fy) * z
+    assert got.shape == (37, 53, 3) and got.dtype == np.float32
+    assert np.array_equal(got, np.stack([x, y, z], axis=-1), equal_nan=True)
+    assert np.isnan(got[np.isnan(z)]).all()
+    assert point_map(np.zeros((0, 4), np.float32), fx, fy, cx, cy).shape == (0, 4, 3)
+
+
 def test_bin_index_is_the_joint_colour_bin() -> None:
     from stereotrack.track.classical.appearance import bin_index
 
     img = np.random.default_rng(5).integers(0, 256, (37, 53, 3), dtype=np.uint8)
     img[0, 0], img[0, 1] = (0, 0, 0), (255, 255, 255)
-    for bins in (2, 16, 64):
+    for bins in (2, 12, 16, 64):  # powers of two shift, other counts take the lookup table
         q = (img.astype(np.int64) * bins) // 256
         expected = (q[..., 0] * bins + q[..., 1]) * bins + q[..., 2]
         got = bin_index(img, bins)

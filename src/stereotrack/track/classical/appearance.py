@@ -14,8 +14,13 @@ def bin_index(rgb: np.ndarray, bins: int) -> np.ndarray:
     """(H, W) int32 joint bin index r*bins^2 + g*bins + b of an (H, W, 3) uint8 image."""
     import cv2  # the per-channel lookup as OpenCV's LUT: ~4x faster than numpy's fancy indexing
 
-    lut = ((np.arange(256, dtype=np.int32) * bins) >> 8).astype(np.uint8)  # bins <= 256
-    q: np.ndarray = np.asarray(cv2.LUT(np.ascontiguousarray(rgb, dtype=np.uint8), lut), dtype=np.uint8)
+    rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
+    q: np.ndarray
+    if bins & (bins - 1) == 0:  # a power of two: (v * bins) >> 8 is a shift, numpy's is 2x faster than LUT
+        q = rgb >> np.uint8(9 - bins.bit_length())
+    else:
+        lut = ((np.arange(256, dtype=np.int32) * bins) >> 8).astype(np.uint8)  # bins <= 256
+        q = np.asarray(cv2.LUT(rgb, lut), dtype=np.uint8)
     out = q[..., 0].astype(np.int32)
     out *= bins
     out += q[..., 1]

@@ -25,15 +25,15 @@ class Plane:
 
 def point_map(depth: np.ndarray, fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
     """(H, W, 3) float32 camera-frame points of a depth map (NaN where depth is unknown)."""
+    import cv2  # interleaves the three planes in one SIMD pass: strided numpy writes cost ~20 % more
+
     h, w = depth.shape
     z = np.asarray(depth, dtype=np.float32)  # (no copy: only read)
     u = (np.arange(w, dtype=np.float32) - np.float32(cx)) / np.float32(fx)
     v = (np.arange(h, dtype=np.float32) - np.float32(cy)) / np.float32(fy)
-    out = np.empty((h, w, 3), np.float32)  # written in place: np.stack's temporaries cost a third more
-    np.multiply(u[None, :], z, out=out[..., 0])
-    np.multiply(v[:, None], z, out=out[..., 1])
-    out[..., 2] = z
-    return out
+    if h == 0 or w == 0:
+        return np.empty((h, w, 3), np.float32)
+    return np.asarray(cv2.merge((u[None, :] * z, v[:, None] * z, np.ascontiguousarray(z))))
 
 
 def fit_plane(
