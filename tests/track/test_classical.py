@@ -340,6 +340,21 @@ def test_fast_statistics_equal_numpys_formulas_bit_for_bit() -> None:
         assert np.array_equal(_box_histogram(index, mask, bins, None), reference)
 
 
+def test_bbox_is_the_extent_of_the_mask() -> None:
+    """bbox = (min x, min y, max x + 1, max y + 1) of the mask's pixels, None when empty; also for
+    masks touching the border, single pixels and a strided view."""
+    from stereotrack.track.classical.segment import bbox
+
+    rng = np.random.default_rng(13)
+    for k in range(200):
+        h, w = (int(v) for v in rng.integers(1, 40, 2))
+        m = rng.random((h, w)) < [0.0, 0.002, 0.05, 0.5][k % 4]
+        view = m[::2, 1:] if k % 5 == 0 else m
+        ys, xs = np.nonzero(view)
+        expected = None if len(xs) == 0 else (xs.min(), ys.min(), xs.max() + 1, ys.max() + 1)
+        assert bbox(view) == expected
+
+
 def test_point_map_back_projects_each_pixel() -> None:
     """x = (u - cx) / fx * z, y = (v - cy) / fy * z, z, in float32 as the pinhole model computes it,
     NaN where the depth is unknown; an empty map stays empty."""
