@@ -5,7 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stereotrack.box3d import Box3D, _spans, object_box, plane_in_camera, support_box, trim_occlusion_edges
+from stereotrack.box3d import (
+    Box3D,
+    _spans,
+    object_box,
+    plane_in_camera,
+    support_box,
+    trim_occlusion_edges,
+    trimmed_crops,
+)
 from stereotrack.geometry import pca_box
 from stereotrack.grasp import Grasp, grasp_from_box
 
@@ -152,6 +160,29 @@ def test_trim_occlusion_edges_trims_only_the_farther_object() -> None:
     assert not out[1, :, 30:34].any() and out[1, 10:30, 34:55].all()
     both = trim_occlusion_edges(masks, 4)  # no depth order: both sides trimmed
     assert not both[0, :, 26:30].any() and not both[1, :, 30:34].any()
+
+
+def test_trimmed_crops_are_the_trimmed_masks_on_their_boxes() -> None:
+    rng = np.random.default_rng(3)
+    masks = np.zeros((3, 50, 70), bool)
+    masks[0, 10:30, 5:30] = True
+    masks[1, 12:35, 28:55] = rng.random((23, 27)) > 0.2  # ragged, overlapping the first
+    masks[2, 40:48, 60:68] = True  # far from both: never trimmed
+    depths = np.array([0.5, 0.7, 0.9])
+    boxes = []
+    for m in masks:
+        rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
+        boxes.append((int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1))
+    full = trim_occlusion_edges(masks, 4, depths, boxes)
+    crops = trimmed_crops(masks, 4, depths, boxes)
+    assert crops[0] is None and crops[2] is None  # the nearest and the lone one lose nothing
+    for crop, (r0, r1, c0, c1), m, t in zip(crops, boxes, masks, full, strict=True):
+        expected = t[r0:r1, c0:c1]
+        assert not t[~np.pad(np.ones((r1 - r0, c1 - c0), bool), ((r0, 50 - r1), (c0, 70 - c1)))].any()
+        if crop is None:
+            assert np.array_equal(t, m)
+        else:
+            assert np.array_equal(crop, expected) and not np.array_equal(expected, m[r0:r1, c0:c1])
 
 
 def test_grasp_on_the_plane_closes_across_the_narrow_side() -> None:

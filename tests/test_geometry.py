@@ -12,7 +12,9 @@ from stereotrack.geometry import (
     dominant_normal,
     mask_indices,
     pca_box,
+    quantile_sorted,
     robust_centroid,
+    robust_inliers,
     voxel_downsample,
 )
 from stereotrack.refine.synth import planar_patch, rotation_xy
@@ -200,3 +202,36 @@ def test_column_median_equals_numpy_median(n: int) -> None:
         assert np.array_equal(column_median(p), np.median(p, axis=0))
     p[n // 2, 1] = np.nan  # non-finite input: numpy's NaN rule
     assert np.array_equal(column_median(p), np.median(p, axis=0), equal_nan=True)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 10, 91, 1000])
+@pytest.mark.parametrize("q", [0.0, 0.25, 0.5, 0.75, 0.9, 0.999, 1.0])
+def test_quantile_sorted_equals_numpy_quantile(n: int, q: float) -> None:
+    rng = np.random.default_rng(n)
+    a = rng.normal(size=(n, 3))
+    a[::4] = np.round(a[::4], 1)  # ties
+    assert np.array_equal(quantile_sorted(np.sort(a, axis=0), q), np.quantile(a, q, axis=0))
+    col = a[:, 0]
+    pct = 100 * q  # np.percentile divides by 100 as box3d does
+    assert float(quantile_sorted(np.sort(col), pct / 100)) == np.percentile(col, pct)
+
+
+def test_robust_inliers_is_the_per_axis_mad_test() -> None:
+    rng = np.random.default_rng(5)
+    p = rng.normal(size=(2001, 3)) * [0.01, 0.02, 0.005]
+    p[::50] += 0.2  # outliers
+    p[:40, 2] = 0.3  # a flat patch: the floor of the scale
+    for k in (2.0, 4.0):
+        med = np.median(p, axis=0)
+        scale = np.maximum(1.4826 * np.median(np.abs(p - med), axis=0), 0.002)
+        expected = np.all(np.abs(p - med) <= k * scale, axis=1)
+        assert np.array_equal(robust_inliers(p, k), expected)
+        assert np.array_equal(
+            robust_inliers(p[:-1], k),
+            np.all(  # even count: the mean of the middle two
+                np.abs(p[:-1] - np.median(p[:-1], axis=0))
+                <= k
+                * np.maximum(1.4826 * np.median(np.abs(p[:-1] - np.median(p[:-1], axis=0)), axis=0), 0.002),
+                axis=1,
+            ),
+        )

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from stereotrack.camera import StereoCamera
-from stereotrack.track3d import Track3DConfig, Tracker3D, measurement_covariance
+from stereotrack.track3d import Track3D, Track3DConfig, Tracker3D, measurement_covariance
 
 CAM = StereoCamera.from_fov(640, 360, 350.0, 0.063)
 FPS = 30.0
@@ -245,3 +245,18 @@ def test_support_plane_holds_the_velocity_along_it() -> None:
         assert tracks.tracks[1].updates == 30  # every measurement taken, no restart
     assert abs(vz[False][1] + 0.015) < 0.006  # without the plane the drift is read as rising
     assert abs(vz[True][1]) < 0.004 and abs(vz[True][0] - 0.1) < 0.02, vz[True]
+
+
+@pytest.mark.parametrize("dt", [0.0, 1 / 30, 0.25, -0.1])
+def test_track_propagation_is_the_constant_velocity_model(dt: float) -> None:
+    rng = np.random.default_rng(7)
+    a = rng.normal(size=(6, 6))
+    track = Track3D(1, rng.normal(size=6), a @ a.T, t=2.0, last_seen=2.0)
+    x, P = track.at(2.0 + dt, 0.03)
+    dt = (2.0 + dt) - 2.0  # the step the track takes, rounded as it is
+    F = np.eye(6)
+    F[:3, 3:] = dt * np.eye(3)
+    h = abs(dt)  # white-acceleration process noise, per axis [[h^3/3, h^2/2], [h^2/2, h]] q^2
+    Q = np.kron(0.03**2 * np.array([[h**3 / 3, h**2 / 2], [h**2 / 2, h]]), np.eye(3))
+    assert np.array_equal(x, F @ track.x)
+    assert np.array_equal(P, F @ track.P @ F.T + Q)

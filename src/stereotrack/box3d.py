@@ -19,7 +19,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from stereotrack.geometry import pca_box, robust_inliers
+from stereotrack.geometry import mask_bbox, pca_box, quantile_sorted, robust_inliers
 
 __all__ = ["Box3D", "object_box", "plane_in_camera", "support_box", "trim_occlusion_edges"]
 
@@ -137,27 +137,33 @@ def support_box(
     n, d = n / n_len, float(d) / n_len
     if d < 0:  # orient the normal up, towards the camera (the origin has positive height)
         n, d = -n, -d
-    p = p[_finite_rows(p)]
+    p = _finite(p)
     h = p @ n + d
     keep = h > min_height_m
-    p, h = p[keep], h[keep]
+    if not keep.all():
+        p, h = p[keep], h[keep]
     if len(p) < 10:
         return None
-    keep = h <= _below_gap(h, gap_m)
-    p, h = p[keep], h[keep]
+    hs = np.sort(h)  # the heights in order: the gap test and the height percentile read them
+    count = _below_gap(hs, gap_m)
+    if count < len(h):
+        keep = h <= hs[count - 1]
+        p, h = p[keep], h[keep]
+    hs = hs[:count]
     e1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(n, e1)
-    q = np.stack([p @ e1, p @ e2], axis=1)
-    sub = q[(np.arange(min(sample, len(q))) * len(q)) // min(sample, len(q))]
+    m = min(sample, len(p))
+    pick = (np.arange(m) * len(p)) // m
+    sx, sy = (p @ e1)[pick], (p @ e2)[pick]  # the footprint sample's two coordinates, contiguous
     best = 0.0
     for ang in (np.deg2rad(np.arange(0.0, 90.0, 5.0)), None):
         if ang is None:
             ang = best + np.deg2rad(np.arange(-4.5, 5.0, 0.5))
-        areas = _areas(sub, ang, percentile)
+        areas = _areas(sx, sy, ang, percentile)
         best = float(ang[np.argmin(areas)])
     if principal_tolerance > 0:
-        best = _principal_yaw(sub, best, percentile, principal_tolerance)
+        best = _principal_yaw(sx, sy, best, percentile, principal_tolerance)
     u = np.cos(best) * e1 + np.sin(best) * e2
     v = np.cross(n, u)
     local = np.stack([p @ u, p @ v])  # (2, N): reductions along contiguous rows
@@ -166,7 +172,7 @@ def support_box(
     frac = (100.0 - 2 * percentile) / 100.0
     spans = np.minimum((lo_hi[1] - lo_hi[0]) / frac, full)
     mids = (lo_hi[1] + lo_hi[0]) / 2
-    height = float(np.percentile(h, height_percentile))
+    height = float(quantile_sorted(hs, height_percentile / 100))  # np.percentile(h, height_percentile)
     seen = np.array([spans[0], spans[1], height])
     if hidden_back:
         spans, mids = _hidden_back(local, h, height, spans, mids, percentile, top_fraction)
@@ -191,8 +197,7 @@ def object_box(
     ``inlier_k``: first keep geometry's robust inliers (within k robust sigmas of the median per axis),
     which drops the far surfaces a mask edge or a translucent object lets through; None keeps all.
     """
-    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    points = points[_finite_rows(points)]
+    points = _finite(np.asarray(points, dtype=np.float64).reshape(-1, 3))
     if inlier_k is not None and len(points):
         points = points[robust_inliers(points, inlier_k)]
     if plane is not None:
@@ -218,17 +223,35 @@ def trim_occlusion_edges(
     against the table need no trimming (those pixels have table depth, below ``min_height_m``).
     ``boxes``: each mask's ``_bbox`` when the caller has them (saves a pass over every frame-sized mask).
     """
-    import cv2
-
     m = np.asarray(masks, dtype=bool)
     if m.ndim != 3 or len(m) < 2 or radius_px <= 0:
         return m.copy()
-    h, w = m.shape[1:]
     boxes = [_bbox(x) for x in m] if boxes is None else boxes
-    kernel = _disc(radius_px)
     out = m.copy()
+    for i, (crop, box) in enumerate(zip(trimmed_crops(m, radius_px, depths, boxes), boxes, strict=True)):
+        if crop is not None and box is not None:
+            out[i, box[0] : box[1], box[2] : box[3]] = crop
+    return out
+
+
+def trimmed_crops(
+    masks: np.ndarray,
+    radius_px: int,
+    depths: np.ndarray | None,
+    boxes: list[tuple[int, int, int, int] | None],
+) -> list[np.ndarray | None]:
+    """Per mask of an (N, H, W) stack, its pixels on its tight box ``boxes[i]`` after
+    ``trim_occlusion_edges``, or None where trimming removes none: the same trim without frame-sized
+    copies (the 3-D stage reads only the boxes)."""
+    import cv2
+
+    m = masks
+    h, w = m.shape[1:]
+    kernel = _disc(radius_px)
     z = None if depths is None else np.asarray(depths, dtype=np.float64)
+    out: list[np.ndarray | None] = []
     for i, bi in enumerate(boxes):
+        out.append(None)
         if bi is None:
             continue
         # only the window of object i matters, grown by the radius so a neighbour just outside counts
@@ -248,7 +271,10 @@ def trim_occlusion_edges(
             near |= m[j, r0:r1, c0:c1].view(np.uint8)
         if near.any():
             grown = cv2.dilate(near, kernel) > 0
-            out[i, r0:r1, c0:c1] &= ~grown
+            own = m[i, bi[0] : bi[1], bi[2] : bi[3]]  # the mask lies in its box, the box in the window
+            kept = own & ~grown[bi[0] - r0 : bi[1] - r0, bi[2] - c0 : bi[3] - c0]
+            if (kept != own).any():
+                out[-1] = kept
     return out
 
 
@@ -303,25 +329,38 @@ PRINCIPAL_RATIO = 1.3
 none: any axis is as good, so the least-area yaw stays)."""
 
 
-def _areas(sub: np.ndarray, ang: np.ndarray, percentile: float) -> np.ndarray:
-    """(len(ang),) areas of the robust-span rectangles of the (N, 2) footprint at yaws ``ang`` (rad)."""
+def _areas(sx: np.ndarray, sy: np.ndarray, ang: np.ndarray, percentile: float) -> np.ndarray:
+    """(len(ang),) areas of the robust-span rectangles of the footprint sample (``sx``, ``sy``: its (N,)
+    coordinates) at yaws ``ang`` (rad)."""
     c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
-    x = c * sub[None, :, 0] + s * sub[None, :, 1]
-    y = c * sub[None, :, 1] - s * sub[None, :, 0]
-    px, py = _spans(x, percentile), _spans(y, percentile)
-    return np.asarray((px[1] - px[0]) * (py[1] - py[0]))
+    a = len(ang)
+    xy = np.empty((2 * a, len(sx)))  # x rows, then y rows: one pair of partitions for both
+    x, y = xy[:a], xy[a:]
+    np.multiply(c, sx, out=x)
+    x += s * sy  # x = c sx + s sy, y = c sy - s sx (the same roundings as written out)
+    np.multiply(c, sy, out=y)
+    y -= s * sx
+    lo, hi = _spans(xy, percentile)
+    width = hi - lo
+    return np.asarray(width[:a] * width[a:])
 
 
-def _principal_yaw(sub: np.ndarray, best: float, percentile: float, tolerance: float) -> float:
+def _principal_yaw(sx: np.ndarray, sy: np.ndarray, best: float, percentile: float, tolerance: float) -> float:
     """The footprint's principal axis when it has one and its rectangle's area is within ``tolerance`` of
     the least one at ``best`` (see ``support_box``), else ``best``."""
-    cov = np.cov(sub.T)
+    cov = np.cov(np.stack([sx, sy], axis=1).T)  # the (N, 2) sample's transpose, as np.cov sums it
     vals, vecs = np.linalg.eigh(cov)
     if not vals[1] > PRINCIPAL_RATIO * max(vals[0], 0.0):
         return best
     axis = float(np.arctan2(vecs[1, 1], vecs[0, 1]))
-    a_axis, a_best = _areas(sub, np.array([axis, best]), percentile)
+    a_axis, a_best = _areas(sx, sy, np.array([axis, best]), percentile)
     return axis if a_axis <= (1.0 + tolerance) * a_best else best
+
+
+def _finite(p: np.ndarray) -> np.ndarray:
+    """The rows of (N, 3) points that are finite, contiguous (no copy when all are)."""
+    ok = _finite_rows(p)
+    return np.ascontiguousarray(p) if ok.all() else p[ok]
 
 
 def _finite_rows(p: np.ndarray) -> np.ndarray:
@@ -330,13 +369,13 @@ def _finite_rows(p: np.ndarray) -> np.ndarray:
     return np.asarray(np.isfinite(p[:, 0]) & np.isfinite(p[:, 1]) & np.isfinite(p[:, 2]))
 
 
-def _below_gap(h: np.ndarray, gap_m: float) -> float:
-    """Height of the last point before the first gap (> ``gap_m`` and a quarter of the median) above the
-    median of ``h``; the highest point when there is none."""
-    hs = np.sort(h)
-    upper = hs[len(hs) // 2 :]
+def _below_gap(hs: np.ndarray, gap_m: float) -> int:
+    """How many of the sorted heights ``hs`` lie below the first gap (> ``gap_m`` and a quarter of the
+    median) above their median; all of them when there is none."""
+    half = len(hs) // 2
+    upper = hs[half:]
     gaps = np.flatnonzero(np.diff(upper) > max(gap_m, 0.25 * float(upper[0])))
-    return float(upper[gaps[0]]) if len(gaps) else float(hs[-1])
+    return half + int(gaps[0]) + 1 if len(gaps) else len(hs)
 
 
 def _spans(a: np.ndarray, percentile: float) -> np.ndarray:
@@ -362,7 +401,5 @@ def _disc(radius_px: int) -> np.ndarray:
 
 
 def _bbox(mask: np.ndarray) -> tuple[int, int, int, int] | None:
-    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
-    if not len(rows):
-        return None
-    return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+    box = mask_bbox(mask)  # the columns looked for in the rows the mask spans only
+    return None if box[0] == box[1] else box

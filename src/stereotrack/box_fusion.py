@@ -27,6 +27,7 @@ import numpy as np
 
 from stereotrack.box3d import Box3D
 from stereotrack.config import Range
+from stereotrack.geometry import column_median, quantile_sorted
 
 __all__ = ["BoxFusion", "BoxFusionConfig"]
 
@@ -116,7 +117,9 @@ class BoxFusion:
         aligned = use & (np.abs(_half_turn(yaws - mean)) <= gate)
         if aligned.sum() >= min(3, len(yaws)):
             seen_all = seen_all[aligned]
-        fused = np.maximum(np.quantile(seen_all, cfg.quantile, axis=0), np.median(np.stack(h.sizes), axis=0))
+        # np.quantile(seen_all, q, axis=0) and np.median(sizes, axis=0), the same values for less
+        q_seen = quantile_sorted(np.sort(seen_all, axis=0), cfg.quantile)
+        fused = np.maximum(q_seen, column_median(np.stack(h.sizes)))
         if abs(_half_turn(yaw - mean)) <= gate:
             fused = np.maximum(fused, seen_now)  # never smaller than what this (aligned) frame shows
         return _grown(box, fused)

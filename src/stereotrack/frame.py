@@ -116,7 +116,7 @@ def mask_box(mask: np.ndarray) -> np.ndarray | None:
     ys = np.nonzero(mask.any(axis=1))[0]
     if not len(ys):
         return None
-    xs = np.nonzero(mask.any(axis=0))[0]
+    xs = np.nonzero(mask[ys[0] : ys[-1] + 1].any(axis=0))[0]  # columns in the rows it spans only
     return np.array([xs[0], ys[0], xs[-1] + 1, ys[-1] + 1], dtype=np.float64)
 
 

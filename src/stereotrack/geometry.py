@@ -7,6 +7,7 @@ OpenCV optical frame (x right, y down, z forward), metres. The per-object summar
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 from typing import overload
 
@@ -110,25 +111,48 @@ def robust_inliers(points: np.ndarray, k: float = 4.0, min_scale_m: float = 0.00
     p = check_points(points)
     if len(p) == 0:
         return np.zeros(0, dtype=bool)
-    med = column_median(p)
-    dev = np.abs(p - med)
-    scale = np.maximum(1.4826 * column_median(dev), min_scale_m)
-    return np.asarray(np.all(dev <= k * scale, axis=1))
+    # on the (3, N) columns: the medians partition contiguous rows, the test is one AND per axis (a
+    # reduction over 3-element rows is slow in numpy); the values are the ones of the (N, 3) layout
+    cols = np.ascontiguousarray(p.T)
+    med = _row_median(cols)
+    dev = np.abs(cols - med[:, None])
+    lim = k * np.maximum(1.4826 * _row_median(dev), min_scale_m)
+    return np.asarray((dev[0] <= lim[0]) & (dev[1] <= lim[1]) & (dev[2] <= lim[2]))
 
 
 def column_median(p: np.ndarray) -> np.ndarray:
     """``np.median(p, axis=0)`` of an (N, k) array, the same values ~5x faster: one single-kth partition
     of each column made contiguous (numpy partitions the strided axis with two kth for even N), the
     lower middle as the max below it. Non-finite input goes to np.median (its NaN rule)."""
-    n = len(p)
-    if n == 0 or not np.isfinite(p).all():
-        return np.asarray(np.median(p, axis=0))
+    return _row_median(np.ascontiguousarray(np.asarray(p).T))
+
+
+def _row_median(rows: np.ndarray) -> np.ndarray:
+    """``np.median(rows, axis=1)`` of a (k, N) array (see ``column_median``)."""
+    n = rows.shape[1]
+    if n == 0 or not np.isfinite(rows).all():
+        return np.asarray(np.median(rows, axis=1))
     half = n // 2
-    part = np.partition(np.ascontiguousarray(p.T), half, axis=1)
+    part = np.partition(rows, half, axis=1)
     upper = part[:, half]
     if n % 2:
         return np.asarray(upper)
     return np.asarray((part[:, :half].max(axis=1) + upper) / 2)
+
+
+def quantile_sorted(s: np.ndarray, q: float) -> np.ndarray:
+    """``np.quantile(a, q, axis=0)`` (linear) read off ``s = np.sort(a, axis=0)`` of a finite, non-empty
+    ``a``: numpy's own index and interpolation (its ``_lerp``), so the same values, without its
+    per-call machinery (~50 us on a small array, most of the cost where the sort is shared)."""
+    n = len(s)
+    virtual = (n - 1) * q
+    if virtual >= n - 1:
+        return np.asarray(s[-1])
+    below = math.floor(virtual)
+    gamma = virtual - below
+    lo, hi = s[below], s[below + 1]
+    diff = hi - lo
+    return np.asarray(hi - diff * (1 - gamma) if gamma >= 0.5 else lo + diff * gamma)
 
 
 def robust_centroid(points: np.ndarray, k: float = 4.0, min_scale_m: float = 0.002) -> np.ndarray:

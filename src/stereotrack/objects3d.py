@@ -23,7 +23,7 @@ from typing import Annotated, Any
 
 import numpy as np
 
-from stereotrack.box3d import Box3D, _bbox, object_box, plane_in_camera, trim_occlusion_edges
+from stereotrack.box3d import Box3D, _bbox, object_box, plane_in_camera, trimmed_crops
 from stereotrack.box_fusion import BoxFusion, BoxFusionConfig
 from stereotrack.camera import StereoCamera
 from stereotrack.config import Range
@@ -130,23 +130,6 @@ class Frame3D:
 _UP = np.array([0.0, 0.0, 1.0])
 
 
-def _changed(trimmed: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, int] | None) -> bool:
-    """Whether trimming removed a pixel (compared on the mask's box: outside it both are empty)."""
-    if box is None:
-        return False
-    r0, r1, c0, c1 = box
-    return bool((trimmed[r0:r1, c0:c1] != mask[r0:r1, c0:c1]).any())
-
-
-def _box_within(mask: np.ndarray, box: tuple[int, int, int, int] | None) -> tuple[int, int, int, int] | None:
-    """``_bbox(mask)`` of a mask that lies inside ``box`` (looked for there only)."""
-    if box is None:
-        return None
-    r0, r1, c0, c1 = box
-    inner = _bbox(mask[r0:r1, c0:c1])
-    return None if inner is None else (inner[0] + r0, inner[1] + r0, inner[2] + c0, inner[3] + c0)
-
-
 def _json(a: np.ndarray, decimals: int = 5) -> Any:
     """Nested lists with NaN as None (strict JSON)."""
     arr = np.round(np.asarray(a, dtype=np.float64), decimals)
@@ -179,9 +162,11 @@ class Objects3DStage:
         depth: np.ndarray,
         T_world_cam: np.ndarray | None = None,
         left: np.ndarray | None = None,
+        mask_boxes: list[tuple[int, int, int, int] | None] | None = None,
     ) -> Frame3D:
         """Boxes, grasps and track states of one frame (``masks``: (N, H, W) bool, ``depth`` in m;
-        ``left``: the left image, which adds scene-flow velocity measurements from the second frame on)."""
+        ``left``: the left image, which adds scene-flow velocity measurements from the second frame on;
+        ``mask_boxes``: each mask's tight (row0, row1, col0, col1) box, None when empty, if known)."""
         cfg = self.config
         ids = np.asarray(ids, dtype=np.int64).reshape(-1)
         masks = np.asarray(masks, dtype=bool)
@@ -195,19 +180,26 @@ class Objects3DStage:
         # waits up to the 5 ms switch interval) and the stage took 27 ms instead of 15 (720p, 3 objects).
         plane = self._support_plane(depth, masks, T_world_cam)
         radius = round(cfg.trim_occlusion * self.camera.width)
-        boxes_px = [_bbox(m) for m in masks]
-        used, used_boxes = masks, boxes_px
+        boxes_px = [_bbox(m) for m in masks] if mask_boxes is None else list(mask_boxes)
+        used: list[np.ndarray] = list(masks)
+        used_boxes = list(boxes_px)
         clouds = [self._points(depth, m, b) for m, b in zip(masks, boxes_px, strict=True)]
         if n > 1 and radius > 0:  # who hides whom: median depth of each mask, then trim the hidden one
             order = np.array([np.median(p[:, 2]) if len(p) else np.inf for p, _ in clouds])
-            trimmed = trim_occlusion_edges(masks, radius, order, boxes_px)
-            used = trimmed
-            # trimming only removes pixels: the mask's box still holds the trimmed mask (same points)
-            changed = [_changed(t, m, b) for t, m, b in zip(trimmed, masks, boxes_px, strict=True)]
-            clouds = [self._points(depth, t, b) if ch else c
-                      for t, b, c, ch in zip(trimmed, boxes_px, clouds, changed, strict=True)]  # fmt: skip
-            used_boxes = [_box_within(t, b) if ch else b
-                          for t, b, ch in zip(trimmed, boxes_px, changed, strict=True)]  # fmt: skip
+            # trimming only removes pixels: the mask's box still holds the trimmed mask (crop on it)
+            for i, crop in enumerate(trimmed_crops(masks, radius, order, boxes_px)):
+                own = boxes_px[i]
+                if crop is None or own is None:
+                    continue
+                r0, r1, c0, c1 = own
+                full = np.zeros(masks.shape[1:], dtype=bool)  # untouched zero pages cost nothing
+                full[r0:r1, c0:c1] = crop
+                used[i] = full
+                clouds[i] = self._points(depth, crop, (0, r1 - r0, 0, c1 - c0), (r0, c0))
+                inner = _bbox(crop)
+                used_boxes[i] = (
+                    None if inner is None else (r0 + inner[0], r0 + inner[1], c0 + inner[2], c0 + inner[3])
+                )
         boxes: list[Box3D | None] = []
         grasps: list[Grasp | None] = []
         measured = np.full((n, 3), np.nan)
@@ -239,7 +231,7 @@ class Objects3DStage:
         self,
         t: float,
         ids: np.ndarray,
-        masks: np.ndarray,
+        masks: list[np.ndarray],
         boxes: list[tuple[int, int, int, int] | None],
         present: np.ndarray | None,
         depth: np.ndarray,
@@ -275,15 +267,20 @@ class Objects3DStage:
         return vel, cov
 
     def _points(
-        self, depth: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, int] | None
+        self,
+        depth: np.ndarray,
+        mask: np.ndarray,
+        box: tuple[int, int, int, int] | None,
+        offset: tuple[int, int] = (0, 0),
     ) -> tuple[np.ndarray, int]:
         """(points of an even sample of at most ``max_points`` valid mask pixels, count of valid pixels);
-        ``box`` (``box3d._bbox``) holds every pixel of the mask (None: empty)."""
+        ``box`` (``box3d._bbox``) holds every pixel of the mask (None: empty); ``offset``: the (row, col)
+        of the mask's pixel (0, 0) in the image (a crop)."""
         if box is None:
             return np.zeros((0, 3)), 0
         r0, r1, c0, c1 = box
         rows, cols = np.nonzero(mask[r0:r1, c0:c1])  # on the bounding box: ~20x less than the frame
-        rows, cols = rows + r0, cols + c0
+        rows, cols = rows + (r0 + offset[0]), cols + (c0 + offset[1])
         z = depth[rows, cols]
         ok = np.isfinite(z) & (z > 0)
         rows, cols, z = rows[ok], cols[ok], z[ok].astype(np.float64)

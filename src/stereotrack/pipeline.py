@@ -33,6 +33,7 @@ from stereotrack import registry
 from stereotrack.capture import Capture
 from stereotrack.config import to_dict
 from stereotrack.frame import FrameResult, StereoFrame
+from stereotrack.geometry import mask_bbox
 from stereotrack.objects3d import Objects3DStage
 from stereotrack.pipeline_config import PipelineConfig
 from stereotrack.pipeline_overlap import Behind, Front, frames, lower_priority
@@ -348,12 +349,14 @@ class Pipeline:
         t = time.perf_counter()
         base = front.result
         fields3d: dict[str, Any] = {}
+        boxes: list[tuple[int, int, int, int] | None] = []
         if len(base):  # batched per-object summaries: the fast path (on a worker beside the 3-D stage
             # it was slower: both are many small numpy calls that queue for the GIL)
             from stereotrack.summaries import frame_summaries
 
             assert base.masks is not None and base.depth is not None
-            fields3d = frame_summaries(base.depth, base.masks, self.camera).as_fields()
+            boxes = [_box(m) for m in base.masks]  # found once: the summaries and the 3-D stage read them
+            fields3d = frame_summaries(base.depth, base.masks, self.camera, boxes=boxes).as_fields()
         result = replace(base, **fields3d)  # validated again: every per-object field has one row per id
         if self.objects3d is not None:
             assert base.frame is not None and base.masks is not None and base.depth is not None
@@ -367,6 +370,7 @@ class Pipeline:
                     base.depth,
                     frame.pose,
                     frame.left,
+                    boxes if len(base) else None,
                 )
         timings = result.timings_ms
         back_ms = (time.perf_counter() - t) * 1e3
@@ -478,6 +482,12 @@ class Pipeline:
 
     def config_dict(self) -> dict[str, Any]:
         return to_dict(self.config)
+
+
+def _box(mask: np.ndarray) -> tuple[int, int, int, int] | None:
+    """A mask's tight (row0, row1, col0, col1) box, None when empty."""
+    box = mask_bbox(mask)
+    return None if box[0] == box[1] else box
 
 
 def _timed(fn: Callable[[StereoFrame], np.ndarray], frame: StereoFrame) -> tuple[np.ndarray, float]:

@@ -13,7 +13,7 @@ Typical use (fills the per-object fields of a ``FrameResult``)::
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -257,6 +257,7 @@ def frame_summaries(
     normal_threshold_m: float = 0.003,
     trials: int = 48,
     seed: int = 0,
+    boxes: Sequence[tuple[int, int, int, int] | None] | None = None,
 ) -> FrameSummaries:
     """The per-frame fields of every object in one batched pass: the pipeline's fast path.
 
@@ -265,7 +266,8 @@ def frame_summaries(
     objects repeat pixels) so all objects go through one set of array operations instead of ~60 small
     numpy calls each: per-object Python overhead was ~2.5 ms, more than the arithmetic. Differences to
     the full-resolution statistics: centroid ~0.1-0.5 mm, extents within a pixel footprint (the box is
-    PCA-aligned, not min-area rotated). Objects without valid depth get NaN.
+    PCA-aligned, not min-area rotated). Objects without valid depth get NaN. ``boxes``: each mask's tight
+    (row0, row1, col0, col1) box (None: empty) when the caller has them (for an (N, H, W) stack).
     """
     depth = np.asarray(depth)
     masks = np.asarray(masks)
@@ -273,8 +275,9 @@ def frame_summaries(
         # mask and depth validity tested together on each mask's bounding box: no full-mask gathers
         grid = pixel_index_grid(*depth.shape)
         valid_groups = []
-        for m in masks:
-            r0, r1, c0, c1 = mask_bbox(m)
+        for i, m in enumerate(masks):
+            box = mask_bbox(m) if boxes is None else boxes[i]
+            r0, r1, c0, c1 = (0, 0, 0, 0) if box is None else box
             d = depth[r0:r1, c0:c1]
             valid_groups.append(grid[r0:r1, c0:c1][m[r0:r1, c0:c1] & (d > 0) & (d < np.inf)])
     else:

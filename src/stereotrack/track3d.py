@@ -163,8 +163,11 @@ class Track3D:
         F = np.eye(6)
         F[:3, 3:] = dt * np.eye(3)
         a = abs(dt)
-        q = accel_noise**2 * np.array([[a**3 / 3, a**2 / 2], [a**2 / 2, a]])
-        return F @ self.x, F @ self.P @ F.T + np.kron(q, np.eye(3))
+        q = accel_noise**2 * np.array([a**3 / 3, a**2 / 2, a])
+        Q = np.zeros((6, 6))  # np.kron([[q0, q1], [q1, q2]], eye(3)), built directly (kron is slow)
+        i = np.arange(3)
+        Q[i, i], Q[i, i + 3], Q[i + 3, i], Q[i + 3, i + 3] = q[0], q[1], q[1], q[2]
+        return F @ self.x, F @ self.P @ F.T + Q
 
 
 @dataclass(frozen=True, eq=False)
