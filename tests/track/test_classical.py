@@ -340,6 +340,43 @@ def test_fast_statistics_equal_numpys_formulas_bit_for_bit() -> None:
         assert np.array_equal(_box_histogram(index, mask, bins, None), reference)
 
 
+@pytest.mark.parametrize("near_first", [True, False])
+def test_overlaps_go_to_the_previous_owner_then_the_nearer_object(near_first: bool) -> None:
+    """Two proposals overlap: where one of them was (its warped mask) it keeps the pixels; elsewhere
+    the object with the smaller median depth (the one in front) wins; pixels outside the overlap stay."""
+    import cv2
+
+    from stereotrack.track.classical.tracker import _Frame
+
+    h, w = 60, 90
+    discs = []
+    for cx in (35, 55):
+        m = np.zeros((h, w), np.uint8)
+        cv2.circle(m, (cx, 30), 15, 1, -1)
+        discs.append(m > 0)
+    a, b = discs
+    z = np.full((h, w), 2.0, np.float32)
+    z[a], z[b & ~a] = (0.5, 1.0) if near_first else (1.0, 0.5)  # the overlap reads as a's depth
+    z[::7, ::3] = np.nan  # holes in the depth do not count
+    points = np.stack([np.zeros_like(z), np.zeros_like(z), z], axis=-1)
+    frame = _Frame(image=np.zeros((h, w, 3), np.uint8), gray=np.zeros((h, w), np.uint8), index=np.zeros(0))
+    frame.points = points
+    owned = np.zeros((h, w), bool)
+    owned[:, :44] = True  # a held the overlap's left part last frame
+    proposals = {1: a.copy(), 2: b.copy()}
+    ClassicalTracker._resolve_overlaps(proposals, {1: a & owned, 2: b & ~owned}, frame)
+    both = a & b
+    assert not (proposals[1] & proposals[2]).any()
+    assert np.array_equal(proposals[1] & ~both, a & ~both) and np.array_equal(proposals[2] & ~both, b & ~a)
+    assert proposals[1][both & owned].all() and proposals[2][both & ~owned].all()  # previous owner first
+    proposals = {1: a.copy(), 2: b.copy()}
+    ClassicalTracker._resolve_overlaps(
+        proposals, {1: np.zeros_like(a), 2: np.zeros_like(b)}, frame
+    )  # no owner
+    winner, loser = (1, 2) if near_first else (2, 1)
+    assert proposals[winner][both].all() and not proposals[loser][both].any()
+
+
 def test_bbox_is_the_extent_of_the_mask() -> None:
     """bbox = (min x, min y, max x + 1, max y + 1) of the mask's pixels, None when empty; also for
     masks touching the border, single pixels and a strided view."""

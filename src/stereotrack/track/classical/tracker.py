@@ -924,11 +924,11 @@ class ClassicalTracker:
         overlap = both[crop]
         prio = stack.astype(np.float32) * (1.0 + 2.0 * np.stack([warped[i][crop] for i in ids]))
         if frame.points is not None:  # nearer object wins ties: it is the one in front
-            zmap = frame.points[..., 2]
-            z = [
-                np.nanmedian(zmap[proposals[i]]) if np.isfinite(zmap[proposals[i]]).any() else np.inf
-                for i in ids
-            ]
+            z = []
+            for i in ids:  # each mask's depths gathered once, on its box (the same values in order)
+                bx0, by0, bx1, by1 = bbox(proposals[i]) or (0, 0, 0, 0)
+                zi = frame.points[by0:by1, bx0:bx1, 2][proposals[i][by0:by1, bx0:bx1]]
+                z.append(np.nanmedian(zi) if np.isfinite(zi).any() else np.inf)
             order = np.argsort(np.asarray(z))
             rank = np.empty(len(ids))
             rank[order] = np.arange(len(ids))
