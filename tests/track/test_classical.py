@@ -377,6 +377,30 @@ def test_overlaps_go_to_the_previous_owner_then_the_nearer_object(near_first: bo
     assert proposals[winner][both].all() and not proposals[loser][both].any()
 
 
+@pytest.mark.parametrize("size", [(640, 360), (320, 180), (427, 240)])
+def test_working_depth_is_the_nearest_resize_with_unknowns_as_nan(size: tuple[int, int]) -> None:
+    """The depth the tracker works on is OpenCV's nearest resize of the frame's (a view at exactly half
+    size) with non-positive and non-finite values NaN; its points are that depth back-projected."""
+    import cv2
+
+    from stereotrack.track.classical.tracker import _Frame
+
+    w, h = size
+    rng = np.random.default_rng(17)
+    depth = rng.uniform(0.2, 3.0, (360, 640)).astype(np.float32)
+    depth[rng.random(depth.shape) < 0.3] = np.nan
+    depth[rng.random(depth.shape) < 0.05] = np.inf
+    depth[rng.random(depth.shape) < 0.05] = -1.0
+    depth[rng.random(depth.shape) < 0.05] = 0.0
+    tracker = ClassicalTracker()
+    frame = _Frame(image=np.zeros((h, w, 3), np.uint8), gray=np.zeros((h, w), np.uint8), index=np.zeros(0))
+    tracker._prepare_depth(frame, depth, 640, 360, w, h)
+    z = depth if (w, h) == (640, 360) else cv2.resize(depth, (w, h), interpolation=cv2.INTER_NEAREST)
+    expected = np.where(np.isfinite(z) & (z > 0), z, np.nan)
+    assert frame.points is not None and frame.points.shape == (h, w, 3)
+    assert np.array_equal(frame.points[..., 2], expected, equal_nan=True)
+
+
 def test_bbox_is_the_extent_of_the_mask() -> None:
     """bbox = (min x, min y, max x + 1, max y + 1) of the mask's pixels, None when empty; also for
     masks touching the border, single pixels and a strided view."""

@@ -618,7 +618,9 @@ class ClassicalTracker:
             depth = None
         if depth is not None:
             z = np.asarray(depth, dtype=np.float32)
-            if (w, h) != (W, H):
+            if (2 * w, 2 * h) == (W, H):  # OpenCV's nearest at half size reads (2x, 2y): a view, no pass
+                z = z[::2, ::2]
+            elif (w, h) != (W, H):
                 z = np.asarray(cv2.resize(z, (w, h), interpolation=cv2.INTER_NEAREST))
             z = np.where(np.isfinite(z) & (z > 0), z, np.nan).astype(np.float32, copy=False)
             cam = self.camera.resized(w, h) if self.camera is not None else None
