@@ -2,7 +2,17 @@
 
 from __future__ import annotations
 
-from stereotrack.depth.roi_regions import ObjectTrack, Region, merge_regions, predict, region_of, widen
+import numpy as np
+
+from stereotrack.depth.roi_regions import (
+    ObjectTrack,
+    Region,
+    merge_regions,
+    plan_regions,
+    predict,
+    region_of,
+    widen,
+)
 
 
 def test_predict_moves_the_box_by_the_last_velocity_and_keeps_the_last_box() -> None:
@@ -40,3 +50,73 @@ def test_widen_doubles_the_clipped_side_and_falls_back_to_the_full_range() -> No
     assert (both.low, both.count) == (16, 48)
     full = widen(r, 1, True, 0, 127)
     assert (full.low, full.count, full.obj_ids) == (0, 128, (1,))
+
+
+def _region_cost(r: Region, context: int, pixel_cost: float) -> float:
+    # the cost model as its docstring states it: crop with context on every side x (band + per-pixel work)
+    return (r.x1 - r.x0 + 2 * context) * (r.y1 - r.y0 + 2 * context) * (r.count + pixel_cost)
+
+
+def _check_plan(boxes: list[Region], plan: list[Region]) -> None:
+    """Every box pixel lies in exactly one planned region, and that region's band holds the box's band."""
+    w = max(b.x1 for b in boxes) + 1
+    h = max(b.y1 for b in boxes) + 1
+    hits = np.zeros((h, w), int)
+    for r in plan:
+        hits[r.y0 : r.y1, r.x0 : r.x1] += 1
+        assert r.count % 16 == 0 and r.count >= 16
+        for b in boxes:
+            if b.x0 < r.x1 and r.x0 < b.x1 and b.y0 < r.y1 and r.y0 < b.y1:  # the region holds part of b
+                assert r.low <= b.low and b.top <= r.low + r.count - 1, (r, b)
+                assert set(b.obj_ids) <= set(r.obj_ids)
+    for b in boxes:
+        assert (hits[b.y0 : b.y1, b.x0 : b.x1] == 1).all()
+    assert hits.max() == 1  # disjoint: no pixel is matched twice
+
+
+def test_plan_cuts_stacked_boxes_of_different_bands_into_strips() -> None:
+    a = Region(0, 0, 100, 60, 10, 16, (1,), 20)  # needs 10..20
+    b = Region(0, 50, 100, 110, 60, 16, (2,), 70)  # needs 60..70; rows 50..59 shared
+    plan = plan_regions([a, b], gap=8, context=4, pixel_cost=40.0)
+    # cost model by hand: one rectangle over 10..70 (64 disparities): 108*118*104 = 1325376; three
+    # strips (rows 0-50 band 10+16, 50-60 band 10+64, 60-110 band 60+16): 350784 + 202176 + 350784
+    assert plan == [
+        Region(0, 0, 100, 50, 10, 16, (1,), 20),
+        Region(0, 50, 100, 60, 10, 64, (1, 2), 70),
+        Region(0, 60, 100, 110, 60, 16, (2,), 70),
+    ]
+    _check_plan([a, b], plan)
+    assert sum(_region_cost(r, 4, 40.0) for r in plan) == 903744 < 1325376
+
+
+def test_plan_keeps_one_rectangle_when_the_bands_agree_and_cuts_columns_too() -> None:
+    a = Region(0, 0, 100, 100, 30, 32, (1,), 50)
+    b = Region(40, 10, 140, 110, 30, 32, (2,), 50)
+    plan = plan_regions([a, b], gap=8, context=24, pixel_cost=40.0)
+    assert plan == [Region(0, 0, 140, 110, 30, 32, (1, 2), 50)]  # merge_regions' rectangle and band
+    assert (plan[0].x0, plan[0].y0, plan[0].x1, plan[0].y1) == (0, 0, 140, 110)
+    # side by side with different bands: the cut runs between columns
+    c = Region(0, 0, 100, 100, 10, 16, (1,), 20)
+    d = Region(90, 0, 200, 100, 80, 16, (2,), 90)
+    plan = plan_regions([c, d], gap=8, context=4, pixel_cost=40.0)
+    assert [(r.x0, r.x1) for r in plan] == [(0, 90), (90, 100), (100, 200)]
+    assert all((r.y0, r.y1) == (0, 100) for r in plan)
+    _check_plan([c, d], plan)
+
+
+def test_plan_covers_random_boxes_once_with_their_bands_and_never_costs_more_than_merging() -> None:
+    rng = np.random.default_rng(7)
+    for _ in range(1000):
+        boxes = []
+        for k in range(int(rng.integers(1, 7))):
+            x0, y0 = (int(v) for v in rng.integers(0, 400, 2))
+            w, h = (int(v) for v in rng.integers(10, 120, 2))
+            lo = int(rng.integers(0, 150))
+            top = lo + int(rng.integers(0, 60))
+            boxes.append(
+                Region(x0, y0, x0 + w, y0 + h, lo, max(16, -(-(top - lo + 1) // 16) * 16), (k,), top)
+            )
+        plan = plan_regions(boxes, gap=10, context=24, pixel_cost=40.0)
+        _check_plan(boxes, plan)
+        merged = merge_regions(boxes, gap=10)
+        assert sum(_region_cost(r, 24, 40.0) for r in plan) <= sum(_region_cost(r, 24, 40.0) for r in merged)

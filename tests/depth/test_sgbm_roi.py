@@ -410,3 +410,65 @@ def test_regions_side_by_side_equal_one_after_another_and_each_alone(fruit_frame
             assert region in seq.stats.regions
             sl = np.s_[region.y0 : region.y1, region.x0 : region.x1]
             np.testing.assert_array_equal(z["seq"][sl], z[f"alone{i}"][sl])
+
+
+def _squares_frame(
+    cam: StereoCamera, squares: list[tuple[int, tuple[int, int, int, int]]], index: int
+) -> StereoFrame:
+    """Random-textured background at disparity 12 and fronto-parallel squares (disparity, box) in front
+    of it, each with its own texture, rendered into both views (x_right = x_left - d)."""
+    h, w = cam.height, cam.width
+    rng = np.random.default_rng(index)
+    bg = rng.integers(0, 256, (h, w + 64), dtype=np.uint8)
+    xs = np.arange(w)
+    left, right = bg[:, xs].copy(), bg[:, xs + 12].copy()
+    for d_obj, (x0, y0, x1, y1) in squares:
+        obj = rng.integers(0, 256, (h, w + 128), dtype=np.uint8)
+        left[y0:y1, x0:x1] = obj[y0:y1, x0:x1]
+        hit = (xs + d_obj >= x0) & (xs + d_obj < x1)
+        right[y0:y1, hit] = obj[y0:y1][:, xs[hit] + d_obj]
+    rgb = [np.ascontiguousarray(np.repeat(im[..., None], 3, axis=2)) for im in (left, right)]
+    return StereoFrame(rgb[0], rgb[1], cam, index=index)
+
+
+def test_overlapping_boxes_of_different_depths_are_cut_and_keep_each_objects_depth() -> None:
+    """Two objects one above the other whose predicted boxes overlap, far apart in disparity: the
+    planner cuts them into strips (the far one's strip searches a narrow band) and each object keeps
+    its true disparity, as full-frame SGBM and the one-rectangle merge find it."""
+    cam = StereoCamera.from_fov(320, 240, 100.0, 0.1)
+    squares = [(20, (110, 20, 200, 90)), (56, (110, 120, 200, 200))]
+    masks = np.zeros((2, cam.height, cam.width), bool)
+    for k, (_, (x0, y0, x1, y1)) in enumerate(squares):
+        masks[k, y0:y1, x0:x1] = True
+    full = SGBMDepth(cam, z_min_m=0.15, z_max_m=2.0)
+    rois = {
+        split: SGBMRoiDepth(
+            cam, 0.15, 2.0, SGBMRoiConfig(full_every=0, split_regions=split, max_area_fraction=1.0)
+        )
+        for split in (True, False)
+    }
+    for i in range(3):
+        frame = _squares_frame(cam, squares, i)
+        zf = full.estimate(frame)
+        z = {split: roi.estimate(frame) for split, roi in rois.items()}
+        if i > 0:
+            regions = rois[True].stats.regions
+            assert len(regions) >= 2 and len(rois[False].stats.regions) == 1
+            assert sum(r.area * r.count for r in regions) < rois[False].stats.regions[0].area * (
+                rois[False].stats.regions[0].count
+            )
+            for k, (d_obj, (x0, y0, x1, y1)) in enumerate(squares):
+                inner = np.s_[y0 + 6 : y1 - 6, x0 + 6 : x1 - 6]
+                for zz in (z[True], zf):
+                    assert np.mean(np.abs(cam.disparity_from_depth(zz)[inner] - d_obj) <= 1.0) > 0.9
+                # every region holding part of this object searches its whole band
+                for r in regions:
+                    if r.y0 < y1 and y0 < r.y1 and r.x0 < x1 and x0 < r.x1:
+                        assert r.low <= d_obj - 4 and d_obj + 4 <= r.low + r.count - 1
+            inside = masks.any(axis=0)
+            both = np.isfinite(z[True]) & np.isfinite(zf) & inside
+            dr, df = cam.disparity_from_depth(z[True]), cam.disparity_from_depth(zf)
+            assert np.mean(np.abs(dr[both] - df[both]) <= 1.0) >= 0.99
+            assert np.mean(np.isfinite(z[True][inside]) != np.isfinite(zf[inside])) <= 0.04
+        for roi in rois.values():
+            roi.observe(_result(i, [1, 2], masks))

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ObjectTrack", "Region", "merge_regions", "predict", "region_of", "widen"]
+__all__ = ["ObjectTrack", "Region", "merge_regions", "plan_regions", "predict", "region_of", "widen"]
 
 Box = tuple[float, float, float, float]
 
@@ -49,10 +49,17 @@ class Region:
     """Disparities searched, a multiple of 16."""
     obj_ids: tuple[int, ...] = ()
     """Objects inside (the clipping check reads their predicted masks)."""
+    high: int | None = None
+    """Largest disparity the band must hold (the rest of ``count`` is rounding up to 16); None: all."""
 
     @property
     def area(self) -> int:
         return (self.x1 - self.x0) * (self.y1 - self.y0)
+
+    @property
+    def top(self) -> int:
+        """Largest disparity the band must hold (``high``, else the band's last)."""
+        return self.low + self.count - 1 if self.high is None else self.high
 
 
 def predict(
@@ -106,7 +113,7 @@ def region_of(
     hi = min(d_max, math.ceil(band[1]))
     count = max(16, math.ceil((hi - lo + 1) / 16) * 16)
     lo = max(0, min(lo, d_max + 1 - count))
-    return Region(x0, y0, x1, y1, lo, count, ids)
+    return Region(x0, y0, x1, y1, lo, count, ids, max(hi, lo))
 
 
 def merge_regions(regions: list[Region], gap: int) -> list[Region]:
@@ -154,3 +161,93 @@ def widen(region: Region, side: int, full: bool, d_min: int, d_max: int) -> Regi
     n = max(16, math.ceil(n / 16) * 16)
     lo = max(0, min(lo, d_max + 1 - n))
     return Region(region.x0, region.y0, region.x1, region.y1, lo, n, region.obj_ids)
+
+
+def _band(members: list[Region]) -> tuple[int, int, int]:
+    """(low, count, top) of the tightest band holding every member's needed band."""
+    lo, top = min(r.low for r in members), max(r.top for r in members)
+    return lo, max(16, math.ceil((top - lo + 1) / 16) * 16), top
+
+
+def _cost(r: Region, context: int, pixel_cost: float) -> float:
+    """SGBM's CPU for a region, in pixel-disparities: the crop with its context on every side (the
+    ``count`` columns the matcher leaves empty on the left cost next to nothing) times the band plus
+    the per-pixel work that does not depend on it."""
+    return (r.x1 - r.x0 + 2 * context) * (r.y1 - r.y0 + 2 * context) * (r.count + pixel_cost)
+
+
+def _tiles(members: list[Region], context: int, pixel_cost: float) -> tuple[list[Region], float]:
+    """The cheapest cut of overlapping boxes into row strips (each the x-span and band of every box it
+    crosses; runs of strips between box edges merged where the context saved outweighs the wider band),
+    and its cost."""
+    ys = sorted({r.y0 for r in members} | {r.y1 for r in members})
+    strips = len(ys) - 1
+
+    def run(i: int, j: int) -> Region | None:
+        y0, y1 = ys[i], ys[j]
+        inside = [r for r in members if r.y0 < y1 and r.y1 > y0]
+        if not inside:
+            return None
+        lo, count, top = _band(inside)
+        x0, x1 = min(r.x0 for r in inside), max(r.x1 for r in inside)
+        y0, y1 = max(y0, min(r.y0 for r in inside)), min(y1, max(r.y1 for r in inside))
+        return Region(x0, y0, x1, y1, lo, count, tuple(i for r in inside for i in r.obj_ids), top)
+
+    best: list[tuple[float, list[Region]]] = [(0.0, [])]
+    for j in range(1, strips + 1):
+        options = []
+        for i in range(j):
+            r = run(i, j)
+            cost = best[i][0] + (0.0 if r is None else _cost(r, context, pixel_cost))
+            options.append((cost, best[i][1] + ([] if r is None else [r])))
+        best.append(min(options, key=lambda o: o[0]))
+    return best[strips][1], best[strips][0]
+
+
+def _transposed(r: Region) -> Region:
+    return Region(r.y0, r.x0, r.y1, r.x1, r.low, r.count, r.obj_ids, r.high)
+
+
+def plan_regions(regions: list[Region], gap: int, context: int, pixel_cost: float) -> list[Region]:
+    """Disjoint regions covering every box of ``regions`` (one per object), each with a band holding the
+    needed band of every box it covers, cut to cost least under SGBM's cost model (:func:`_cost`).
+
+    Boxes that overlap (or lie within ``gap``) form a group, as in :func:`merge_regions`; a group is
+    matched as one rectangle over the union band or cut into row (or column) strips between its boxes'
+    edges, each strip over the band of the boxes it crosses, whichever costs least. A pixel therefore
+    always searches the whole band of every object whose box holds it (never another object's band
+    alone), and a box's strip seams lie ``context`` px inside real image on both sides."""
+    groups = _groups(regions, gap)
+    while True:
+        plans = [_plan_group(g, context, pixel_cost) for g in groups]
+        # a group's cut may reach over a box of another group (a strip spans its boxes' union): join them
+        hit = next(((i, j) for i in range(len(plans)) for j in range(i + 1, len(plans))
+                    if any(_near(a, b, gap) for a in plans[i] for b in plans[j] + groups[j])
+                    or any(_near(a, b, gap) for a in groups[i] for b in plans[j])), None)  # fmt: skip
+        if hit is None:
+            return [r for p in plans for r in p]
+        i, j = hit
+        groups[i] = groups[i] + groups.pop(j)
+
+
+def _plan_group(group: list[Region], context: int, pixel_cost: float) -> list[Region]:
+    if len(group) == 1:
+        return group
+    by_rows = _tiles(group, context, pixel_cost)
+    by_cols = _tiles([_transposed(r) for r in group], context, pixel_cost)
+    return by_rows[0] if by_rows[1] <= by_cols[1] else [_transposed(r) for r in by_cols[0]]
+
+
+def _groups(regions: list[Region], gap: int) -> list[list[Region]]:
+    """Regions joined transitively where they overlap or lie within ``gap`` (first-seen order)."""
+    groups: list[list[Region]] = []
+    for r in regions:
+        near = [g for g in groups if any(_near(r, o, gap) for o in g)]
+        for g in near:
+            groups.remove(g)
+        groups.append([o for g in near for o in g] + [r])
+    return groups
+
+
+def _near(a: Region, b: Region, gap: int) -> bool:
+    return a.x0 - gap < b.x1 and b.x0 - gap < a.x1 and a.y0 - gap < b.y1 and b.y0 - gap < a.y1

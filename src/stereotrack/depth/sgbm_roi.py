@@ -47,7 +47,15 @@ import numpy as np
 from stereotrack.camera import StereoCamera
 from stereotrack.config import Range
 from stereotrack.depth.roi_match import GreyRows, RoiMatcher, grey_rows
-from stereotrack.depth.roi_regions import ObjectTrack, Region, merge_regions, predict, region_of, widen
+from stereotrack.depth.roi_regions import (
+    ObjectTrack,
+    Region,
+    merge_regions,
+    plan_regions,
+    predict,
+    region_of,
+    widen,
+)
 from stereotrack.depth.sgbm import SGBMConfig, SGBMDepth
 from stereotrack.frame import FrameResult, StereoFrame
 from stereotrack.registry import register
@@ -110,6 +118,14 @@ class SGBMRoiConfig:
     re-identification gates need no full resolution) and the object boxes at full resolution, so
     depth inside the masks stays full-frame SGBM's; 1.0 = full resolution everywhere. The first
     frame and frames whose set of objects changed always get a full-resolution pass."""
+    split_regions: bool = True
+    """Overlapping boxes (3 fruit-1 objects always overlap) are matched as the cheapest cut into row or
+    column strips, each over the band of the boxes it crosses (``roi_regions.plan_regions``), not as
+    one rectangle over the union band; every pixel still searches the whole band of each box holding
+    it. 720p fruit-1, 3 objects: see the field's A/B in ``benchmarks/depth_stage.py``. False: merge."""
+    pixel_cost_px: Annotated[float, Range(ge=0, le=10_000)] = 40.0
+    """The cost model's per-pixel SGBM work that does not grow with the band, in disparities' worth
+    (OpenCV 3-way on this machine: ~47 ns per pixel plus ~1.15 ns per pixel and disparity)."""
     max_area_fraction: Annotated[float, Range(gt=0, le=1)] = 0.5
     """When the boxes cover more than this fraction of the frame, one full-frame pass is cheaper."""
     workers: Annotated[int, Range(ge=1, le=32)] = 1
@@ -265,6 +281,14 @@ class SGBMRoiDepth:
         size = (self.camera.width, self.camera.height)
         return region_of(box, band, (obj_id,), size, self.full.min_disparity, self._d_max())
 
+    def _layout(self, gap: int) -> list[Region]:
+        """This frame's regions: the objects' planned boxes merged (or cut) where they lie within ``gap``."""
+        cfg = self.config
+        boxes = [self._plan(obj_id, obj) for obj_id, obj in self._objects.items()]
+        if cfg.split_regions:
+            return plan_regions(boxes, gap, cfg.context_px, cfg.pixel_cost_px)
+        return merge_regions(boxes, gap)
+
     def _full_reason(self) -> str | None:
         cfg = self.config
         if self._force_full:
@@ -285,8 +309,7 @@ class SGBMRoiDepth:
         reason = self._full_reason()
         regions: list[Region] = []
         if reason is None:
-            regions = [self._plan(obj_id, obj) for obj_id, obj in self._objects.items()]
-            regions = merge_regions(regions, 2 * self.config.context_px)
+            regions = self._layout(2 * self.config.context_px)
             if sum(r.area for r in regions) > self.config.max_area_fraction * W * H:
                 reason = "area"
         coarse = reason in ("periodic", "lost") and self.config.coarse_scale < 1.0
@@ -304,7 +327,7 @@ class SGBMRoiDepth:
         else:
             scene: Future[np.ndarray] | None = None
             if coarse:
-                regions = merge_regions([self._plan(i, o) for i, o in self._objects.items()], 0)
+                regions = self._layout(0)
                 scene = self._coarse_pass(frame)  # (beside the boxes: it does not read them)
             disp, depth, retries = self._match_regions(frame, regions)
             if scene is not None:
@@ -411,11 +434,18 @@ class SGBMRoiDepth:
         they lost their matches (widen both sides), else 0."""
         pred = np.zeros(low_edge.shape, bool)
         valid_before = 0.0
+        sl = np.s_[region.y0 : region.y1, region.x0 : region.x1]
         for obj_id in region.obj_ids:
             m = self._masks.get(obj_id)
             if m is not None:
-                pred |= m[region.y0 : region.y1, region.x0 : region.x1]
-                valid_before = max(valid_before, self._objects[obj_id].valid)
+                crop = m[sl]
+                pred |= crop
+                valid = self._objects[obj_id].valid
+                if self._last_disp is not None and crop.sum() < m.sum():
+                    # a strip of the object (plan_regions): last frame's valid share of that part, as
+                    # the parts where objects overlap hold less valid depth than the whole mask
+                    valid = float(np.isfinite(self._last_disp[sl][crop]).mean()) if crop.any() else 0.0
+                valid_before = max(valid_before, valid)
         n = int(pred.sum())
         if n == 0:
             return 0
