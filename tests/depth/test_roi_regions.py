@@ -78,23 +78,25 @@ def test_plan_cuts_stacked_boxes_of_different_bands_into_strips() -> None:
     a = Region(0, 0, 100, 60, 10, 16, (1,), 20)  # needs 10..20
     b = Region(0, 50, 100, 110, 60, 16, (2,), 70)  # needs 60..70; rows 50..59 shared
     plan = plan_regions([a, b], gap=8, context=4, pixel_cost=40.0)
-    # cost model by hand: one rectangle over 10..70 (64 disparities): 108*118*104 = 1325376; three
-    # strips (rows 0-50 band 10+16, 50-60 band 10+64, 60-110 band 60+16): 350784 + 202176 + 350784
+    # cost model by hand: merge_regions' rectangle over 10..89 (80 disparities): 108*118*120 = 1529280;
+    # three strips (rows 0-50 band 10+16, 50-60 band 10+64, 60-110 band 60+16): 350784+202176+350784
     assert plan == [
         Region(0, 0, 100, 50, 10, 16, (1,), 20),
         Region(0, 50, 100, 60, 10, 64, (1, 2), 70),
         Region(0, 60, 100, 110, 60, 16, (2,), 70),
     ]
     _check_plan([a, b], plan)
-    assert sum(_region_cost(r, 4, 40.0) for r in plan) == 903744 < 1325376
+    assert sum(_region_cost(r, 4, 40.0) for r in plan) == 903744 < 1529280
+    assert _region_cost(merge_regions([a, b], gap=8)[0], 4, 40.0) == 1529280
+    # a 41 % saving is below a 50 % threshold: merge_regions' rectangle, unchanged
+    assert plan_regions([a, b], gap=8, context=4, pixel_cost=40.0, min_saving=0.5) == merge_regions([a, b], 8)
 
 
 def test_plan_keeps_one_rectangle_when_the_bands_agree_and_cuts_columns_too() -> None:
     a = Region(0, 0, 100, 100, 30, 32, (1,), 50)
     b = Region(40, 10, 140, 110, 30, 32, (2,), 50)
     plan = plan_regions([a, b], gap=8, context=24, pixel_cost=40.0)
-    assert plan == [Region(0, 0, 140, 110, 30, 32, (1, 2), 50)]  # merge_regions' rectangle and band
-    assert (plan[0].x0, plan[0].y0, plan[0].x1, plan[0].y1) == (0, 0, 140, 110)
+    assert plan == [Region(0, 0, 140, 110, 30, 32, (1, 2))]  # merge_regions' rectangle and band
     # side by side with different bands: the cut runs between columns
     c = Region(0, 0, 100, 100, 10, 16, (1,), 20)
     d = Region(90, 0, 200, 100, 80, 16, (2,), 90)

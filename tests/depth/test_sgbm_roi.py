@@ -457,7 +457,7 @@ def test_overlapping_boxes_of_different_depths_are_cut_and_keep_each_objects_dep
             assert sum(r.area * r.count for r in regions) < rois[False].stats.regions[0].area * (
                 rois[False].stats.regions[0].count
             )
-            for k, (d_obj, (x0, y0, x1, y1)) in enumerate(squares):
+            for d_obj, (x0, y0, x1, y1) in squares:
                 inner = np.s_[y0 + 6 : y1 - 6, x0 + 6 : x1 - 6]
                 for zz in (z[True], zf):
                     assert np.mean(np.abs(cam.disparity_from_depth(zz)[inner] - d_obj) <= 1.0) > 0.9

@@ -208,46 +208,29 @@ def _transposed(r: Region) -> Region:
     return Region(r.y0, r.x0, r.y1, r.x1, r.low, r.count, r.obj_ids, r.high)
 
 
-def plan_regions(regions: list[Region], gap: int, context: int, pixel_cost: float) -> list[Region]:
-    """Disjoint regions covering every box of ``regions`` (one per object), each with a band holding the
-    needed band of every box it covers, cut to cost least under SGBM's cost model (:func:`_cost`).
+def plan_regions(
+    regions: list[Region], gap: int, context: int, pixel_cost: float, min_saving: float = 0.0
+) -> list[Region]:
+    """:func:`merge_regions`' rectangles, each cut into row (or column) strips where that costs at least
+    ``min_saving`` (a fraction) less under SGBM's cost model (:func:`_cost`).
 
-    Boxes that overlap (or lie within ``gap``) form a group, as in :func:`merge_regions`; a group is
-    matched as one rectangle over the union band or cut into row (or column) strips between its boxes'
-    edges, each strip over the band of the boxes it crosses, whichever costs least. A pixel therefore
-    always searches the whole band of every object whose box holds it (never another object's band
-    alone), and a box's strip seams lie ``context`` px inside real image on both sides."""
-    groups = _groups(regions, gap)
-    while True:
-        plans = [_plan_group(g, context, pixel_cost) for g in groups]
-        # a group's cut may reach over a box of another group (a strip spans its boxes' union): join them
-        hit = next(((i, j) for i in range(len(plans)) for j in range(i + 1, len(plans))
-                    if any(_near(a, b, gap) for a in plans[i] for b in plans[j] + groups[j])
-                    or any(_near(a, b, gap) for a in groups[i] for b in plans[j])), None)  # fmt: skip
-        if hit is None:
-            return [r for p in plans for r in p]
-        i, j = hit
-        groups[i] = groups[i] + groups.pop(j)
-
-
-def _plan_group(group: list[Region], context: int, pixel_cost: float) -> list[Region]:
-    if len(group) == 1:
-        return group
-    by_rows = _tiles(group, context, pixel_cost)
-    by_cols = _tiles([_transposed(r) for r in group], context, pixel_cost)
-    return by_rows[0] if by_rows[1] <= by_cols[1] else [_transposed(r) for r in by_cols[0]]
-
-
-def _groups(regions: list[Region], gap: int) -> list[list[Region]]:
-    """Regions joined transitively where they overlap or lie within ``gap`` (first-seen order)."""
-    groups: list[list[Region]] = []
-    for r in regions:
-        near = [g for g in groups if any(_near(r, o, gap) for o in g)]
-        for g in near:
-            groups.remove(g)
-        groups.append([o for g in near for o in g] + [r])
-    return groups
-
-
-def _near(a: Region, b: Region, gap: int) -> bool:
-    return a.x0 - gap < b.x1 and b.x0 - gap < a.x1 and a.y0 - gap < b.y1 and b.y0 - gap < a.y1
+    A rectangle of several boxes is cut between its boxes' edges into strips, each over the tightest
+    band holding the bands of the boxes it crosses, runs of strips merged where the context saved
+    outweighs the wider band (the cheapest cut by dynamic programming). A pixel therefore always
+    searches the whole band of every object whose box holds it (never another object's band alone), and
+    a strip's seam has ``context`` px of real image on both sides. A rectangle not cut stays exactly
+    :func:`merge_regions`' (the same depth as before)."""
+    out: list[Region] = []
+    for merged in merge_regions(regions, gap):
+        members = [r for r in regions if set(r.obj_ids) <= set(merged.obj_ids)]
+        if len(members) > 1:
+            by_rows = _tiles(members, context, pixel_cost)
+            by_cols = _tiles([_transposed(r) for r in members], context, pixel_cost)
+            cut = by_rows[0] if by_rows[1] <= by_cols[1] else [_transposed(r) for r in by_cols[0]]
+            if len(cut) > 1 and min(by_rows[1], by_cols[1]) <= (1 - min_saving) * _cost(
+                merged, context, pixel_cost
+            ):
+                out += cut
+                continue
+        out.append(merged)
+    return out

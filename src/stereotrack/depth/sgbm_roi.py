@@ -29,6 +29,9 @@ the boxes are still matched at full resolution). Depth outside the computed boxe
 
 The pipeline tells it where objects are with :meth:`SGBMRoiDepth.observe` after each frame and may
 call :meth:`SGBMRoiDepth.complete` after tracking so that every pixel of the final masks has depth.
+Boxes that overlap are matched as one rectangle over the union of their bands, or, where SGBM's cost
+(crop with context x band) is clearly lower, cut into row or column strips each over the bands of the
+boxes it crosses (a pixel always searches the whole band of every box holding it).
 Planning lives in :mod:`stereotrack.depth.roi_regions`, one region's SGBM passes in
 :mod:`stereotrack.depth.roi_match`; the regions of a frame can be matched side by side on ``workers``
 threads (the same depth for any count) and only the rows they read are converted to grey.
@@ -123,6 +126,10 @@ class SGBMRoiConfig:
     column strips, each over the band of the boxes it crosses (``roi_regions.plan_regions``), not as
     one rectangle over the union band; every pixel still searches the whole band of each box holding
     it. 720p fruit-1, 3 objects: see the field's A/B in ``benchmarks/depth_stage.py``. False: merge."""
+    split_min_saving: Annotated[float, Range(ge=0, lt=1)] = 0.1
+    """A rectangle is cut only where the cut costs at least this fraction less (each cut moves some
+    pixels' depth within SGBM's cropping tolerance, and the classical tracker can answer a tiny change
+    with another decision a frame later: occlusion's IoU 0.934 -> 0.915 with every small cut)."""
     pixel_cost_px: Annotated[float, Range(ge=0, le=10_000)] = 40.0
     """The cost model's per-pixel SGBM work that does not grow with the band, in disparities' worth
     (OpenCV 3-way on this machine: ~47 ns per pixel plus ~1.15 ns per pixel and disparity)."""
@@ -233,9 +240,11 @@ class SGBMRoiDepth:
         new: dict[int, ObjectTrack] = {}
         self._masks = {}
         for obj_id, m, p in zip(ids, masks, present, strict=True):
-            if not p or not m.any():
+            if not p:
                 continue
             bx, by, bw, bh = cv2.boundingRect(m.view(np.uint8))
+            if bw == 0:  # an empty mask
+                continue
             box = (float(bx), float(by), float(bx + bw), float(by + bh))
             old = self._objects.get(obj_id)
             band, median_d, d_change, valid = None, float("nan"), 0.0, 0.0
@@ -286,7 +295,7 @@ class SGBMRoiDepth:
         cfg = self.config
         boxes = [self._plan(obj_id, obj) for obj_id, obj in self._objects.items()]
         if cfg.split_regions:
-            return plan_regions(boxes, gap, cfg.context_px, cfg.pixel_cost_px)
+            return plan_regions(boxes, gap, cfg.context_px, cfg.pixel_cost_px, cfg.split_min_saving)
         return merge_regions(boxes, gap)
 
     def _full_reason(self) -> str | None:
@@ -440,8 +449,11 @@ class SGBMRoiDepth:
             if m is not None:
                 crop = m[sl]
                 pred |= crop
-                valid = self._objects[obj_id].valid
-                if self._last_disp is not None and crop.sum() < m.sum():
+                obj = self._objects[obj_id]
+                valid = obj.valid
+                x0, y0, x1, y1 = obj.box  # (the last mask's bounding box)
+                cut = x0 < region.x0 or y0 < region.y0 or x1 > region.x1 or y1 > region.y1
+                if self._last_disp is not None and cut:
                     # a strip of the object (plan_regions): last frame's valid share of that part, as
                     # the parts where objects overlap hold less valid depth than the whole mask
                     valid = float(np.isfinite(self._last_disp[sl][crop]).mean()) if crop.any() else 0.0
