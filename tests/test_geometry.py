@@ -235,3 +235,13 @@ def test_robust_inliers_is_the_per_axis_mad_test() -> None:
                 axis=1,
             ),
         )
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 2047, 2048])
+def test_batched_median_equals_numpy_median(n: int) -> None:
+    from stereotrack.summaries import _median
+
+    rng = np.random.default_rng(n)
+    p = np.round(rng.normal(size=(3, n, 3)), 2)  # ties
+    assert np.array_equal(_median(p, axis=1), np.median(p, axis=1))
+    assert np.array_equal(_median(p[..., 2], axis=1), np.median(p[..., 2], axis=1))

@@ -27,7 +27,7 @@ from stereotrack.box3d import Box3D, _bbox, object_box, plane_in_camera, trimmed
 from stereotrack.box_fusion import BoxFusion, BoxFusionConfig
 from stereotrack.camera import StereoCamera
 from stereotrack.config import Range
-from stereotrack.geometry import robust_centroid
+from stereotrack.geometry import column_median, robust_centroid
 from stereotrack.grasp import DEFAULT_STROKE_M, Grasp, grasp_from_box
 from stereotrack.motion_gate import MotionGate
 from stereotrack.scene_flow import SceneFlowConfig, object_velocity
@@ -185,7 +185,7 @@ class Objects3DStage:
         used_boxes = list(boxes_px)
         clouds = [self._points(depth, m, b) for m, b in zip(masks, boxes_px, strict=True)]
         if n > 1 and radius > 0:  # who hides whom: median depth of each mask, then trim the hidden one
-            order = np.array([np.median(p[:, 2]) if len(p) else np.inf for p, _ in clouds])
+            order = np.array([column_median(p[:, 2:])[0] if len(p) else np.inf for p, _ in clouds])
             # trimming only removes pixels: the mask's box still holds the trimmed mask (crop on it)
             for i, crop in enumerate(trimmed_crops(masks, radius, order, boxes_px)):
                 own = boxes_px[i]

@@ -23,6 +23,7 @@ from typing import Annotated
 
 import numpy as np
 
+from stereotrack.box3d import _disc
 from stereotrack.camera import StereoCamera
 from stereotrack.config import Range
 from stereotrack.geometry import column_median
@@ -87,9 +88,11 @@ def _join(a: Box | None, b: Box | None) -> Box | None:
 def _gray(image: np.ndarray) -> np.ndarray:
     import cv2
 
-    img = np.ascontiguousarray(image)
-    if img.ndim == 3:
-        img = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+    img = np.asarray(image)
+    if img.ndim == 3:  # a window of the frame: OpenCV reads its rows in place
+        img = cv2.cvtColor(
+            img if img.strides[1:] == (3, 1) else np.ascontiguousarray(img), cv2.COLOR_RGB2GRAY
+        )
     return np.ascontiguousarray(img, dtype=np.uint8)
 
 
@@ -132,7 +135,7 @@ def object_velocity(
         return None
     m0, m1 = m0[r0:r1, c0:c1], m1[r0:r1, c0:c1]
     if cfg.erode_px > 0:
-        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * cfg.erode_px + 1, 2 * cfg.erode_px + 1))
+        k = _disc(cfg.erode_px)
         m0 = cv2.erode(m0.view(np.uint8), k) > 0
         m1 = cv2.erode(m1.view(np.uint8), k) > 0
     if not m0.any() or not m1.any():
@@ -155,16 +158,18 @@ def object_velocity(
     fy, fx = flow.shape[0] / (r1 - r0), flow.shape[1] / (c1 - c0)
     ri = np.minimum((v * fy).astype(np.int64), flow.shape[0] - 1)
     ci = np.minimum((u * fx).astype(np.int64), flow.shape[1] - 1)
-    fu, fv = flow[ri, ci, 0] / fx, flow[ri, ci, 1] / fy
+    f = flow[ri, ci]  # (K, 2): both components in one gather
+    fu, fv = f[:, 0] / fx, f[:, 1] / fy
     u0, v0 = u + c0, v + r0
     u1, v1 = np.rint(u0 + fu).astype(np.int64), np.rint(v0 + fv).astype(np.int64)
-    inside = (u1 >= c0) & (u1 < c1) & (v1 >= r0) & (v1 < r1)  # in the window (and so the image)
-    u0, v0, u1, v1 = u0[inside], v0[inside], u1[inside], v1[inside]
-    fu, fv = fu[inside], fv[inside]
-    ok = m1[v1 - r0, u1 - c0]
+    lu1, lv1 = u1 - c0, v1 - r0  # the end pixel in the window
+    inside = (lu1 >= 0) & (lu1 < c1 - c0) & (lv1 >= 0) & (lv1 < r1 - r0)  # in the window (and the image)
+    if not inside.all():
+        u, v, u0, v0, u1, v1, lu1, lv1, fu, fv = (a[inside] for a in (u, v, u0, v0, u1, v1, lu1, lv1, fu, fv))
+    ok = m1[lv1, lu1]
     # the flow must match the image: where the end pixel does not look like the start (a mismatch, a
     # surface that came into view, a lighting change) the point says nothing about the motion
-    photo = np.abs(g1[v1 - r0, u1 - c0].astype(np.int16) - g0[v0 - r0, u0 - c0].astype(np.int16))
+    photo = np.abs(g1[lv1, lu1].astype(np.int16) - g0[v, u].astype(np.int16))
     matched = photo <= cfg.max_photo_error
     if len(matched) == 0 or float(matched.mean()) < cfg.min_match_fraction:
         return None  # the flow failed on this object (too little texture, a jump): no measurement

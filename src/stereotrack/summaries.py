@@ -220,12 +220,15 @@ def objects_3d(
 
 
 def _median(a: np.ndarray, axis: int) -> np.ndarray:
-    """np.median without its NaN checks and generic reduction: two partitions, ~5x faster on our arrays."""
+    """np.median without its NaN checks and generic reduction, the same values: the axis made the last,
+    contiguous one, one single-kth partition, the lower middle as the max below it (two kth, or a
+    strided axis, cost numpy ~4x more here)."""
     n = a.shape[axis]
     k = n // 2
-    part = np.partition(a, [k - 1, k] if n % 2 == 0 and n > 1 else [k], axis=axis)
-    hi = np.take(part, k, axis=axis)
-    return np.asarray(hi if n % 2 else 0.5 * (hi + np.take(part, k - 1, axis=axis)))
+    rows = np.ascontiguousarray(np.moveaxis(a, axis, -1))
+    part = np.partition(rows, k, axis=-1)
+    hi = part[..., k]
+    return np.asarray(hi if n % 2 else 0.5 * (hi + part[..., :k].max(axis=-1)))
 
 
 @dataclass(frozen=True, eq=False)
