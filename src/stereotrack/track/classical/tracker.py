@@ -1213,8 +1213,8 @@ class ClassicalTracker:
                 up = cv2.resize(crop, (f * (x1 - x0), f * (y1 - y0)), interpolation=cv2.INTER_LINEAR)
                 np.greater(up, 127, out=masks[k, f * y0 : f * y1, f * x0 : f * x1])
             else:  # smooth upsampling: threshold a linearly interpolated mask, not nearest blocks
-                up = cv2.resize(m.astype(np.uint8) * 255, (W, H), interpolation=cv2.INTER_LINEAR)
-                masks[k] = up > 127
+                up = cv2.resize(m.view(np.uint8) * 255, (W, H), interpolation=cv2.INTER_LINEAR)
+                np.greater(up, 127, out=masks[k])
         tr = [self._tracks[i] for i in ids]
         return TrackOutput(
             ids=np.asarray(ids, np.int64),
