@@ -401,6 +401,24 @@ def test_working_depth_is_the_nearest_resize_with_unknowns_as_nan(size: tuple[in
     assert np.array_equal(frame.points[..., 2], expected, equal_nan=True)
 
 
+def test_enough_depth_is_the_fraction_of_finite_pixels() -> None:
+    """The no-depth decision counts finite pixels (NaN and inf are unknown) against the fraction of
+    the frame, at and around the threshold, however the valid pixels are spread over the rows."""
+    from stereotrack.track.classical.tracker import _enough_depth
+
+    rng = np.random.default_rng(19)
+    for k in range(60):
+        h, w = (int(v) for v in rng.integers(1, 50, 2))
+        depth = np.full((h, w), np.nan, np.float32)
+        count = int(rng.integers(0, h * w + 1)) if k % 3 else min(h * w, 10)
+        flat = depth.reshape(-1)
+        flat[rng.choice(h * w, count, replace=False)] = 1.0
+        flat[np.flatnonzero(np.isnan(flat))[: int(rng.integers(0, 3))]] = np.inf
+        for fraction in (0.0, count / (h * w), max(count - 1, 0) / (h * w), 0.5, 1.0):
+            expected = np.count_nonzero(np.isfinite(depth)) > fraction * depth.size
+            assert _enough_depth(depth, fraction) == expected
+
+
 def test_bbox_is_the_extent_of_the_mask() -> None:
     """bbox = (min x, min y, max x + 1, max y + 1) of the mask's pixels, None when empty; also for
     masks touching the border, single pixels and a strided view."""

@@ -194,6 +194,19 @@ def _centre(m: np.ndarray, box: Box | None = None) -> np.ndarray | None:
     return np.array([xs.mean() + x0, ys.mean() + y0], np.float32)
 
 
+def _enough_depth(depth: np.ndarray, fraction: float) -> bool:
+    """``np.count_nonzero(np.isfinite(depth)) > fraction * depth.size``, counted in blocks of rows that
+    stop once the count is reached (the same answer: the count only grows); a dense map reads 1/8."""
+    need = fraction * depth.size
+    step = max(1, -(-len(depth) // 8))
+    seen = 0
+    for y in range(0, len(depth), step):
+        seen += int(np.count_nonzero(np.isfinite(depth[y : y + step])))
+        if seen > need:
+            return True
+    return False
+
+
 def _box_histogram(index: np.ndarray, m: np.ndarray, bins: int, box: Box | None) -> np.ndarray:
     """``colour_histogram(index, m, bins)`` counted on the mask's ``box`` (``bbox(m)``): the same bins."""
     if box is None:
@@ -612,7 +625,7 @@ class ClassicalTracker:
         self, frame: _Frame, depth: np.ndarray | None, W: int, H: int, w: int, h: int
     ) -> _Frame:
         cfg = self.config
-        if depth is not None and np.count_nonzero(np.isfinite(depth)) <= cfg.min_depth_fraction * depth.size:
+        if depth is not None and not _enough_depth(depth, cfg.min_depth_fraction):
             # (next to) no confident pixel (``--depth none``, a blind sensor, stereo without signal):
             # no depth cues rather than a few stray ones, and the no-depth propagation
             depth = None
