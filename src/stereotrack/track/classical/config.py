@@ -162,6 +162,18 @@ class ClassicalTrackerConfig:
     reduced resolution that brings it to this size: the cost per object is bounded, the mask is
     upsampled smoothly (with ``prior_fusion`` 110 scored better than 160 and cost ~30 % less CPU;
     without it 160 was the better)."""
+    grabcut_target_px: Annotated[int, Range(ge=0, le=8192)] = 0
+    """GrabCut path (frames with depth): a tracked object whose sqrt(area) exceeds this (working px) is
+    cut at the reduced resolution that brings it to this size, the cut snapped back to the image's
+    edges at full resolution (``segment.refine_mask``); 0: always at working resolution. GrabCut's
+    cost is linear in its pixels; the boundary's loss depends on this size, not the object's (sharp-
+    edged blob, 108-197 px: IoU -0.8/size upsampled, < 0.002 snapped). Measured at 64 (under load):
+    720p fruit-1, 3 objects growing 28 -> 104 px, GT depth, tracker CPU interleaved, one thread:
+    52.0 -> 47.1 ms/frame, IoU 0.9826 -> 0.9828; demo IoU within 0.002 everywhere, fast apple kept;
+    but sgbm-roi's depth error inside cup-dark's GT masks moves from +0.43 to +0.76 mm over full-frame
+    SGBM (which pixels its regions cover follows the masks: 72 gave +0.46, 88 +0.65), past the 0.5 mm
+    bound, so it is off. At 48 the cut's smoothness outweighs colour on large low-contrast objects,
+    which erode frame after frame (controller-dark 0.950 -> 0.889, occlusion's occluder 0.99 -> 0.80)."""
     min_depth_fraction: Annotated[float, Range(ge=0, le=1)] = 0.01
     """A depth map with valid (confident) depth on at most this fraction of the frame is treated as no
     depth: the tracker runs its no-depth path instead of following a few stray pixels."""

@@ -115,6 +115,17 @@ def prior_labels(
     return labels
 
 
+def _snap(fg: np.ndarray, image: np.ndarray, step: float) -> np.ndarray:
+    """A reduced-resolution mask brought to ``image``'s size: upsampled linearly, then guided-filtered
+    with the full-resolution image as guide over one reduced pixel (``step`` px), which moves its 0.5
+    level onto the image's edges. Upsampling alone leaves the boundary up to half a reduced pixel off,
+    an IoU loss of ~0.8 / target_px on sharp edges; snapped, < 0.002 down to 48 px (tests)."""
+    h, w = image.shape[:2]
+    up = cv2.resize(fg.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
+    r = max(1, int(np.ceil(step)))
+    return np.asarray(cv2.ximgproc.guidedFilter(np.ascontiguousarray(image), up, r, 1e-2 * 255.0 * 255.0))
+
+
 def refine_mask(
     image: np.ndarray,
     prior: np.ndarray,
@@ -126,8 +137,15 @@ def refine_mask(
     far: np.ndarray | None = None,
     sure_fg: np.ndarray | None = None,
     near: np.ndarray | None = None,
+    target_px: int = 0,
 ) -> np.ndarray:
-    """Re-segment an object around a prior mask with GrabCut on a crop; returns a full-size bool mask."""
+    """Re-segment an object around a prior mask with GrabCut on a crop; returns a full-size bool mask.
+
+    With ``target_px`` > 0, an object whose sqrt(area) exceeds it is cut at the reduced scale that
+    brings it to ``target_px`` (GrabCut's cost is linear in its pixels) and the cut is upsampled and
+    snapped to the image's edges (``_snap``); sure-foreground and sure-background labels hold at full
+    resolution all the same.
+    """
     h, w = prior.shape
     box = bbox(prior)
     if box is None:
@@ -144,7 +162,17 @@ def refine_mask(
     )
     if sure_fg is not None:
         labels[sure_fg[crop]] = FGD
-    fg = run_grabcut(image[crop], labels, iterations)
+    size = np.sqrt(np.count_nonzero(prior[crop]))
+    s = min(1.0, target_px / size) if target_px > 0 and size > 0 else 1.0
+    if s < 1.0:
+        cw, ch = max(round((x1 - x0) * s), 8), max(round((y1 - y0) * s), 8)
+        small = cv2.resize(image[crop], (cw, ch), interpolation=cv2.INTER_AREA)
+        small_labels = cv2.resize(labels, (cw, ch), interpolation=cv2.INTER_NEAREST)
+        fg = run_grabcut(small, small_labels, iterations)
+        if fg is not None:
+            fg = ((_snap(fg, image[crop], 1.0 / s) > 0.5) | (labels == FGD)) & (labels != BGD)
+    else:
+        fg = run_grabcut(image[crop], labels, iterations)
     out = np.zeros_like(prior)
     if fg is None:
         out[crop] = labels != BGD

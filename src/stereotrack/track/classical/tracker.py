@@ -482,6 +482,7 @@ class ClassicalTracker:
             sure_bg=others,
             far=self._far(frame, here, t.memory.radius_m, prior, pad, dist),
             near=self._near(frame, here, t.memory.radius_m, prior, pad, dist),
+            target_px=self.config.grabcut_target_px,
         )
 
     def _submit(self, fn: Callable[..., _T], *args: Any) -> Future[_T]:
