@@ -454,6 +454,8 @@ def test_overlapping_boxes_of_different_depths_are_cut_and_keep_each_objects_dep
         if i > 0:
             regions = rois[True].stats.regions
             assert len(regions) >= 2 and len(rois[False].stats.regions) == 1
+            for roi in rois.values():  # disjoint regions: their areas are the computed map's pixels
+                assert roi.stats.computed_fraction == roi.computed.mean()
             assert sum(r.area * r.count for r in regions) < rois[False].stats.regions[0].area * (
                 rois[False].stats.regions[0].count
             )

@@ -72,7 +72,9 @@ class SGBMRoiConfig:
     """Matcher settings and working depth range, shared with the full-frame passes."""
 
     margin_frac: Annotated[float, Range(ge=0, le=10)] = 0.3
-    """Margin added around each predicted box, as a fraction of the box's size (prediction error)."""
+    """Margin added around each predicted box, as a fraction of the box's size (prediction error).
+    0.2: 720p fruit-1 depth CPU -14 %, but cup-dark's depth error +0.58 mm and occlusion's IoU -0.020
+    (``realtime_cpu.py --accuracy``): the background around an object feeds the tracker's cues."""
     margin_px: Annotated[int, Range(ge=0, le=1000)] = 12
     """Margin added around each predicted box, px (small objects, sub-pixel flow error)."""
     context_px: Annotated[int, Range(ge=0, le=1000)] = 24
@@ -125,7 +127,9 @@ class SGBMRoiConfig:
     """Overlapping boxes (3 fruit-1 objects always overlap) are matched as the cheapest cut into row or
     column strips, each over the band of the boxes it crosses (``roi_regions.plan_regions``), not as
     one rectangle over the union band; every pixel still searches the whole band of each box holding
-    it. 720p fruit-1, 3 objects: see the field's A/B in ``benchmarks/depth_stage.py``. False: merge."""
+    it. 720p fruit-1, 3 objects, box frames, under load: depth CPU 59.7 -> 55.7 ms (``depth_stage.py
+    --ab split_regions=false``), end to end 135 -> 127 ms CPU per frame; ``realtime_cpu.py --accuracy``
+    unchanged (640x360 cuts are rare). False: :func:`~stereotrack.depth.roi_regions.merge_regions`."""
     split_min_saving: Annotated[float, Range(ge=0, lt=1)] = 0.1
     """A rectangle is cut only where the cut costs at least this fraction less (each cut moves some
     pixels' depth within SGBM's cropping tolerance, and the classical tracker can answer a tiny change
@@ -346,7 +350,8 @@ class SGBMRoiDepth:
                 reason=reason or "none",
                 regions=self._last_regions,
                 retries=retries,
-                computed_fraction=float(self.computed.mean()),
+                # (the regions are disjoint: their areas count the computed pixels, without a pass)
+                computed_fraction=1.0 if coarse else sum(r.area for r in self._last_regions) / (H * W),
             )
         if reason is not None:
             self._force_full, self._since_full = None, 0
