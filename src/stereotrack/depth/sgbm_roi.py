@@ -49,6 +49,7 @@ import numpy as np
 
 from stereotrack.camera import StereoCamera
 from stereotrack.config import Range
+from stereotrack.depth.quantiles import median_inplace, percentile_inplace, percentiles_inplace
 from stereotrack.depth.roi_match import GreyRows, RoiMatcher, grey_rows
 from stereotrack.depth.roi_regions import (
     ObjectTrack,
@@ -257,11 +258,13 @@ class SGBMRoiDepth:
                 finite = np.isfinite(crop)
                 vals = crop[finite]
                 inside = crop[m[by : by + bh, bx : bx + bw]]
-                valid = float(np.isfinite(inside).mean())
-                inside = inside[np.isfinite(inside)]
+                fin = np.isfinite(inside)
+                valid = float(fin.mean())
+                inside = inside[fin]
                 if len(vals) >= 20:
                     q = self.config.band_percentile
-                    lo, hi = np.percentile(vals, [q, 100 - q])
+                    # (np.percentile's and np.median's bits, one partition each: depth/quantiles.py)
+                    lo, hi = percentiles_inplace(vals, [q, 100 - q])
                     band = (float(lo), float(hi))
                     reach = self.config.background_reach_px
                     if self._scene_disp is not None and reach > 0 and not finite.all():
@@ -271,9 +274,9 @@ class SGBMRoiDepth:
                         # low end reaches down to the box's background as the last full pass saw it.
                         scene = self._scene_disp[by : by + bh, bx : bx + bw][~finite]
                         both = np.concatenate([vals, scene[np.isfinite(scene)]])
-                        band = (max(float(np.percentile(both, q)), band[0] - reach), band[1])
+                        band = (max(percentile_inplace(both, q), band[0] - reach), band[1])
                 if len(inside) >= 20:
-                    median_d = float(np.median(inside))
+                    median_d = median_inplace(inside)
                 if old is not None and math.isfinite(old.median_d) and math.isfinite(median_d):
                     d_change = median_d - old.median_d
             if band is None and old is not None:
