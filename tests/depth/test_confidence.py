@@ -140,3 +140,21 @@ def test_tracker_on_mono_fed_as_stereo_matches_no_depth() -> None:
             masks.append(tr.step(img, z).masks[0])
         runs.append(np.stack(masks))
     assert np.array_equal(runs[0], runs[1])
+
+
+@pytest.mark.parametrize("density", [0.02, 0.3, 0.55, 0.75])
+def test_supported_equals_a_component_area_reference(density: float) -> None:
+    """Against scipy's 8-connected labelling and each region's area: few and many small regions, a
+    map whose labels need 32 bits' test for their count (checkerboard bound) and non-bool input."""
+    from scipy import ndimage
+
+    rng = np.random.default_rng(int(density * 100))
+    for shape in ((40, 60), (300, 450), (520, 520)):
+        m = rng.random(shape) < density
+        lab, _ = ndimage.label(m, structure=np.ones((3, 3), bool))
+        area = np.bincount(lab.ravel())
+        for n in (2, 5, 30):
+            want = (area >= n)[lab] & m
+            got = supported(m, n)
+            assert got.dtype == bool and np.array_equal(got, want)
+            assert np.array_equal(supported(m.astype(np.uint8) * 3, n), want)

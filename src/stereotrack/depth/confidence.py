@@ -98,10 +98,24 @@ def supported(mask: np.ndarray, min_region_px: int) -> np.ndarray:
     """``mask`` without its connected regions (8-connected) smaller than ``min_region_px``."""
     if min_region_px <= 1 or not mask.any():
         return mask
-    _, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
-    keep = stats[:, cv2.CC_STAT_AREA] >= min_region_px
-    keep[0] = False
-    return keep.take(np.asarray(lab, np.int32))  # (half the CPU of keep[lab], the same map)
+    h, w = mask.shape
+    grey = np.ascontiguousarray(mask).view(np.uint8) if mask.dtype == bool else mask.astype(np.uint8)
+    # 16-bit labels (a fifth less CPU) whenever they fit: a checkerboard of single pixels is the most
+    # 8-connected regions an h x w map holds
+    ltype = cv2.CV_16U if ((h + 1) // 2) * ((w + 1) // 2) < 65535 else cv2.CV_32S
+    _, lab, stats, _ = cv2.connectedComponentsWithStats(grey, connectivity=8, ltype=ltype)
+    small = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] < min_region_px) + 1
+    if len(small) > 64:  # many specks: one gather over the labels
+        keep = stats[:, cv2.CC_STAT_AREA] >= min_region_px
+        keep[0] = False
+        return keep.take(np.asarray(lab, np.intp))
+    # few small regions (the usual case): clear each inside its bounding box, not a pass per pixel
+    out = np.array(mask, bool)
+    for i in small.tolist():
+        x, y, bw, bh = (int(v) for v in stats[i, :4])
+        box = out[y : y + bh, x : x + bw]
+        box[lab[y : y + bh, x : x + bw] == i] = False
+    return out
 
 
 def disparity_confidence(
