@@ -474,3 +474,21 @@ def test_overlapping_boxes_of_different_depths_are_cut_and_keep_each_objects_dep
             assert np.mean(np.isfinite(z[True][inside]) != np.isfinite(zf[inside])) <= 0.04
         for roi in rois.values():
             roi.observe(_result(i, [1, 2], masks))
+
+
+def test_depth_into_equals_depth_from_disparity() -> None:
+    """The in-place conversion gives camera.depth_from_disparity's bits (NaN, zero, negative, offset)."""
+    from stereotrack.depth.sgbm_roi import depth_into
+
+    rng = np.random.default_rng(3)
+    for doffs in (0.0, 3.25, -7.5):
+        cam = StereoCamera(
+            fx=700.0, fy=700.0, cx=64.0, cy=48.0, baseline_m=0.12, width=128, height=96, doffs=doffs
+        )
+        d = (rng.integers(-200, 3000, (40, 50)) / 16).astype(np.float32)
+        d[rng.random(d.shape) < 0.2] = np.nan
+        d[0, :3] = (-doffs, 0.0, -doffs - 0.0625)
+        out = np.full(d.shape, np.nan, np.float32)
+        depth_into(cam, d, out)
+        want = cam.depth_from_disparity(d)
+        assert out.dtype == want.dtype and out.tobytes() == want.tobytes()

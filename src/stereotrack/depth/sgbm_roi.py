@@ -421,7 +421,7 @@ class SGBMRoiDepth:
             for region, d, tries in matched:
                 sl = np.s_[region.y0 : region.y1, region.x0 : region.x1]
                 disp[sl] = d
-                depth[sl] = self.camera.depth_from_disparity(d)
+                depth_into(self.camera, d, depth[sl])
                 computed[sl] = True
                 done.append(region)
                 retries += tries
@@ -505,6 +505,13 @@ class SGBMRoiDepth:
                 self._last_disp[sl][fill] = d[fill]
             self.computed[sl] = True
         return depth
+
+
+def depth_into(camera: StereoCamera, disp: np.ndarray, out: np.ndarray) -> None:
+    """``out[:] = camera.depth_from_disparity(disp)`` where ``out`` is already NaN: the same float32
+    division, written in place of its three temporaries."""
+    d = disp + np.float32(camera.doffs) if camera.doffs else disp  # (+0 changes no sign test)
+    np.divide(np.float32(camera.focal_baseline), d, out=out, where=d > 0)
 
 
 register(
