@@ -124,3 +124,27 @@ def test_right_pass_beside_the_left_gives_the_same_disparities(post_filter: str)
         np.testing.assert_array_equal(a, b)  # NaN where NaN
     d = out[True][0]
     assert np.mean(np.abs(d[np.isfinite(d)] - 20) <= 1) > 0.9 and np.isfinite(d).mean() > 0.5
+
+
+@pytest.mark.parametrize("as_numpy", [False, True])
+def test_finish_equals_the_three_tests(as_numpy: bool) -> None:
+    """finish drops exactly d < d_lo, d > d_hi and x - d < 0 (values on and beside both limits, NaN,
+    +-inf; camera fields as Python or numpy floats, whose comparisons differ in precision)."""
+    f = np.float64 if as_numpy else float
+    cam = StereoCamera(fx=f(700.3), fy=f(700.3), cx=f(64.0), cy=f(48.0), baseline_m=f(0.1203),
+                       width=128, height=96, doffs=f(1.37))  # fmt: skip
+    sg = SGBMDepth(cam, z_min_m=0.4, z_max_m=3.0)
+    d_lo = cam.focal_baseline / sg.config.z_max_m - cam.doffs
+    d_hi = cam.focal_baseline / sg.config.z_min_m - cam.doffs
+    rng = np.random.default_rng(5)
+    near = [np.float32(v) for v in (d_lo, d_hi)]
+    near += [np.nextafter(v, np.float32(s * np.inf)) for v in list(near) for s in (-1, 1)]
+    vals = np.concatenate([rng.uniform(-5, d_hi + 20, 3000), near, [np.nan, np.inf, -np.inf]])
+    for x0 in (0, 17, 150):
+        d = rng.choice(vals.astype(np.float32), (30, 128))
+        d[:, :12] = np.arange(x0, x0 + 12, dtype=np.float32) + np.float32(rng.choice([-0.0625, 0.0, 0.0625]))
+        cols = np.arange(x0, x0 + d.shape[1], dtype=np.float32)[None, :]
+        with np.errstate(invalid="ignore"):
+            want = np.where((d < d_lo) | (d > d_hi) | (cols - d < 0), np.nan, d)
+        got = sg.finish(d.copy(), x0)
+        assert got.tobytes() == want.astype(np.float32).tobytes()

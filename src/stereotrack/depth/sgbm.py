@@ -199,9 +199,13 @@ class SGBMDepth(DisparityDepth):
         image; ``disp`` holds columns ``x0..`` of the left image."""
         d_lo = self.camera.focal_baseline / self.config.z_max_m - self.camera.doffs
         d_hi = self.camera.focal_baseline / self.config.z_min_m - self.camera.doffs
-        cols = np.arange(x0, x0 + disp.shape[1], dtype=np.float32)[None, :]
+        # "above d_hi or left of the right image (x - d < 0)" as one test against min(x, d_hi) per
+        # column: the same pixels (d_hi keeps its own type, so the comparison's precision is unchanged)
+        hi = np.minimum(np.arange(x0, x0 + disp.shape[1], dtype=np.float32), d_hi)[None, :]
         with np.errstate(invalid="ignore"):
-            disp[(disp < d_lo) | (disp > d_hi) | (cols - disp < 0)] = np.nan
+            bad = disp < d_lo
+            bad |= disp > hi
+        disp[bad] = np.nan
         return disp
 
     def disparity(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
