@@ -113,20 +113,26 @@ class RoiMatcher:
         start = max(0, xa - (region.x0 + pad))
         cols = np.s_[region.x0 + pad + start - xa : region.x1 + pad - xa]
         raw[:, start:] = crop[:, cols]
-        rel = raw.astype(np.float32) / 16.0  # 0..n-1 in band coordinates; -1 marks invalid
+        rel = raw.astype(np.float32)
+        rel /= 16.0  # 0..n-1 in band coordinates; -1 marks invalid (the same bits as out of place)
         # band edges from the raw matches: a match the true disparity drags to the edge is what
         # widening looks for, whether or not it passes the confidence checks
         low_edge = (rel >= 0) & (rel < 1.0)
         high_edge = rel > n - 2
-        disp = rel + np.float32(lo)
-        drop = (rel < 0) | low_edge | high_edge
+        drop = rel < 1.0  # invalid (-1) or on the low edge (no NaN in rel)
+        drop |= high_edge
+        rel += np.float32(lo)
+        disp = rel
         if self.confidence:  # full-frame's checks, on the crop
             assert full._conf is not None
             # as full-frame checks them: after ``finish`` (working range, a match inside the right image),
             # mirrored padding columns outside the image
-            d_all = full_crop.astype(np.float32) / 16.0 + np.float32(lo)
+            d_all = full_crop.astype(np.float32)
+            d_all /= 16.0
+            d_all += np.float32(lo)
             d_all[full_crop < 0] = np.nan
-            rel_all = full.finish(d_all, xa - pad) - np.float32(lo)
+            rel_all = full.finish(d_all, xa - pad)
+            rel_all -= np.float32(lo)
             search = (full.min_disparity - lo, full.num_disparities)
             sure = confident_crop(self.strict_matcher, gl, gr, (ya - y_off, yb - y_off), (xa, xb), lo, n,
                                   rel_all, search, ctx, full._conf[1], self.right_band_margin_px,
