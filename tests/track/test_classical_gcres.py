@@ -55,9 +55,9 @@ def _grabcut_sizes(monkeypatch: pytest.MonkeyPatch) -> list[tuple[int, int]]:
     seen: list[tuple[int, int]] = []
     run = segment.run_grabcut
 
-    def spy(image: np.ndarray, labels: np.ndarray, iterations: int) -> np.ndarray | None:
+    def spy(image: np.ndarray, labels: np.ndarray, iterations: int, *rest: object) -> np.ndarray | None:
         seen.append(image.shape[:2])
-        return run(image, labels, iterations)
+        return run(image, labels, iterations, *rest)  # type: ignore[arg-type]
 
     monkeypatch.setattr(segment, "run_grabcut", spy)
     return seen
@@ -124,10 +124,10 @@ def test_the_tracker_cuts_large_objects_at_reduced_size_keeps_them_and_repeats_o
     fg_sides: list[float] = []
     run = segment.run_grabcut
 
-    def spy(image: np.ndarray, labels: np.ndarray, iterations: int) -> np.ndarray | None:
+    def spy(image: np.ndarray, labels: np.ndarray, iterations: int, *rest: object) -> np.ndarray | None:
         if iterations == ClassicalTrackerConfig().track_iterations:
             fg_sides.append(float(np.sqrt(np.count_nonzero((labels == 1) | (labels == 3)))))
-        return run(image, labels, iterations)
+        return run(image, labels, iterations, *rest)  # type: ignore[arg-type]
 
     monkeypatch.setattr(segment, "run_grabcut", spy)
     scores, masks = {}, {}

@@ -174,6 +174,16 @@ class ClassicalTrackerConfig:
     SGBM (which pixels its regions cover follows the masks: 72 gave +0.46, 88 +0.65), past the 0.5 mm
     bound, so it is off. At 48 the cut's smoothness outweighs colour on large low-contrast objects,
     which erode frame after frame (controller-dark 0.950 -> 0.889, occlusion's occluder 0.99 -> 0.80)."""
+    grabcut_warm_runs: Annotated[int, Range(ge=0, le=10000)] = 8
+    """GrabCut path (frames with depth): consecutive frames a tracked object's cut starts from its
+    previous frame's colour models (cv2.GC_EVAL) instead of a fresh k-means fit, then one fresh fit;
+    fresh also after a prompt, a loss, a frame without a cut, or too few samples of a class. 0: off.
+    Skips the k-means fit (~4.9 of 13.6 ms on a 24k px crop). Measured at 8 (under load, one thread,
+    GT depth, fruit-1, 3 objects, interleaved in one process against 0): tracker CPU 720p 69.6 -> 59.0
+    ms/frame (IoU 0.9832 -> 0.9835; 4: 63.0, always warm: 61.7 vs 70.4 in another run), 854x480
+    64.6 -> 56.2 (IoU 0.9818 -> 0.9821); demo IoU within 0.004 of the guard's values everywhere; fast
+    apple 3/5/10 frames 0.908/0.983/0.983; sgbm-roi vs full-frame SGBM: IoU within 0.005, cup-dark's
+    depth error +0.48 mm (main +0.43, bound 0.5)."""
     min_depth_fraction: Annotated[float, Range(ge=0, le=1)] = 0.01
     """A depth map with valid (confident) depth on at most this fraction of the frame is treated as no
     depth: the tracker runs its no-depth path instead of following a few stray pixels."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 
@@ -73,19 +75,58 @@ def keep_components(mask: np.ndarray, seed: np.ndarray, min_frac: float = 0.0) -
     return hit[lab]
 
 
-def run_grabcut(image: np.ndarray, labels: np.ndarray, iterations: int) -> np.ndarray | None:
-    """GrabCut from a label map (cv2.GC_*) on a crop; bool foreground, None when a class lacks samples."""
+@dataclass
+class ColourModels:
+    """One object's GrabCut colour models (cv2's 1x65 float64 bgd/fgd GMM arrays) from its last cut, and
+    how many cuts in a row started from them: ``refine_mask`` reads and replaces them, so each object
+    must own one (its cuts run one at a time, on any thread)."""
+
+    bgd: np.ndarray | None = None
+    fgd: np.ndarray | None = None
+    warm_runs: int = 0
+
+    def reset(self) -> None:
+        self.bgd = self.fgd = None
+        self.warm_runs = 0
+
+
+def run_grabcut(
+    image: np.ndarray,
+    labels: np.ndarray,
+    iterations: int,
+    models: ColourModels | None = None,
+    max_warm: int = 0,
+) -> np.ndarray | None:
+    """GrabCut from a label map (cv2.GC_*) on a crop; bool foreground, None when a class lacks samples.
+
+    With ``models`` holding the object's last GMMs (and fewer than ``max_warm`` warm starts in a row) the
+    cut starts from them (cv2.GC_EVAL: each iteration assigns components with the current models, then
+    re-learns them from this crop's labels) instead of a fresh k-means fit; the models after the cut are
+    stored back (reset when it fails)."""
     fg = np.count_nonzero((labels == FGD) | (labels == PR_FGD))
     bg = np.count_nonzero((labels == BGD) | (labels == PR_BGD))
     if fg < _MIN_SAMPLES or bg < _MIN_SAMPLES:
+        if models is not None:
+            models.reset()
         return None
     lab = labels.astype(np.uint8).copy()
-    bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+    warm = models is not None and models.bgd is not None and models.warm_runs < max_warm
+    if warm:
+        assert models is not None and models.bgd is not None and models.fgd is not None
+        bgd, fgd, mode = models.bgd.copy(), models.fgd.copy(), cv2.GC_EVAL
+    else:
+        bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+        mode = cv2.GC_INIT_WITH_MASK
     try:
-        cv2.grabCut(np.ascontiguousarray(image), lab, None, bgd, fgd, iterations, cv2.GC_INIT_WITH_MASK)  # type: ignore[call-overload]  # rect is unused with GC_INIT_WITH_MASK; the stubs do not allow None
+        cv2.grabCut(np.ascontiguousarray(image), lab, None, bgd, fgd, iterations, mode)  # type: ignore[call-overload]  # rect is unused with a mask; the stubs do not allow None
     except cv2.error:
         # Degenerate colour models (e.g. a perfectly flat crop): fall back to the prior.
+        if models is not None:
+            models.reset()
         return None
+    if models is not None:
+        models.bgd, models.fgd = bgd, fgd
+        models.warm_runs = models.warm_runs + 1 if warm else 0
     return (lab == FGD) | (lab == PR_FGD)
 
 
@@ -138,13 +179,16 @@ def refine_mask(
     sure_fg: np.ndarray | None = None,
     near: np.ndarray | None = None,
     target_px: int = 0,
+    models: ColourModels | None = None,
+    max_warm: int = 0,
 ) -> np.ndarray:
     """Re-segment an object around a prior mask with GrabCut on a crop; returns a full-size bool mask.
 
     With ``target_px`` > 0, an object whose sqrt(area) exceeds it is cut at the reduced scale that
     brings it to ``target_px`` (GrabCut's cost is linear in its pixels) and the cut is upsampled and
     snapped to the image's edges (``_snap``); sure-foreground and sure-background labels hold at full
-    resolution all the same.
+    resolution all the same. ``models``/``max_warm``: the object's colour models, warm-started
+    (``run_grabcut``).
     """
     h, w = prior.shape
     box = bbox(prior)
@@ -168,11 +212,11 @@ def refine_mask(
         cw, ch = max(round((x1 - x0) * s), 8), max(round((y1 - y0) * s), 8)
         small = cv2.resize(image[crop], (cw, ch), interpolation=cv2.INTER_AREA)
         small_labels = cv2.resize(labels, (cw, ch), interpolation=cv2.INTER_NEAREST)
-        fg = run_grabcut(small, small_labels, iterations)
+        fg = run_grabcut(small, small_labels, iterations, models, max_warm)
         if fg is not None:
             fg = ((_snap(fg, image[crop], 1.0 / s) > 0.5) | (labels == FGD)) & (labels != BGD)
     else:
-        fg = run_grabcut(image[crop], labels, iterations)
+        fg = run_grabcut(image[crop], labels, iterations, models, max_warm)
     out = np.zeros_like(prior)
     if fg is None:
         out[crop] = labels != BGD

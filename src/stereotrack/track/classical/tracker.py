@@ -58,6 +58,7 @@ from stereotrack.track.classical.segment import (
     FGD,
     PR_BGD,
     PR_FGD,
+    ColourModels,
     bbox,
     dilate,
     erode,
@@ -139,6 +140,10 @@ class _Track:
     """Frames a re-found object still has to agree with that prediction before memory follows it."""
     slid: int = 0
     """Prior fusion: consecutive frames on which the mask moved with the background (``coherent.py``)."""
+    gc_models: ColourModels = field(default_factory=ColourModels)
+    """GrabCut path: colour models of the object's last cut, the next cut's warm start."""
+    gc_step: int = -1
+    """Step of that cut: models older than the previous frame are dropped (fresh fit)."""
 
 
 @dataclass
@@ -428,6 +433,9 @@ class ClassicalTracker:
                 found[t.id] = self._anchored(t, prior, others, far, here, frame, t.vouched)
                 continue
             seed = (self._steps * 1_000_003 + t.id * 7919) % 2**31
+            if t.gc_step != self._steps - 1:  # no cut last frame (new, anchored, lost): fit afresh
+                t.gc_models.reset()
+            t.gc_step = self._steps
             if inline is not None:
                 found[inline[0].id] = self._submit(self._propose, *inline)
             inline = (t, prior, others, core, frame, seed)
@@ -483,6 +491,8 @@ class ClassicalTracker:
             far=self._far(frame, here, t.memory.radius_m, prior, pad, dist),
             near=self._near(frame, here, t.memory.radius_m, prior, pad, dist),
             target_px=self.config.grabcut_target_px,
+            models=t.gc_models,
+            max_warm=self.config.grabcut_warm_runs,
         )
 
     def _submit(self, fn: Callable[..., _T], *args: Any) -> Future[_T]:
@@ -1058,6 +1068,7 @@ class ClassicalTracker:
 
     def _mark_lost(self, t: _Track, shape: tuple[int, int]) -> None:
         t.lost, t.frames_lost = True, 1
+        t.gc_models.reset()
         t.mask = np.zeros(shape, bool)
         t.score, t.quality = 0.0, float("nan")
 
