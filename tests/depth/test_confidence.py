@@ -158,3 +158,28 @@ def test_supported_equals_a_component_area_reference(density: float) -> None:
             got = supported(m, n)
             assert got.dtype == bool and np.array_equal(got, want)
             assert np.array_equal(supported(m.astype(np.uint8) * 3, n), want)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_left_right_consistent_equals_a_pixel_loop(dtype: type) -> None:
+    """Against a per-pixel reading of the definition: half-pixel ties (numpy's rounding), columns off
+    both edges, NaN and infinite disparities on either side; float64 takes the numpy gather."""
+    rng = np.random.default_rng(11)
+    h, w = 23, 57
+    dl = (rng.integers(-40, 80 * 8, (h, w)) / 8).astype(dtype)
+    dr = (rng.integers(-40, 80 * 8, (h, w)) / 8).astype(dtype)
+    dl[rng.random((h, w)) < 0.1] = np.nan
+    dr[rng.random((h, w)) < 0.1] = np.nan
+    dl[0, :4] = (np.inf, -np.inf, -1e9, 1e9)
+    dl[1, :] = np.arange(w) + 0.5  # ties at x - d = -0.5: round to -0.0, inside
+    dr[2, :] = dl[2, :] + rng.choice([-1.0, -0.5, 1.0, 1.5], w)
+    want = np.zeros((h, w), bool)
+    for y in range(h):
+        for x in range(w):
+            d = float(dl[y, x])
+            if not np.isfinite(d):
+                continue
+            xr = float(np.round(np.float32(x) - np.float32(d))) if dtype == np.float32 else round(x - d)
+            if 0 <= xr < w:
+                want[y, x] = bool(abs(float(dr[y, int(xr)]) - d) <= 1.0)
+    assert np.array_equal(left_right_consistent(dl, dr, 1.0), want)
