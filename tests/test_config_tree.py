@@ -167,3 +167,16 @@ def test_summary_counts_frames_the_source_dropped() -> None:
     with Pipeline(cfg, source=source, tracker=ReplayTracker(frames), depth=GroundTruthDepth()) as pipe:
         pipe.run()
     assert pipe.summary()["dropped"] >= 4
+
+
+def test_a_source_option_given_as_set_is_refused_with_the_flag_that_takes_it() -> None:
+    """``--set bag.tolerance_s=0.1`` used to fail with BagConfig's TypeError (its required ``path``) and,
+    had it passed, would have been ignored: sources read ``--source-option``. A bad value is named first."""
+    from stereotrack.config import ConfigError
+    from stereotrack.pipeline_config import PipelineConfig
+
+    with pytest.raises(ConfigError, match=r"--source-option tolerance_s=VALUE") as err:
+        PipelineConfig().override({"bag.tolerance_s": 0.1})
+    assert "TypeError" not in str(err.value) and "path" not in str(err.value)
+    with pytest.raises(ConfigError, match=r"backends\.bag\.tolerance_s: 20 is out of range; valid: 0\.\.10"):
+        PipelineConfig().override({"bag.tolerance_s": 20})

@@ -201,8 +201,10 @@ def check_range(rng: Range, value: Any, where: str) -> None:
             raise ConfigError(f"{where}: {v!r} {what}; valid: {rng}")
 
 
-def from_dict(cls: type[T], data: Any, where: str = "config") -> T:
-    """Build a dataclass from plain data; unknown keys and wrongly typed values are errors that name them."""
+def from_dict(cls: type[T], data: Any, where: str = "config", check_only: bool = False) -> T:
+    """Build a dataclass from plain data; unknown keys and wrongly typed values are errors that name them.
+    ``check_only``: only those checks and the fields' ranges (for options given without the required
+    fields, e.g. a source's), returning None."""
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: expected a mapping for {cls.__name__}, got {type(data).__name__}")
     hints = _hints(cls)  # type: ignore[arg-type]  # classes are hashable; mypy types type[T] as not
@@ -218,6 +220,8 @@ def from_dict(cls: type[T], data: Any, where: str = "config") -> T:
     for k, rng in ranges.items():
         if k in kwargs:
             check_range(rng, kwargs[k], f"{where}.{k}")
+    if check_only:
+        return None  # type: ignore[return-value]  # check_only: the caller builds nothing
     return cls(**kwargs)
 
 

@@ -119,6 +119,13 @@ class PipelineConfig:
             entry = _backend_entry(name)
             if entry is None or entry.config is None:
                 raise ConfigError(f"backends.{name}: no registered backend {name!r} with a config")
+            if entry.kind == "source":  # sources take their options from the source spec, never from here
+                from_dict(entry.config, opts, f"backends.{name}", check_only=True)  # a bad value named first
+                given = " ".join(f"--source-option {k}=VALUE" for k in opts)
+                raise ConfigError(
+                    f"backends.{name}: a source's options are not --set options (they would be ignored); "
+                    f"give them as {given} (source_options in a config file)"
+                )
             from_dict(entry.config, opts, f"backends.{name}")
         return out
 

@@ -67,7 +67,8 @@ class Entry:
     extra: str | None = None
     """The pip extra that provides its dependencies (named in the error when they are missing)."""
     config: type | None = None
-    """The backend's frozen config dataclass, if it has one (its fields are ``--set NAME.field=...``)."""
+    """The backend's frozen config dataclass, if it has one (its fields are ``--set NAME.field=...``; a
+    source's are ``--source-option field=...``)."""
     suffixes: tuple[str, ...] = ()
     """Sources: file suffixes (``.svo2``) a bare path opens with this backend."""
 
