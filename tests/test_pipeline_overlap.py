@@ -7,6 +7,7 @@ import json
 import os
 import sys
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -322,3 +323,32 @@ def test_the_3d_worker_runs_below_the_critical_path(monkeypatch: pytest.MonkeyPa
     main = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
     assert [name.startswith("stereotrack-3d") for name, _ in seen] == [True] * 3
     assert {p for _, p in seen} == {min(main + nice, 19)}
+
+
+class _SlowListSource(ListSource):
+    """A recording that reads slower than the pipeline tracks (a file on a slow disk, a rendered scene)."""
+
+    def __iter__(self) -> Any:
+        for f in self.frames:
+            time.sleep(0.03)
+            yield f
+
+
+def test_a_command_on_a_slow_recording_applies_from_frame_t_plus_2_every_run() -> None:
+    """With overlap a command given while holding result t applies from frame t+2. On a recording that
+    reads slower than the pipeline it used to apply from t+1 or t+2 by timing (the README's example
+    lost its banana in one CI run: the box was given for the other frame); a non-live source is now
+    waited for, so a run repeats exactly. (A live camera still does not hold a result for its next frame.)"""
+    frames = [textured_frame(i) for i in range(8)]
+    first: list[int] = []
+    for _ in range(3):
+        tracker = ReplayTracker(frames)
+        cfg = PipelineConfig(source="memory", depth="gt")
+        with Pipeline(cfg, source=_SlowListSource(frames), tracker=tracker) as pipe:  # type: ignore[arg-type]
+            seen = []
+            for result in pipe:
+                seen.append((result.index, list(result.ids)))
+                if result.index == 2:
+                    pipe.add_prompt(box=(10, 10, 40, 40))
+        first.append(next(i for i, ids in seen if ids))
+    assert first == [4, 4, 4], first

@@ -174,8 +174,10 @@ def _next_item(pipe: Pipeline, job: Future[FrameResult] | None, started: int) ->
         except queue.Empty:
             if job is None:
                 pipe._apply_commands()
-            elif job.done():
+            elif job.done() and pipe.source.is_live:
                 return None  # a live source slower than the pipeline: the result does not wait for it
+            # (a recording or file waits: a command given while holding result t then applies from t+2
+            # however fast the source reads, and a run repeats exactly)
             continue
         if item is END:
             pipe.stop_reason = "source ended"
